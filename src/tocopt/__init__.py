@@ -1,0 +1,32 @@
+"""tocopt: time-optimal point-to-point motions for robot arms.
+
+Piecewise-constant ("digital") torques that move an arm from rest to rest in minimum time,
+with gravity and viscous friction, the states obtained by integrating the equations of
+motion (no state parametrisation). The optimiser combines steepest descent with clipping,
+conjugate gradients, a fixed-cost trust-region line search and Gauss-Newton on the
+linearised final-state map.
+
+The public names::
+
+    tocopt.Robot                 a URDF or example-robot-data arm
+    tocopt.TimeOptimalProblem    start, goal, grid, bounds; final-state map and Jacobian
+    tocopt.solve                 the optimiser
+    tocopt.InputError            raised for bad input, before any work
+"""
+
+from .errors import InfeasibleProblemError, InputError
+from .integration import Integrator
+from .problem import Linearization, ODESystem, TimeOptimalProblem
+from .robot import Robot
+
+__all__ = [
+    "Robot",
+    "TimeOptimalProblem",
+    "ODESystem",
+    "Integrator",
+    "Linearization",
+    "InputError",
+    "InfeasibleProblemError",
+]
+
+__version__ = "0.1.0"

@@ -1,0 +1,361 @@
+"""The zero-order-hold interval map, its exact derivatives, and adaptive re-simulation.
+
+Each control interval of width ``dt`` holds the control constant and is integrated with
+classical RK4 over a fixed sequence of substeps ``h_j = w_j dt`` (``sum w_j = 1``). The
+discrete map ``x_{k+1} = F(x_k, u_k, dt)`` is then a smooth function, and its Jacobians
+
+    A_k = dF/dx (n, n),   B_k = dF/du (n, m),   c_k = dF/d dt (n,)
+
+are the exact derivatives of the map that the solver evaluates (chain rule through every
+RK4 stage), not of the continuous ODE. Time scaling makes ``dt`` an ordinary parameter:
+on ``s in [0, 1]``, ``dx/ds = dt f(x, u)``.
+
+The number of substeps follows the robot: the light distal links of an arm with viscous
+friction have time constants ``I / K`` of a millisecond or so, and fixed-step RK4 has to
+resolve them (see :class:`Integrator`). :func:`resimulate` integrates the same
+piecewise-constant controls with scipy's adaptive DOP853 at tight tolerances, so that the
+integration error of any result can be measured.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .dynamics import Dynamics
+
+__all__ = [
+    "Integrator",
+    "rollout",
+    "linearize",
+    "final_state_jacobian",
+    "costate_gradient",
+    "perturbation_linearize",
+    "resimulate",
+]
+
+
+@dataclass(frozen=True)
+class Integrator:
+    """How each control interval is integrated: RK4 over ``substeps(dt)`` substeps.
+
+    Parameters
+    ----------
+    step_rate : float
+        Largest ``h * lambda`` allowed, ``lambda`` being the fastest decay rate of the
+        system [1/s] (for a robot the largest eigenvalue of ``M(q)^{-1} K``). RK4 is
+        stable for ``h lambda < 2.78``; 0.5 keeps the error of the fast friction transient
+        after each control switch at about 1e-7 of its size (measured on the MK2 against
+        DOP853, see ``benchmarks/integration.py``).
+    max_substep : float
+        Upper bound on the substep [s] regardless of stiffness, for the slow dynamics.
+    min_substeps : int
+        At least this many substeps per interval.
+    substeps_fixed : int or None
+        If set, exactly this many substeps per interval, whatever dt (overrides the rest).
+    """
+
+    step_rate: float = 0.5
+    max_substep: float = 0.004
+    min_substeps: int = 2
+    substeps_fixed: int | None = None
+
+    def substep_bound(self, stiffness: float) -> float:
+        """The longest substep [s] for a system of the given stiffness [1/s]."""
+        h = self.max_substep
+        if stiffness > 0:
+            h = min(h, self.step_rate / stiffness)
+        return h
+
+    def substeps(self, dt: float, stiffness: float) -> int:
+        """Substeps per interval of width ``dt`` [s]."""
+        if self.substeps_fixed is not None:
+            return int(self.substeps_fixed)
+        return max(self.min_substeps, int(math.ceil(dt / self.substep_bound(stiffness) - 1e-9)))
+
+
+# --------------------------------------------------------------------------- rollout
+def rollout(dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int) -> np.ndarray:
+    """Integrate piecewise-constant controls with fixed-step RK4.
+
+    Parameters
+    ----------
+    dyn : Dynamics
+    x0 : ndarray, shape (n,)
+    U : ndarray, shape (N, m)
+        Control held on each interval.
+    dt : float
+        Interval width [s].
+    S : int
+        RK4 substeps per interval.
+
+    Returns
+    -------
+    ndarray, shape (N + 1, n)
+        States at the interval boundaries ``t_k = k dt``.
+    """
+    N = U.shape[0]
+    X = np.empty((N + 1, x0.shape[0]))
+    X[0] = x0
+    x = np.array(x0, dtype=float)
+    h = dt / S
+    h2, h6 = 0.5 * h, h / 6.0
+    f = dyn.f
+    for k in range(N):
+        u = U[k]
+        for _ in range(S):
+            k1 = f(x, u)
+            k2 = f(x + h2 * k1, u)
+            k3 = f(x + h2 * k2, u)
+            k4 = f(x + h * k3, u)
+            x = x + h6 * (k1 + 2.0 * (k2 + k3) + k4)
+        X[k + 1] = x
+    return X
+
+
+def linearize(
+    dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Roll out and differentiate the interval maps exactly.
+
+    The forward pass evaluates ``f`` and its Jacobians at every RK4 stage; the chain rule
+    through the stages is then applied to all substeps at once (batched matrix products),
+    and the substep Jacobians are chained within each interval.
+
+    Parameters
+    ----------
+    As in :func:`rollout`.
+
+    Returns
+    -------
+    X : ndarray, shape (N + 1, n)
+        States at the interval boundaries.
+    A : ndarray, shape (N, n, n)
+        ``dx_{k+1} / dx_k``.
+    B : ndarray, shape (N, n, m)
+        ``dx_{k+1} / du_k``.
+    c : ndarray, shape (N,, n)
+        ``dx_{k+1} / d dt``.
+    """
+    N, m = U.shape
+    n = x0.shape[0]
+    T = N * S
+    h = dt / S
+    h2, h6 = 0.5 * h, h / 6.0
+    fx, fu = dyn.jacobian_buffers(4 * T)
+    fx = fx.reshape(T, 4, n, n)
+    fu = fu.reshape(T, 4, n, m)
+    ks = np.empty((T, 4, n))
+    X = np.empty((N + 1, n))
+    X[0] = x0
+    x = np.array(x0, dtype=float)
+    d = dyn.derivatives
+    t = 0
+    for k in range(N):
+        u = U[k]
+        for _ in range(S):
+            Ft, Gt, kt = fx[t], fu[t], ks[t]
+            kt[0] = d(x, u, Ft[0], Gt[0])
+            kt[1] = d(x + h2 * kt[0], u, Ft[1], Gt[1])
+            kt[2] = d(x + h2 * kt[1], u, Ft[2], Gt[2])
+            kt[3] = d(x + h * kt[2], u, Ft[3], Gt[3])
+            x = x + h6 * (kt[0] + 2.0 * (kt[1] + kt[2]) + kt[3])
+            X[k + 1] = x
+            t += 1
+    A, B, c = _chain_stages(fx, fu, ks, N, S, dt)
+    return X, A, B, c
+
+
+def _chain_stages(fx, fu, ks, N, S, dt):
+    """Exact RK4 substep Jacobians for all substeps at once, chained per interval.
+
+    With z = (x, u, dt) the inputs of one substep (n + m + 1 columns) and w = 1/S:
+        dk1 = [Fx1, Fu1, 0]
+        dy_i = [I, 0, 0] + a_i h dk_{i-1} + a_i w k_{i-1} e_dt   (a = 1/2, 1/2, 1)
+        dk_i = Fx_i dy_i + [0, Fu_i, 0]
+        dx+ = [I, 0, 0] + h/6 (dk1 + 2 dk2 + 2 dk3 + dk4) + w/6 (k1 + 2k2 + 2k3 + k4) e_dt
+    """
+    T, _, n, m = fu.shape
+    w = 1.0 / S
+    h = dt * w
+    nz = n + m + 1
+    eye_aug = np.zeros((n, nz))
+    eye_aug[:, :n] = np.eye(n)
+
+    dk = np.zeros((T, n, nz))
+    dk[:, :, :n] = fx[:, 0]
+    dk[:, :, n : n + m] = fu[:, 0]
+    acc = dk.copy()  # h-weighted sum of dk_i
+    for i, (a, weight) in enumerate(((0.5, 2.0), (0.5, 2.0), (1.0, 1.0)), start=1):
+        dy = a * h * dk
+        dy += eye_aug
+        dy[:, :, -1] += a * w * ks[:, i - 1]
+        dk = np.matmul(fx[:, i], dy)
+        dk[:, :, n : n + m] += fu[:, i]
+        acc += weight * dk
+    G = (h / 6.0) * acc
+    G += eye_aug
+    G[:, :, -1] += (w / 6.0) * (ks[:, 0] + 2.0 * (ks[:, 1] + ks[:, 2]) + ks[:, 3])
+
+    # chain the substeps within each interval, all intervals at once
+    G = G.reshape(N, S, n, nz)
+    P = G[:, 0].copy()
+    for j in range(1, S):
+        Gj = G[:, j]
+        P_new = np.matmul(Gj[:, :, :n], P)
+        P_new[:, :, n:] += Gj[:, :, n:]
+        P = P_new
+    return P[:, :, :n].copy(), P[:, :, n : n + m].copy(), P[:, :, -1].copy()
+
+
+def final_state_jacobian(A: np.ndarray, B: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """The linearised final-state map ``S = dx_N / dp``, p = [u_0 .. u_{N-1}, dt].
+
+    ``S_{u_k} = A_{N-1} ... A_{k+1} B_k`` and ``S_dt = sum_k A_{N-1} ... A_{k+1} c_k``,
+    accumulated backward. Shapes: A (N, n, n), B (N, n, m), c (N, n) -> S (n, N m + 1).
+    """
+    N, n, m = B.shape
+    S = np.empty((n, N * m + 1))
+    phi = np.eye(n)
+    s_dt = np.zeros(n)
+    for k in range(N - 1, -1, -1):
+        S[:, k * m : (k + 1) * m] = phi @ B[k]
+        s_dt += phi @ c[k]
+        phi = phi @ A[k]
+    S[:, -1] = s_dt
+    return S
+
+
+def costate_gradient(
+    A: np.ndarray, B: np.ndarray, c: np.ndarray, lam_N: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """Bryson's costate recursion for ``d phi(x_N) / dp`` given ``lam_N = d phi / d x_N``.
+
+    ``lam_k = A_k^T lam_{k+1}``, ``d/du_k = B_k^T lam_{k+1}``,
+    ``d/d dt = sum_k c_k^T lam_{k+1}``. Returns (grad_u (N, m), grad_dt).
+    """
+    N, n, m = B.shape
+    gu = np.empty((N, m))
+    gdt = 0.0
+    lam = np.array(lam_N, dtype=float)
+    for k in range(N - 1, -1, -1):
+        gu[k] = B[k].T @ lam
+        gdt += float(c[k] @ lam)
+        lam = A[k].T @ lam
+    return gu, gdt
+
+
+def perturbation_linearize(
+    dyn: Dynamics,
+    x0: np.ndarray,
+    U: np.ndarray,
+    dt: float,
+    S: int,
+    scheme: str = "forward",
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The paper's linearisation: perturb each interval map's inputs numerically.
+
+    Each interval is re-integrated with its start state, control and dt perturbed one at
+    a time (forward differences: n + m + 1 extra interval integrations; central: twice
+    that). Same returns as :func:`linearize`.
+    """
+    N, m = U.shape
+    n = x0.shape[0]
+    X = rollout(dyn, x0, U, dt, S)
+    A = np.empty((N, n, n))
+    B = np.empty((N, n, m))
+    c = np.empty((N, n))
+    central = scheme == "central"
+    root = np.cbrt(np.finfo(float).eps) if central else np.sqrt(np.finfo(float).eps)
+
+    def step(x, u, tau):
+        return rollout(dyn, x, u[None, :], tau, S)[1]
+
+    for k in range(N):
+        xk, uk = X[k], U[k]
+        base = X[k + 1]
+        z = np.concatenate((xk, uk, [dt]))
+        cols = np.empty((n, n + m + 1))
+        for j in range(n + m + 1):
+            e = root * max(1.0, abs(z[j]))
+            zp = z.copy()
+            zp[j] += e
+            fp = step(zp[:n], zp[n : n + m], zp[-1])
+            if central:
+                zm = z.copy()
+                zm[j] -= e
+                fm = step(zm[:n], zm[n : n + m], zm[-1])
+                cols[:, j] = (fp - fm) / (2 * e)
+            else:
+                cols[:, j] = (fp - base) / e
+        A[k], B[k], c[k] = cols[:, :n], cols[:, n : n + m], cols[:, -1]
+    return X, A, B, c
+
+
+def resimulate(
+    dyn: Dynamics,
+    x0: np.ndarray,
+    U: np.ndarray,
+    dt: float,
+    rtol: float = 1e-11,
+    atol: float = 1e-12,
+    dense_points: int = 0,
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Integrate piecewise-constant controls with scipy's adaptive DOP853.
+
+    The reference for the integration error of the fixed-step map: each interval is a
+    separate initial-value problem, so the control discontinuities fall on interval
+    boundaries and the adaptive step never straddles one.
+
+    Parameters
+    ----------
+    dyn : Dynamics
+    x0 : ndarray, shape (n,)
+    U : ndarray, shape (N, m)
+    dt : float
+        Interval width [s].
+    rtol, atol : float
+        DOP853 tolerances.
+    dense_points : int
+        If > 0, also return states sampled at that many points per interval.
+
+    Returns
+    -------
+    X : ndarray, shape (N + 1, n)
+        States at the interval boundaries.
+    t_dense, X_dense : ndarray or None
+        Fine samples (shape (N * dense_points + 1,) and (N * dense_points + 1, n)).
+    """
+    N = U.shape[0]
+    n = x0.shape[0]
+    X = np.empty((N + 1, n))
+    X[0] = x0
+    ts, xs = [np.array([0.0])], [np.array(x0, dtype=float)[None, :]]
+    for k in range(N):
+        u = np.array(U[k], dtype=float)
+        t0 = k * dt
+        teval = None
+        if dense_points > 0:
+            teval = t0 + dt * np.arange(1, dense_points + 1) / dense_points
+            teval[-1] = t0 + dt
+        sol = solve_ivp(
+            lambda _t, x: dyn.f(x, u),
+            (t0, t0 + dt),
+            X[k],
+            method="DOP853",
+            rtol=rtol,
+            atol=atol,
+            t_eval=teval,
+        )
+        if not sol.success:  # pragma: no cover - DOP853 on a smooth ODE
+            raise RuntimeError(f"DOP853 failed on interval {k}: {sol.message}")
+        X[k + 1] = sol.y[:, -1]
+        if dense_points > 0:
+            ts.append(sol.t)
+            xs.append(sol.y.T)
+    if dense_points > 0:
+        return X, np.concatenate(ts), np.concatenate(xs)
+    return X, None, None

@@ -1,0 +1,405 @@
+"""The time-optimal problem: boundary states, the control grid, bounds; its final-state
+map and the map's Jacobian.
+
+The discrete problem (the paper's Problem 2): N intervals of one common width dt, the
+control held constant on each, ``t_f = N dt``; decision vector
+``p = [u_0, ..., u_{N-1}, dt]`` (N m + 1 entries). The state is never a decision
+variable: ``x_N`` comes from integrating the ODE over every interval.
+
+A :class:`TimeOptimalProblem` is immutable. The scratch memory its methods need (a
+Pinocchio ``Data`` and the like) lives in a per-thread :class:`Workspace`.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from ._validate import finite_array, finite_scalar, finite_vector, frozen, positive_int
+from .dynamics import Dynamics, ODEDynamics
+from .errors import InfeasibleProblemError, InputError
+from .integration import (
+    Integrator,
+    final_state_jacobian,
+    linearize,
+    perturbation_linearize,
+    resimulate,
+    rollout,
+)
+
+__all__ = ["TimeOptimalProblem", "ODESystem", "Linearization", "Workspace", "JACOBIAN_METHODS"]
+
+JACOBIAN_METHODS = ("analytic", "perturbation", "perturbation-central")
+
+
+@dataclass(frozen=True, eq=False)
+class ODESystem:
+    """A controlled ODE ``x' = f(x, u)`` with box-bounded controls, for problems that are
+    not robots.
+
+    Parameters
+    ----------
+    f : callable (x (n,), u (m,)) -> (n,)
+    jacobian : callable (x, u) -> (df/dx (n, n), df/du (n, m))
+    state_dim, control_dim : int
+    control_lower, control_upper : array_like, shape (m,)
+    stiffness : float
+        Fastest decay rate of the linearised system [1/s]; 0 if not stiff.
+    name : str
+    """
+
+    f: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    jacobian: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+    state_dim: int
+    control_dim: int
+    control_lower: Any
+    control_upper: Any
+    stiffness: float = 0.0
+    name: str = "ode"
+
+    def __post_init__(self) -> None:
+        m = positive_int(self.control_dim, "control_dim")
+        positive_int(self.state_dim, "state_dim")
+        lo = finite_vector(self.control_lower, m, "control_lower")
+        hi = finite_vector(self.control_upper, m, "control_upper")
+        if np.any(lo >= hi):
+            raise InputError(f"control bounds need lower < upper, got {lo.tolist()} and {hi.tolist()}")
+        object.__setattr__(self, "control_lower", frozen(lo))
+        object.__setattr__(self, "control_upper", frozen(hi))
+
+    def dynamics(self) -> Dynamics:
+        return ODEDynamics(self.f, self.jacobian, self.state_dim, self.control_dim, self.stiffness)
+
+    def describe(self) -> dict:
+        return {"name": self.name, "source": "ode", "state_dim": self.state_dim,
+                "control_dim": self.control_dim}
+
+
+@dataclass(frozen=True)
+class Linearization:
+    """Rollout and interval Jacobians at one decision point.
+
+    Attributes
+    ----------
+    X : ndarray, shape (N + 1, n)
+        States at the interval boundaries.
+    A : ndarray, shape (N, n, n)
+    B : ndarray, shape (N, n, m)
+    c : ndarray, shape (N, n)
+        ``dx_{k+1}/dx_k``, ``dx_{k+1}/du_k`` and ``dx_{k+1}/d dt``.
+    """
+
+    X: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    c: np.ndarray
+
+    @property
+    def final_state(self) -> np.ndarray:
+        """x_N, shape (n,)."""
+        return self.X[-1]
+
+    def final_state_jacobian(self) -> np.ndarray:
+        """S = dx_N/dp, shape (n, N m + 1); columns [u_0 .. u_{N-1}, dt]."""
+        return final_state_jacobian(self.A, self.B, self.c)
+
+
+class Workspace:
+    """Scratch memory for one thread: the dynamics evaluator (Pinocchio ``Data``)."""
+
+    def __init__(self, problem: "TimeOptimalProblem") -> None:
+        self.dynamics: Dynamics = problem.system.dynamics()
+
+
+@dataclass(frozen=True, eq=False)
+class TimeOptimalProblem:
+    """Move a system from ``x0`` to ``xf`` in minimum time ``t_f = N dt`` with
+    piecewise-constant bounded controls.
+
+    Parameters
+    ----------
+    robot : tocopt.Robot or ODESystem
+        The system. For a robot the state is ``[q, v]``.
+    q0, qf : array_like, shape (m,)
+        Start and goal configurations [rad]. For an :class:`ODESystem` use
+        :meth:`from_states` instead.
+    N : int
+        Number of control intervals.
+    dt_bounds : (float, float)
+        ``0 < dt_min <= dt_max`` [s], bounds on the interval width.
+    v0, vf : array_like, shape (m,), optional
+        Start and goal velocities [rad/s]; rest (zeros) by default.
+    control_bounds : (lower, upper), each shape (m,), optional
+        Torque bounds [N m]; default: the robot's.
+    integrator : Integrator
+        How each interval is integrated.
+    jacobians : {'analytic', 'perturbation', 'perturbation-central'}
+        How :meth:`final_state_jacobian` and the solver linearise the dynamics.
+    check_feasibility : bool
+        For robots: refuse goals outside the joint ranges and poses the motors cannot hold
+        against gravity (:class:`InfeasibleProblemError`).
+
+    Raises
+    ------
+    InputError
+        For every malformed input, before any work.
+    """
+
+    robot: Any
+    q0: Any = None
+    qf: Any = None
+    N: int = 20
+    dt_bounds: tuple[float, float] = (0.005, 0.25)
+    v0: Any = None
+    vf: Any = None
+    control_bounds: Any = None
+    integrator: Integrator = field(default_factory=Integrator)
+    jacobians: str = "analytic"
+    check_feasibility: bool = True
+    x0: np.ndarray = field(init=False, repr=False)
+    xf: np.ndarray = field(init=False, repr=False)
+    u_lower: np.ndarray = field(init=False, repr=False)
+    u_upper: np.ndarray = field(init=False, repr=False)
+    stiffness: float = field(init=False, repr=False)
+    _local: threading.local = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        system = self.robot
+        if not (hasattr(system, "dynamics") and hasattr(system, "control_dim")):
+            raise InputError(
+                f"robot must be a tocopt.Robot or tocopt.ODESystem, got {type(system).__name__}"
+            )
+        is_robot = hasattr(system, "model")
+        m = int(system.control_dim)
+        n = int(system.state_dim)
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen dataclass
+
+        set_("N", positive_int(self.N, "N (number of control intervals)"))
+        dtb = self.dt_bounds
+        if dtb is None or np.ndim(dtb) != 1 or len(dtb) != 2:
+            raise InputError(f"dt_bounds must be a pair (dt_min, dt_max) in seconds, got {dtb!r}")
+        lo = finite_scalar(dtb[0], "dt_min")
+        hi = finite_scalar(dtb[1], "dt_max")
+        if not (0 < lo <= hi):
+            raise InputError(
+                f"dt_bounds must satisfy 0 < dt_min <= dt_max, got ({lo:g}, {hi:g}) s"
+            )
+        set_("dt_bounds", (lo, hi))
+        if self.jacobians not in JACOBIAN_METHODS:
+            raise InputError(f"jacobians must be one of {JACOBIAN_METHODS}, got {self.jacobians!r}")
+        if not isinstance(self.integrator, Integrator):
+            raise InputError("integrator must be a tocopt.Integrator")
+
+        if is_robot:
+            names = system.joint_names
+            if self.q0 is None or self.qf is None:
+                raise InputError("q0 and qf (start and goal configurations, one angle per joint in rad) are required")
+            q0 = finite_vector(self.q0, m, "q0", " [rad]")
+            qf = finite_vector(self.qf, m, "qf", " [rad]")
+            v0 = np.zeros(m) if self.v0 is None else finite_vector(self.v0, m, "v0", " [rad/s]")
+            vf = np.zeros(m) if self.vf is None else finite_vector(self.vf, m, "vf", " [rad/s]")
+            x0 = np.concatenate((q0, v0))
+            xf = np.concatenate((qf, vf))
+        else:
+            if self.q0 is None or self.qf is None:
+                raise InputError("use TimeOptimalProblem.from_states(system, x0, xf, ...) for an ODESystem")
+            names = [f"u{i}" for i in range(m)]
+            x0 = finite_vector(self.q0, n, "x0")
+            xf = finite_vector(self.qf, n, "xf")
+
+        if self.control_bounds is not None:
+            cb = self.control_bounds
+            if len(cb) != 2:
+                raise InputError("control_bounds must be a pair (lower, upper) of per-joint lists")
+            ul = finite_vector(cb[0], m, "control_bounds lower", " [N m]")
+            uu = finite_vector(cb[1], m, "control_bounds upper", " [N m]")
+        else:
+            ul = np.array(system.control_lower, dtype=float)
+            uu = np.array(system.control_upper, dtype=float)
+        bad = [i for i in range(m) if not ul[i] < uu[i]]
+        if bad:
+            listing = ", ".join(f"'{names[i]}' [{ul[i]:g}, {uu[i]:g}]" for i in bad)
+            raise InputError(f"control bounds need lower < upper; {listing}")
+
+        set_("x0", frozen(x0))
+        set_("xf", frozen(xf))
+        set_("u_lower", frozen(ul))
+        set_("u_upper", frozen(uu))
+        set_("_local", threading.local())
+
+        if is_robot and self.check_feasibility:
+            self._check_robot_feasibility(system, x0[:m], xf[:m], ul, uu, v0, vf)
+
+        # Stiffness: the fastest friction time constant over the start, the goal and the
+        # straight line between them (for arms it barely depends on q: the distal links
+        # set it).
+        dyn = self.workspace().dynamics
+        if is_robot:
+            line = np.linspace(x0[:m], xf[:m], 5)
+            states = np.concatenate((line, np.zeros_like(line)), axis=1)
+            stiff = dyn.stiffness(states)
+        else:
+            stiff = dyn.stiffness(np.stack((x0, xf)))
+        set_("stiffness", float(stiff))
+
+    @staticmethod
+    def _check_robot_feasibility(robot, q0, qf, ul, uu, v0, vf) -> None:
+        names = robot.joint_names
+        for label, q in (("q0", q0), ("qf", qf)):
+            for i in range(len(q)):
+                lo, hi = robot.position_lower[i], robot.position_upper[i]
+                if not (lo <= q[i] <= hi):
+                    raise InputError(
+                        f"{label}[{i}] = {q[i]:.6g} rad for joint '{names[i]}' is outside its "
+                        f"URDF range [{lo:.6g}, {hi:.6g}] rad"
+                    )
+        for label, q, v in (("start q0", q0, v0), ("goal qf", qf, vf)):
+            if np.any(v != 0):
+                continue  # holding torque is only defined at rest
+            g = robot.gravity_torque(q)
+            for i in range(len(q)):
+                if g[i] > uu[i] or g[i] < ul[i]:
+                    margin = g[i] - uu[i] if g[i] > uu[i] else ul[i] - g[i]
+                    raise InfeasibleProblemError(
+                        f"the {label} cannot be held: joint '{names[i]}' needs "
+                        f"{g[i]:.4g} N m against gravity, outside its torque bounds "
+                        f"[{ul[i]:.4g}, {uu[i]:.4g}] N m by {margin:.4g} N m"
+                    )
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_states(cls, system, x0, xf, N: int = 20, dt_bounds=(0.005, 0.25), **kwargs):
+        """A problem on any :class:`ODESystem` (or a robot) given full states.
+
+        Parameters
+        ----------
+        system : ODESystem or tocopt.Robot
+        x0, xf : array_like, shape (n,)
+            Start and goal states.
+        """
+        if hasattr(system, "model"):
+            m = system.nq
+            x0a = finite_vector(x0, 2 * m, "x0")
+            xfa = finite_vector(xf, 2 * m, "xf")
+            return cls(system, x0a[:m], xfa[:m], N, dt_bounds, v0=x0a[m:], vf=xfa[m:], **kwargs)
+        return cls(system, x0, xf, N, dt_bounds, **kwargs)
+
+    def replace(self, **changes) -> "TimeOptimalProblem":
+        """A copy with some fields changed (e.g. ``N=40``)."""
+        args = dict(
+            robot=self.robot, q0=self.q0, qf=self.qf, N=self.N, dt_bounds=self.dt_bounds,
+            v0=self.v0, vf=self.vf, control_bounds=self.control_bounds,
+            integrator=self.integrator, jacobians=self.jacobians,
+            check_feasibility=self.check_feasibility,
+        )
+        args.update(changes)
+        return TimeOptimalProblem(**args)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def system(self):
+        """The robot or ODE system."""
+        return self.robot
+
+    @property
+    def is_robot(self) -> bool:
+        return hasattr(self.robot, "model")
+
+    @property
+    def n(self) -> int:
+        """State dimension."""
+        return int(self.x0.shape[0])
+
+    @property
+    def m(self) -> int:
+        """Control dimension."""
+        return int(self.u_lower.shape[0])
+
+    @property
+    def num_variables(self) -> int:
+        """N m + 1."""
+        return self.N * self.m + 1
+
+    def workspace(self) -> Workspace:
+        """This thread's scratch workspace (created on first use)."""
+        ws = getattr(self._local, "ws", None)
+        if ws is None:
+            ws = Workspace(self)
+            self._local.ws = ws
+        return ws
+
+    def substeps(self, dt: float) -> int:
+        """RK4 substeps per interval at interval width dt."""
+        return self.integrator.substeps(dt, self.stiffness)
+
+    # ------------------------------------------------------------------ checks
+    def check_controls(self, controls, dt) -> tuple[np.ndarray, float]:
+        """Validate (controls (N, m), dt) and return them as (array, float)."""
+        U = finite_array(controls, (self.N, self.m), "controls")
+        t = finite_scalar(dt, "dt")
+        if t <= 0:
+            raise InputError(f"dt must be > 0 s, got {t}")
+        return U, t
+
+    # ------------------------------------------------------------------ maps
+    def rollout(self, controls, dt) -> np.ndarray:
+        """States at the interval boundaries, shape (N + 1, n), by fixed-step RK4."""
+        U, t = self.check_controls(controls, dt)
+        return rollout(self.workspace().dynamics, np.array(self.x0), U, t, self.substeps(t))
+
+    def final_state(self, controls, dt) -> np.ndarray:
+        """x_N, shape (n,), for controls (N, m) [N m] and interval width dt [s]."""
+        return self.rollout(controls, dt)[-1]
+
+    def linearize(self, controls, dt, method: str | None = None) -> Linearization:
+        """Rollout and interval Jacobians A_k, B_k, c_k (see :class:`Linearization`).
+
+        ``method`` overrides the problem's ``jacobians`` setting.
+        """
+        U, t = self.check_controls(controls, dt)
+        method = method or self.jacobians
+        dyn = self.workspace().dynamics
+        S = self.substeps(t)
+        x0 = np.array(self.x0)
+        if method == "analytic":
+            X, A, B, c = linearize(dyn, x0, U, t, S)
+        elif method == "perturbation":
+            X, A, B, c = perturbation_linearize(dyn, x0, U, t, S, "forward")
+        elif method == "perturbation-central":
+            X, A, B, c = perturbation_linearize(dyn, x0, U, t, S, "central")
+        else:
+            raise InputError(f"method must be one of {JACOBIAN_METHODS}, got {method!r}")
+        return Linearization(X, A, B, c)
+
+    def final_state_jacobian(self, controls, dt, method: str | None = None):
+        """x_N (n,) and S = dx_N/dp, shape (n, N m + 1), columns [u_0 .. u_{N-1}, dt]."""
+        lin = self.linearize(controls, dt, method)
+        return lin.final_state, lin.final_state_jacobian()
+
+    def resimulate(self, controls, dt, dense_points: int = 0, rtol=1e-11, atol=1e-12):
+        """Re-integrate with scipy's DOP853: (X (N+1, n), t_dense, X_dense)."""
+        U, t = self.check_controls(controls, dt)
+        return resimulate(self.workspace().dynamics, np.array(self.x0), U, t,
+                          rtol=rtol, atol=atol, dense_points=dense_points)
+
+    def describe(self) -> dict:
+        """Everything needed to rebuild this problem (JSON-ready)."""
+        return {
+            "system": self.robot.describe(),
+            "x0": self.x0.tolist(),
+            "xf": self.xf.tolist(),
+            "N": self.N,
+            "dt_bounds": list(self.dt_bounds),
+            "u_lower": self.u_lower.tolist(),
+            "u_upper": self.u_upper.tolist(),
+            "integrator": {
+                "step_rate": self.integrator.step_rate,
+                "max_substep": self.integrator.max_substep,
+                "min_substeps": self.integrator.min_substeps,
+                "substeps_fixed": self.integrator.substeps_fixed,
+            },
+            "jacobians": self.jacobians,
+        }
