@@ -18,6 +18,16 @@ from .errors import InfeasibleProblemError, InputError
 from .integration import Integrator
 from .problem import Linearization, ODESystem, TimeOptimalProblem
 from .robot import Robot
+from .settings import (
+    GaussNewtonSettings,
+    LineSearchSettings,
+    PenaltySettings,
+    SolverSettings,
+    SwitchingSettings,
+    TrustRegionSettings,
+)
+from .solution import FinalStateError, IterationRecord, Solution, Status
+from .solver import solve
 
 __all__ = [
     "Robot",
@@ -25,6 +35,17 @@ __all__ = [
     "ODESystem",
     "Integrator",
     "Linearization",
+    "solve",
+    "Solution",
+    "Status",
+    "IterationRecord",
+    "FinalStateError",
+    "SolverSettings",
+    "LineSearchSettings",
+    "TrustRegionSettings",
+    "GaussNewtonSettings",
+    "SwitchingSettings",
+    "PenaltySettings",
     "InputError",
     "InfeasibleProblemError",
 ]

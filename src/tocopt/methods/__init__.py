@@ -1,0 +1,28 @@
+"""The pieces of the paper's optimiser (section 3), each usable on its own.
+
+- :mod:`.objective`     J = t_f + |x_N - x_f|_Q^2, its costate gradient, rollout counting
+- :mod:`.gradient`      steepest descent with clipping (eqs. 9-10)
+- :mod:`.conjugate`     the conjugate direction of eq. 12
+- :mod:`.linesearch`    the trust region (eq. 13) and the fixed-cost line search
+- :mod:`.gauss_newton`  the box-constrained Gauss-Newton QP (proxsuite)
+- :mod:`.switching`     the CG / Gauss-Newton switching rule
+"""
+
+from .conjugate import conjugate_direction
+from .gauss_newton import GaussNewtonQP
+from .gradient import clip, projected_direction
+from .linesearch import LineSearchResult, line_search, trust_region_alpha
+from .objective import Objective
+from .switching import SwitchingRule
+
+__all__ = [
+    "Objective",
+    "clip",
+    "projected_direction",
+    "conjugate_direction",
+    "trust_region_alpha",
+    "line_search",
+    "LineSearchResult",
+    "GaussNewtonQP",
+    "SwitchingRule",
+]

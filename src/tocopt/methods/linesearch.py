@@ -1,0 +1,107 @@
+"""The trust region of eq. 13 and the line search along a direction.
+
+The paper's search has a fixed cost: 21 values ``alpha_j = alpha_max (1e-4)^(j/20)``, the
+best ``alpha_l`` of them, then 21 values again in ``[alpha_{l+1}, alpha_{l-1}]``; every
+trial point is clipped to the bounds and the lowest J wins. ``alpha_max`` is the largest
+alpha that keeps ``|alpha du_ik| <= du_max_i`` and ``|alpha d dt| <= ddt_max``.
+
+A backtracking search (try ``min(1, alpha_max)``, shrink until J decreases) is offered for
+Gauss-Newton directions, whose natural length is 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..settings import LineSearchSettings
+from .gradient import clip
+from .objective import Evaluation, Objective
+
+
+@dataclass
+class LineSearchResult:
+    """The outcome of one line search.
+
+    ``alpha`` is 0 and ``point`` the start when no trial lowered J.
+    """
+
+    alpha: float
+    point: Evaluation
+    trials: int
+    improved: bool
+
+
+def trust_region_alpha(d: np.ndarray, du_max: np.ndarray, ddt_max: float, m: int) -> float:
+    """Largest alpha with ``|alpha d_u| <= du_max`` (per joint) and ``|alpha d_dt| <= ddt_max``.
+
+    Parameters
+    ----------
+    d : ndarray, shape (N m + 1,)
+    du_max : ndarray, shape (m,)
+        Largest control step per joint [N m].
+    ddt_max : float
+        Largest dt step [s].
+    """
+    du = np.abs(d[:-1]).reshape(-1, m).max(axis=0)
+    ratios = [np.inf]
+    nz = du > 0
+    if np.any(nz):
+        ratios.append(float(np.min(du_max[nz] / du[nz])))
+    if d[-1] != 0:
+        ratios.append(ddt_max / abs(float(d[-1])))
+    return float(min(ratios))
+
+
+def line_search(
+    obj: Objective,
+    start: Evaluation,
+    d: np.ndarray,
+    alpha_max: float,
+    settings: LineSearchSettings,
+) -> LineSearchResult:
+    """Choose alpha along ``d`` from ``start`` (see module docstring)."""
+    if not np.isfinite(alpha_max) or alpha_max <= 0 or not np.any(d):
+        return LineSearchResult(0.0, start, 0, False)
+    if settings.kind == "backtracking":
+        return _backtracking(obj, start, d, alpha_max, settings)
+    return _grid(obj, start, d, alpha_max, settings)
+
+
+def _trial(obj: Objective, start: Evaluation, d: np.ndarray, alpha: float) -> Evaluation:
+    return obj.evaluate(clip(start.p + alpha * d, obj.lower, obj.upper))
+
+
+def _grid(obj, start, d, alpha_max, settings) -> LineSearchResult:
+    n = settings.trials
+    alphas = alpha_max * settings.span ** (np.arange(n) / (n - 1))
+    evals = [_trial(obj, start, d, a) for a in alphas]
+    Js = np.array([e.J for e in evals])
+    Js[~np.isfinite(Js)] = np.inf
+    best = int(np.argmin(Js))
+    best_alpha, best_eval = alphas[best], evals[best]
+    count = n
+    if settings.refine > 0:
+        ratio = settings.span ** (1.0 / (n - 1))
+        hi = alphas[best - 1] if best > 0 else alphas[0]
+        lo = alphas[best + 1] if best + 1 < n else alphas[-1] * ratio
+        fine = np.geomspace(lo, hi, settings.refine)
+        for a in fine:
+            e = _trial(obj, start, d, a)
+            count += 1
+            if np.isfinite(e.J) and e.J < best_eval.J:
+                best_alpha, best_eval = a, e
+    if not best_eval.J < start.J:
+        return LineSearchResult(0.0, start, count, False)
+    return LineSearchResult(float(best_alpha), best_eval, count, True)
+
+
+def _backtracking(obj, start, d, alpha_max, settings) -> LineSearchResult:
+    alpha = min(1.0, alpha_max)
+    for count in range(1, settings.max_trials + 1):
+        e = _trial(obj, start, d, alpha)
+        if np.isfinite(e.J) and e.J < start.J:
+            return LineSearchResult(alpha, e, count, True)
+        alpha *= settings.factor
+    return LineSearchResult(0.0, start, settings.max_trials, False)

@@ -1,0 +1,77 @@
+"""The switching rule between conjugate gradients and Gauss-Newton (section 3).
+
+Start with n_CG CG iterations; then Gauss-Newton until a step ``|alpha dp_GN| < tol``;
+then n_CG CG iterations: if all of them have ``|alpha dp_CG| <= tol`` the solve
+terminates, otherwise it goes back to Gauss-Newton. ``method='cg'`` and ``method='gn'``
+run one method alone: CG terminates after n_CG consecutive small steps, Gauss-Newton after
+one small step.
+"""
+
+from __future__ import annotations
+
+
+class SwitchingRule:
+    """Which method runs next, and when to stop.
+
+    Parameters
+    ----------
+    method : {'switching', 'cg', 'gn'}
+    n_cg : int
+    tol : float
+    start_with_cg : bool
+        Begin with the n_CG initial CG iterations (the paper) or go straight to
+        Gauss-Newton (a warm restart).
+    """
+
+    def __init__(self, method: str, n_cg: int, tol: float, start_with_cg: bool = True) -> None:
+        self.method_kind = method
+        self.n_cg = n_cg
+        self.tol = tol
+        self.terminated = False
+        self._count = 0
+        self._all_small = True
+        if method == "gn":
+            self.mode, self.phase = "GN", "gn"
+        elif method == "cg":
+            self.mode, self.phase = "CG", "cg-only"
+        else:
+            self.mode = "CG" if start_with_cg else "GN"
+            self.phase = "initial" if start_with_cg else "gn"
+
+    @property
+    def current(self) -> str:
+        """``'CG'`` or ``'GN'``: the method of the next iteration."""
+        return self.mode
+
+    @property
+    def restarted_cg(self) -> bool:
+        """True on the first CG iteration of a block (no previous CG direction)."""
+        return self.mode == "CG" and self._count == 0
+
+    def report(self, step: float) -> None:
+        """Record the norm of the step just taken and decide what comes next."""
+        small_cg = step <= self.tol
+        if self.phase == "gn":
+            if step < self.tol:
+                if self.method_kind == "gn":
+                    self.terminated = True
+                else:
+                    self.mode, self.phase, self._count, self._all_small = "CG", "check", 0, True
+            return
+        if self.phase == "cg-only":
+            self._count = self._count + 1 if small_cg else 0
+            if self._count >= self.n_cg:
+                self.terminated = True
+            return
+        self._count += 1
+        if self.phase == "initial":
+            if self._count >= self.n_cg:
+                self.mode, self.phase = "GN", "gn"
+            return
+        # phase == "check": the n_CG CG iterations after Gauss-Newton
+        self._all_small = self._all_small and small_cg
+        if self._count >= self.n_cg:
+            if self._all_small:
+                self.terminated = True
+            else:
+                self.mode, self.phase = "GN", "gn"

@@ -1,0 +1,234 @@
+"""Typed solver settings, with the paper's constants as documented defaults.
+
+``SolverSettings.paper()`` reproduces section 3 of the paper exactly: 3 conjugate-gradient
+iterations, then Gauss-Newton until the step is below 1e-5, the 21 + 21 log-spaced line
+search on every iteration, ``eps = 1e-3``, trust region ``u_max / 2`` and 0.5 s.
+``SolverSettings()`` (the default) keeps the same method and switching rule but tries the
+Gauss-Newton step at full length first (backtracking: far fewer rollouts per iteration)
+and uses ``eps = 1e-6`` (see :class:`GaussNewtonSettings`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any, Callable, Literal
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = [
+    "LineSearchSettings",
+    "TrustRegionSettings",
+    "GaussNewtonSettings",
+    "SwitchingSettings",
+    "PenaltySettings",
+    "SolverSettings",
+]
+
+
+@dataclass(frozen=True)
+class LineSearchSettings:
+    """How the step size alpha along a direction is chosen.
+
+    Parameters
+    ----------
+    kind : {'grid', 'backtracking'}
+        ``'grid'`` is the paper's fixed-cost search: ``trials`` values
+        ``alpha_j = alpha_max * span**(j / (trials - 1))``, then ``refine`` values in the
+        neighbourhood of the best. ``'backtracking'`` tries ``alpha = min(1, alpha_max)``
+        and shrinks it by ``factor`` until J decreases (at most ``max_trials``).
+    trials : int
+        First-pass trials of the grid search (paper: 21).
+    refine : int
+        Refined trials around the best (paper: 21).
+    span : float
+        Smallest alpha as a fraction of alpha_max (paper: 1e-4).
+    factor : float
+        Backtracking shrink factor.
+    max_trials : int
+        Backtracking trial limit.
+    """
+
+    kind: Literal["grid", "backtracking"] = "grid"
+    trials: int = 21
+    refine: int = 21
+    span: float = 1e-4
+    factor: float = 0.5
+    max_trials: int = 12
+
+
+@dataclass(frozen=True)
+class TrustRegionSettings:
+    """Eq. 13: ``|alpha du_ik| <= du_fraction * u_max_i`` and ``|alpha d dt| <= ddt_max``.
+
+    ``u_max_i`` is ``max(|u_lower_i|, |u_upper_i|)``.
+    """
+
+    du_fraction: float = 0.5
+    ddt_max: float = 0.5
+
+
+@dataclass(frozen=True)
+class GaussNewtonSettings:
+    """The Gauss-Newton QP: ``eps I`` added to the quadratic term.
+
+    The paper sets ``eps = 1e-3`` (the ``paper`` preset). On singular arcs J is nearly
+    flat in the directions the final state does not see (the null space of S, 24 of the
+    MK2's 101 directions at its optimum), and there ``eps`` alone limits the step to
+    ``-g / (2 eps)``: with 1e-3 the MK2 solve creeps (J falls by ~1e-5 per iteration,
+    300 iterations without converging). The default 1e-6 still keeps the QP strictly
+    convex; the trust region and the line search bound the step.
+    """
+
+    eps: float = 1e-6
+    qp_eps_abs: float = 1e-10
+    qp_max_iter: int = 1000
+
+
+@dataclass(frozen=True)
+class SwitchingSettings:
+    """The switching rule: n_CG conjugate-gradient iterations, Gauss-Newton until
+    ``|alpha dp_GN| < tol``, then n_CG CG iterations; stop when all have
+    ``|alpha dp_CG| <= tol``, else back to Gauss-Newton (paper: 3 and 1e-5)."""
+
+    n_cg: int = 3
+    tol: float = 1e-5
+
+
+@dataclass(frozen=True)
+class PenaltySettings:
+    """The final-state penalty ``|x_N - x_f|_Q^2`` and its continuation.
+
+    The penalty leaves a residual of about ``lambda / (2 Q)`` (lambda: sensitivity of the
+    optimal t_f to the goal). The solver starts from ``Q = q_initial`` on every state and,
+    each time the switching rule terminates with a residual above tolerance, multiplies
+    each state's weight by ``|r_i| / (target * tol_i)`` (clipped to
+    ``[growth_min, growth_max]``) and continues from the current iterate.
+
+    Parameters
+    ----------
+    q_initial : float or array_like (n,)
+        Starting weights.
+    q_max : float
+        Largest weight tried before the solve gives up on the residual.
+    tol_position : float
+        Tolerance on the final positions [rad] (re-simulated with DOP853).
+    tol_velocity : float
+        Tolerance on the final velocities [rad/s].
+    target : float
+        Fraction of the tolerance that the continuation aims at.
+    growth_min, growth_max : float
+        Bounds on the per-stage weight growth.
+    """
+
+    q_initial: Any = 1e4
+    q_max: float = 1e9
+    tol_position: float = 1e-4
+    tol_velocity: float = 1e-4
+    target: float = 0.3
+    growth_min: float = 3.0
+    growth_max: float = 1000.0
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Everything :func:`tocopt.solve` can be told.
+
+    Parameters
+    ----------
+    method : {'switching', 'cg', 'gn'}
+        The paper's switching rule, conjugate gradients only, or Gauss-Newton only.
+    cg_line_search, gn_line_search : LineSearchSettings
+        Line search along CG and along Gauss-Newton directions.
+    trust_region, gauss_newton, switching, penalty
+        See their classes.
+    max_iterations : int
+        Iteration limit over all penalty stages.
+    restart_with_cg : bool
+        Start every penalty stage with n_CG CG iterations (True) or go straight to
+        Gauss-Newton after the first stage (False).
+    callback : callable(IterationRecord) or None
+        Called after every iteration (progress display, logging).
+    jacobians : str or None
+        Overrides the problem's Jacobian method ('analytic', 'perturbation').
+    """
+
+    method: Literal["switching", "cg", "gn"] = "switching"
+    cg_line_search: LineSearchSettings = field(default_factory=LineSearchSettings)
+    gn_line_search: LineSearchSettings = field(
+        default_factory=lambda: LineSearchSettings(kind="backtracking")
+    )
+    trust_region: TrustRegionSettings = field(default_factory=TrustRegionSettings)
+    gauss_newton: GaussNewtonSettings = field(default_factory=GaussNewtonSettings)
+    switching: SwitchingSettings = field(default_factory=SwitchingSettings)
+    penalty: PenaltySettings = field(default_factory=PenaltySettings)
+    max_iterations: int = 500
+    restart_with_cg: bool = False
+    callback: Callable | None = field(default=None, compare=False)
+    jacobians: str | None = None
+
+    @classmethod
+    def paper(cls, **changes) -> "SolverSettings":
+        """Section 3 of the paper: the 21 + 21 grid line search on every iteration."""
+        base = cls(
+            gn_line_search=LineSearchSettings(kind="grid"),
+            gauss_newton=GaussNewtonSettings(eps=1e-3),
+            restart_with_cg=True,
+        )
+        return replace(base, **changes)
+
+    @classmethod
+    def preset(cls, name: str) -> "SolverSettings":
+        """``'default'`` or ``'paper'``."""
+        if name == "paper":
+            return cls.paper()
+        if name == "default":
+            return cls()
+        raise InputError(f"unknown preset {name!r}; choose 'default' or 'paper'")
+
+    def replace(self, **changes) -> "SolverSettings":
+        return replace(self, **changes)
+
+    def validate(self, n: int) -> None:
+        """Raise InputError on settings that cannot work (before any solve)."""
+        if self.method not in ("switching", "cg", "gn"):
+            raise InputError(f"method must be 'switching', 'cg' or 'gn', got {self.method!r}")
+        for ls, name in ((self.cg_line_search, "cg_line_search"), (self.gn_line_search, "gn_line_search")):
+            if ls.kind not in ("grid", "backtracking"):
+                raise InputError(f"{name}.kind must be 'grid' or 'backtracking', got {ls.kind!r}")
+            if ls.trials < 2 or ls.refine < 0 or not (0 < ls.span < 1):
+                raise InputError(f"{name}: need trials >= 2, refine >= 0, 0 < span < 1")
+            if not (0 < ls.factor < 1) or ls.max_trials < 1:
+                raise InputError(f"{name}: need 0 < factor < 1 and max_trials >= 1")
+        q = np.array(self.penalty.q_initial, dtype=float)
+        if q.ndim == 0:
+            q = np.full(n, float(q))
+        if q.shape != (n,) or not np.all(np.isfinite(q)) or np.any(q <= 0):
+            raise InputError(
+                f"penalty.q_initial (the weight Q) must be a positive number or {n} positive "
+                f"numbers, got {self.penalty.q_initial!r}"
+            )
+        if self.penalty.tol_position <= 0 or self.penalty.tol_velocity <= 0:
+            raise InputError("penalty tolerances must be > 0")
+        if self.gauss_newton.eps <= 0:
+            raise InputError(f"gauss_newton.eps must be > 0, got {self.gauss_newton.eps}")
+        if self.trust_region.du_fraction <= 0 or self.trust_region.ddt_max <= 0:
+            raise InputError("trust region sizes must be > 0")
+        if self.switching.n_cg < 1 or self.switching.tol <= 0:
+            raise InputError("switching: need n_cg >= 1 and tol > 0")
+        if int(self.max_iterations) < 1:
+            raise InputError(f"max_iterations must be >= 1, got {self.max_iterations}")
+
+    def initial_weights(self, n: int) -> np.ndarray:
+        q = np.array(self.penalty.q_initial, dtype=float)
+        return np.full(n, float(q)) if q.ndim == 0 else q.copy()
+
+    def describe(self) -> dict:
+        """JSON-ready description (the callback left out)."""
+        d = asdict(self)
+        d.pop("callback", None)
+        q = d["penalty"]["q_initial"]
+        if isinstance(q, np.ndarray):
+            d["penalty"]["q_initial"] = q.tolist()
+        return d

@@ -1,0 +1,216 @@
+"""The result of a solve: a value with the motion, its checks, and how it was found."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Status", "IterationRecord", "FinalStateError", "Solution"]
+
+
+class Status(Enum):
+    """How a solve ended."""
+
+    CONVERGED = "converged"
+    """The switching rule terminated and the re-simulated final state is within tolerance."""
+    MAX_ITERATIONS = "max_iterations"
+    """The iteration limit was reached first; the best iterate is returned."""
+    STALLED = "stalled"
+    """No further progress, with the final-state residual still above tolerance."""
+    UNREACHABLE = "unreachable"
+    """The goal is not reached within N * dt_max: dt sits at its upper bound with a
+    residual above tolerance."""
+    INTERRUPTED = "interrupted"
+    """Stopped by the user (KeyboardInterrupt); the best iterate is returned."""
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One iteration of the solver.
+
+    Attributes
+    ----------
+    iteration : int
+    method : str
+        ``'CG'`` or ``'GN'``.
+    J : float
+        Objective after the step, ``t_f + |x_N - x_f|_Q^2``.
+    t_final : float
+        ``N dt`` after the step [s].
+    residual : float
+        ``max |x_N - x_f|`` after the step (fixed-step integration).
+    step : float
+        ``|alpha dp|``, the 2-norm of the step taken.
+    alpha : float
+        Step size along the direction.
+    rollouts : int
+        Rollouts spent in this iteration's line search.
+    time : float
+        Wall time since the solve started [s].
+    stage : int
+        Penalty continuation stage (0 first).
+    q_max : float
+        Largest penalty weight in force.
+    """
+
+    iteration: int
+    method: str
+    J: float
+    t_final: float
+    residual: float
+    step: float
+    alpha: float
+    rollouts: int
+    time: float
+    stage: int = 0
+    q_max: float = 0.0
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
+class FinalStateError:
+    """How far the motion ends from the goal, and how much of that is integration error.
+
+    Attributes
+    ----------
+    residual : ndarray, shape (n,)
+        ``x_N - x_f`` with the solver's fixed-step integration.
+    residual_resimulated : ndarray, shape (n,)
+        ``x_N - x_f`` re-simulated with scipy's DOP853 at rtol 1e-11.
+    position : float
+        ``max |q_N - q_f|``, re-simulated [rad].
+    velocity : float
+        ``max |v_N - v_f|``, re-simulated [rad/s].
+    integration : float
+        ``max |x_N(RK4) - x_N(DOP853)|``: the fixed-step integration error.
+    """
+
+    residual: np.ndarray
+    residual_resimulated: np.ndarray
+    position: float
+    velocity: float
+    integration: float
+
+    @property
+    def max(self) -> float:
+        """The larger of :attr:`position` and :attr:`velocity`."""
+        return max(self.position, self.velocity)
+
+    def __float__(self) -> float:
+        return self.max
+
+    def to_dict(self) -> dict:
+        return {
+            "residual": self.residual.tolist(),
+            "residual_resimulated": self.residual_resimulated.tolist(),
+            "position": self.position,
+            "velocity": self.velocity,
+            "integration": self.integration,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class Solution:
+    """A time-optimal motion.
+
+    Attributes
+    ----------
+    problem : TimeOptimalProblem
+        What was solved.
+    controls : ndarray, shape (N, m)
+        Torque held on each interval [N m].
+    dt : float
+        Interval width [s].
+    states : ndarray, shape (N + 1, n)
+        ``[q, v]`` at the interval boundaries (fixed-step integration) [rad, rad/s].
+    status : Status
+    message : str
+        A sentence on how the solve ended.
+    final_state_error : FinalStateError
+    iterations : int
+    history : tuple of IterationRecord
+    rollouts : int
+        Rollouts (forward integrations) spent, line searches included.
+    linearizations : int
+        Rollouts with Jacobians spent.
+    wall_time : float
+        [s].
+    weights : ndarray, shape (n,)
+        The penalty weights Q in force at the end.
+    settings : dict
+        The solver settings used (JSON-ready).
+    initial_guess : dict
+        ``{'controls': (N, m) list, 'dt': float}`` the solve started from.
+    """
+
+    problem: Any
+    controls: np.ndarray
+    dt: float
+    states: np.ndarray
+    status: Status
+    message: str
+    final_state_error: FinalStateError
+    iterations: int
+    history: tuple = ()
+    rollouts: int = 0
+    linearizations: int = 0
+    wall_time: float = 0.0
+    weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    settings: dict = field(default_factory=dict)
+    initial_guess: dict = field(default_factory=dict)
+
+    @property
+    def t_final(self) -> float:
+        """Motion time ``N dt`` [s]."""
+        return float(self.problem.N * self.dt)
+
+    @property
+    def times(self) -> np.ndarray:
+        """Interval boundaries ``t_k = k dt``, shape (N + 1,) [s]."""
+        return self.dt * np.arange(self.problem.N + 1)
+
+    @property
+    def converged(self) -> bool:
+        return self.status is Status.CONVERGED
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Joint positions at the interval boundaries, shape (N + 1, m) [rad]."""
+        return self.states[:, : self.states.shape[1] // 2]
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """Joint velocities at the interval boundaries, shape (N + 1, m) [rad/s]."""
+        return self.states[:, self.states.shape[1] // 2 :]
+
+    def saturation(self, rel_tol: float = 1e-6) -> np.ndarray:
+        """Which controls sit at a bound, shape (N, m) bool."""
+        lo, hi = self.problem.u_lower, self.problem.u_upper
+        span = hi - lo
+        return (self.controls <= lo + rel_tol * span) | (self.controls >= hi - rel_tol * span)
+
+    def summary(self) -> str:
+        """A few lines for a terminal."""
+        e = self.final_state_error
+        return (
+            f"status: {self.status.value} ({self.message})\n"
+            f"t_f = {self.t_final:.6f} s (N = {self.problem.N}, dt = {self.dt:.6f} s)\n"
+            f"final-state error (DOP853): position {e.position:.2e} rad, velocity "
+            f"{e.velocity:.2e} rad/s; integration error {e.integration:.1e}\n"
+            f"iterations: {self.iterations}, rollouts: {self.rollouts}, linearisations: "
+            f"{self.linearizations}, wall time: {self.wall_time:.2f} s"
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"Solution(status={self.status.value}, t_final={self.t_final:.6f}, "
+            f"final_state_error={self.final_state_error.max:.2e}, iterations={self.iterations})"
+        )

@@ -1,0 +1,285 @@
+"""``tocopt.solve``: the paper's optimiser with a continuation on the penalty weight.
+
+Each penalty stage runs the switching rule (CG / Gauss-Newton) to its termination at
+fixed weights Q. If the final-state residual is then above tolerance, the weights grow
+(see :class:`tocopt.settings.PenaltySettings`) and the next stage starts from the current
+iterate. The result is checked by re-simulating the controls with DOP853: a solution is
+``converged`` only if that re-simulated final state is within tolerance.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError
+from .methods.conjugate import conjugate_direction
+from .methods.gauss_newton import GaussNewtonQP
+from .methods.gradient import clip, projected_direction
+from .methods.linesearch import line_search, trust_region_alpha
+from .methods.objective import Evaluation, Objective
+from .methods.switching import SwitchingRule
+from .problem import TimeOptimalProblem
+from .settings import SolverSettings
+from .solution import FinalStateError, IterationRecord, Solution, Status
+
+__all__ = ["solve", "initial_guess"]
+
+log = logging.getLogger(__name__)
+log.addHandler(logging.NullHandler())
+
+
+def initial_guess(problem: TimeOptimalProblem) -> tuple[np.ndarray, float]:
+    """The paper's start: ``u = 0`` (clipped into the bounds) and ``dt = dt_min``."""
+    U = np.clip(np.zeros((problem.N, problem.m)), problem.u_lower, problem.u_upper)
+    return U, float(problem.dt_bounds[0])
+
+
+def _check_guess(problem, guess) -> tuple[np.ndarray, float]:
+    if guess is None:
+        return initial_guess(problem)
+    if isinstance(guess, Solution):
+        guess = (guess.controls, guess.dt)
+    try:
+        controls, dt = guess
+    except (TypeError, ValueError):
+        raise InputError("initial_guess must be (controls (N, m), dt) or a Solution") from None
+    U, t = problem.check_controls(controls, dt)
+    U = np.clip(U, problem.u_lower, problem.u_upper)
+    t = float(np.clip(t, *problem.dt_bounds))
+    return U, t
+
+
+def solve(
+    problem: TimeOptimalProblem,
+    settings: SolverSettings | str | None = None,
+    initial_guess: Any = None,
+) -> Solution:
+    """Find the time-optimal piecewise-constant controls of ``problem``.
+
+    Parameters
+    ----------
+    problem : TimeOptimalProblem
+    settings : SolverSettings or {'default', 'paper'}, optional
+        ``'paper'`` reproduces section 3 of the paper exactly.
+    initial_guess : (controls (N, m), dt) or Solution, optional
+        Default: the paper's ``u = 0``, ``dt = dt_min``.
+
+    Returns
+    -------
+    Solution
+        Always returned, also when the solve does not converge or is interrupted: its
+        ``status`` says how it ended and it holds the best iterate.
+
+    Raises
+    ------
+    InputError
+        Bad problem, settings or initial guess (before any work).
+    """
+    if not isinstance(problem, TimeOptimalProblem):
+        raise InputError(f"problem must be a tocopt.TimeOptimalProblem, got {type(problem).__name__}")
+    if settings is None:
+        settings = SolverSettings()
+    elif isinstance(settings, str):
+        settings = SolverSettings.preset(settings)
+    elif not isinstance(settings, SolverSettings):
+        raise InputError("settings must be a tocopt.SolverSettings or 'default' / 'paper'")
+    settings.validate(problem.n)
+    U0, dt0 = _check_guess(problem, initial_guess)
+    return _Solver(problem, settings).run(U0, dt0)
+
+
+class _Solver:
+    """The run of one solve: scratch state, counters, history."""
+
+    def __init__(self, problem: TimeOptimalProblem, settings: SolverSettings) -> None:
+        self.problem = problem
+        self.settings = settings
+        self.m = problem.m
+        self.N = problem.N
+        self.weights = settings.initial_weights(problem.n)
+        self.obj = Objective(problem, self.weights, settings.jacobians)
+        self.qp = GaussNewtonQP(problem.num_variables, settings.gauss_newton)
+        umax = np.maximum(np.abs(problem.u_lower), np.abs(problem.u_upper))
+        self.du_max = settings.trust_region.du_fraction * umax
+        self.ddt_max = settings.trust_region.ddt_max
+        self.tr_box = np.concatenate((np.tile(self.du_max, self.N), [self.ddt_max]))
+        self.history: list[IterationRecord] = []
+        self.iteration = 0
+        self.t_start = 0.0
+        # Robots: positions [rad] then velocities [rad/s]. Other ODEs: every state is held
+        # to the position tolerance.
+        pen = settings.penalty
+        if problem.is_robot:
+            self.tol = np.concatenate(
+                (np.full(problem.m, pen.tol_position), np.full(problem.m, pen.tol_velocity))
+            )
+        else:
+            self.tol = np.full(problem.n, pen.tol_position)
+        self.guess: dict = {}
+
+    # ------------------------------------------------------------------ one iteration
+    def _cg_iteration(self, current: Evaluation, d_old: np.ndarray | None):
+        lo, hi = self.obj.lower, self.obj.upper
+        if current.gradient is None:
+            current = self.obj.linearize(current.p)
+        d_new = projected_direction(current.p, -current.gradient, lo, hi)
+        d_prev = projected_direction(current.p, d_old, lo, hi) if d_old is not None else None
+        d = conjugate_direction(d_new, d_prev)
+        if float(current.gradient @ d) >= 0:  # not a descent direction: restart
+            d = d_new
+        alpha_max = trust_region_alpha(d, self.du_max, self.ddt_max, self.m)
+        ls = line_search(self.obj, current, d, alpha_max, self.settings.cg_line_search)
+        return ls, d
+
+    def _gn_iteration(self, current: Evaluation):
+        if current.lin is None:
+            current = self.obj.linearize(current.p)
+        S = current.lin.final_state_jacobian()
+        p = current.p
+        lower = np.maximum(self.obj.lower - p, -self.tr_box)
+        upper = np.minimum(self.obj.upper - p, self.tr_box)
+        d = self.qp.step(S, current.residual, self.weights, self.N, lower, upper)
+        alpha_max = trust_region_alpha(d, self.du_max, self.ddt_max, self.m)
+        ls = line_search(self.obj, current, d, alpha_max, self.settings.gn_line_search)
+        return ls, d
+
+    # ------------------------------------------------------------------ one stage
+    def _stage(self, current: Evaluation, stage: int, start_with_cg: bool) -> tuple[Evaluation, bool]:
+        """Run the switching rule at fixed weights. Returns (iterate, terminated)."""
+        sw = self.settings.switching
+        rule = SwitchingRule(self.settings.method, sw.n_cg, sw.tol, start_with_cg)
+        d_old = None
+        prev_mode = None
+        while not rule.terminated:
+            if self.iteration >= self.settings.max_iterations:
+                return current, False
+            mode = rule.current
+            rollouts_before = self.obj.rollouts
+            # every iteration starts from a linearisation at the current point
+            if current.lin is None:
+                current = self.obj.linearize(current.p)
+            if mode == "CG":
+                if prev_mode != "CG":
+                    d_old = None
+                ls, d = self._cg_iteration(current, d_old)
+                d_old = d
+            else:
+                ls, d = self._gn_iteration(current)
+            new = ls.point
+            step = float(np.linalg.norm(new.p - current.p))
+            current = new
+            rule.report(step)
+            prev_mode = mode
+            self.iteration += 1
+            U, dt = self.obj.unpack(current.p)
+            rec = IterationRecord(
+                iteration=self.iteration,
+                method=mode,
+                J=current.J,
+                t_final=self.N * dt,
+                residual=float(np.max(np.abs(current.residual))),
+                step=step,
+                alpha=ls.alpha,
+                rollouts=self.obj.rollouts - rollouts_before,
+                time=time.perf_counter() - self.t_start,
+                stage=stage,
+                q_max=float(self.weights.max()),
+            )
+            self.history.append(rec)
+            log.debug("%s", rec)
+            if self.settings.callback is not None:
+                self.settings.callback(rec)
+        return current, True
+
+    # ------------------------------------------------------------------ the solve
+    def run(self, U0: np.ndarray, dt0: float) -> Solution:
+        self.t_start = time.perf_counter()
+        self.guess = {"controls": U0.tolist(), "dt": float(dt0)}
+        p0 = clip(self.obj.pack(U0, dt0), self.obj.lower, self.obj.upper)
+        current = self.obj.evaluate(p0)
+        status, message = Status.MAX_ITERATIONS, "iteration limit reached"
+        pen = self.settings.penalty
+        stage = 0
+        try:
+            while True:
+                start_cg = stage == 0 or self.settings.restart_with_cg
+                current, terminated = self._stage(current, stage, start_cg)
+                if not terminated:
+                    status = Status.MAX_ITERATIONS
+                    message = f"iteration limit ({self.settings.max_iterations}) reached"
+                    break
+                r = np.abs(current.residual)
+                if np.all(r <= self.tol):
+                    # the fixed-step residual is small; the re-simulated one decides below
+                    err = self._final_state_error(current)
+                    if np.all(np.abs(err.residual_resimulated) <= self.tol):
+                        status, message = Status.CONVERGED, "switching rule terminated; final state within tolerance"
+                        break
+                    r = np.maximum(r, np.abs(err.residual_resimulated))
+                dt = current.p[-1]
+                at_dt_max = dt >= self.problem.dt_bounds[1] * (1 - 1e-9)
+                if self.weights.max() >= pen.q_max:
+                    if at_dt_max:
+                        status = Status.UNREACHABLE
+                        message = (f"goal not reached within N * dt_max = {self.N * dt:.4g} s: "
+                                   f"residual {r.max():.3g} with dt at its upper bound")
+                    else:
+                        status = Status.STALLED
+                        message = (f"final-state residual {r.max():.3g} above tolerance at the "
+                                   f"largest penalty weight {pen.q_max:g}")
+                    break
+                growth = np.clip(r / (pen.target * self.tol), pen.growth_min, pen.growth_max)
+                growth[r <= pen.target * self.tol] = 1.0
+                self.weights = np.minimum(self.weights * growth, pen.q_max)
+                self.obj.weights = self.weights
+                # J changed with Q: re-evaluate the iterate at the new weights
+                current = Evaluation(current.p, self.obj.value_of(dt, current.residual), current.residual)
+                stage += 1
+        except KeyboardInterrupt:
+            status, message = Status.INTERRUPTED, "interrupted by the user; best iterate so far"
+        return self._solution(current, status, message)
+
+    def _final_state_error(self, current: Evaluation) -> FinalStateError:
+        U, dt = self.obj.unpack(current.p)
+        X_ref, _, _ = self.problem.resimulate(U, dt, rtol=1e-10, atol=1e-12)
+        xf = np.array(self.problem.xf)
+        res_ref = X_ref[-1] - xf
+        m = self.problem.m if self.problem.is_robot else self.problem.n
+        return FinalStateError(
+            residual=current.residual.copy(),
+            residual_resimulated=res_ref,
+            position=float(np.max(np.abs(res_ref[:m]))),
+            velocity=float(np.max(np.abs(res_ref[m:]))) if self.problem.n > m else 0.0,
+            integration=float(np.max(np.abs(current.residual - res_ref))),
+        )
+
+    def _solution(self, current: Evaluation, status: Status, message: str) -> Solution:
+        U, dt = self.obj.unpack(current.p)
+        states = self.problem.rollout(U, dt)
+        current = Evaluation(current.p, current.J, states[-1] - np.array(self.problem.xf))
+        err = self._final_state_error(current)
+        if status is Status.CONVERGED and not (
+            np.all(np.abs(err.residual_resimulated) <= self.tol)
+        ):  # pragma: no cover - guarded in run(); kept as the last line of defence
+            status, message = Status.STALLED, "re-simulated final state above tolerance"
+        return Solution(
+            problem=self.problem,
+            controls=U.copy(),
+            dt=dt,
+            states=states,
+            status=status,
+            message=message,
+            final_state_error=err,
+            iterations=self.iteration,
+            history=tuple(self.history),
+            rollouts=self.obj.rollouts,
+            linearizations=self.obj.linearizations,
+            wall_time=time.perf_counter() - self.t_start,
+            weights=self.weights.copy(),
+            settings=self.settings.describe(),
+            initial_guess=self.guess,
+        )
