@@ -83,9 +83,11 @@ def _check_joints(model: pin.Model, source: str) -> None:
             )
 
 
-def _urdf_has_continuous_or_floating(path: Path) -> None:
+def _urdf_has_continuous_or_floating(path: Path, locked: Sequence[str] = ()) -> None:
     """Pinocchio maps URDF 'floating' and 'planar' joints to multi-DoF joints and
-    'continuous' to unbounded ones; name them here from the file itself."""
+    'continuous' to unbounded ones; name them here from the file itself. Joints in
+    ``locked`` are frozen before the dynamics see them (e.g. a gripper's prismatic
+    fingers), so they are not refused."""
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as exc:
@@ -94,7 +96,9 @@ def _urdf_has_continuous_or_floating(path: Path) -> None:
         raise InputError(f"{path}: the top element is <{root.tag}>, a URDF needs <robot>")
     for joint in root.iter("joint"):
         jtype = joint.get("type")
-        if jtype in ("continuous", "prismatic", "floating", "planar"):
+        if jtype in ("continuous", "prismatic", "floating", "planar") and (
+            joint.get("name") not in locked
+        ):
             raise InputError(
                 f"{path}: joint '{joint.get('name')}' is {jtype}; tocopt supports "
                 "revolute joints only (type=\"revolute\" with <limit lower upper effort>)"
@@ -183,7 +187,7 @@ class Robot:
         p = Path(path)
         if not p.is_file():
             raise InputError(f"URDF file not found: {str(p)!r} (give the path to a .urdf file)")
-        _urdf_has_continuous_or_floating(p)
+        _urdf_has_continuous_or_floating(p, tuple(locked_joints))
         dirs = [str(d) for d in package_dirs] or [str(p.parent)]
         try:
             model, _collision, visual = pin.buildModelsFromUrdf(str(p), package_dirs=dirs)
