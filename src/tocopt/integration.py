@@ -23,9 +23,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from .dynamics import Dynamics
+from .dynamics import Dynamics, RobotDynamics
 
 __all__ = [
     "Integrator",
@@ -97,6 +98,8 @@ def rollout(dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int) -> 
     ndarray, shape (N + 1, n)
         States at the interval boundaries ``t_k = k dt``.
     """
+    if isinstance(dyn, RobotDynamics):
+        return _rollout_robot(dyn, x0, U, dt, S)
     N = U.shape[0]
     X = np.empty((N + 1, x0.shape[0]))
     X[0] = x0
@@ -140,6 +143,8 @@ def linearize(
     c : ndarray, shape (N,, n)
         ``dx_{k+1} / d dt``.
     """
+    if isinstance(dyn, RobotDynamics):
+        return _linearize_robot(dyn, x0, U, dt, S)
     N, m = U.shape
     n = x0.shape[0]
     T = N * S
@@ -165,6 +170,88 @@ def linearize(
             x = x + h6 * (kt[0] + 2.0 * (kt[1] + kt[2]) + kt[3])
             X[k + 1] = x
             t += 1
+    A, B, c = _chain_stages(fx, fu, ks, N, S, dt)
+    return X, A, B, c
+
+
+def _rollout_robot(dyn: RobotDynamics, x0, U, dt, S):
+    """:func:`rollout` for a robot, on q and v separately.
+
+    The same RK4 arithmetic as the generic loop (x = [q, v], f = [v, a]); splitting the
+    state saves the per-call numpy overhead that dominates at this size (ABA itself takes
+    about 2 us for a 5-joint arm).
+    """
+    model, data, K, m = dyn.model, dyn.data, dyn.K, dyn.m
+    aba = pin.aba
+    N = U.shape[0]
+    X = np.empty((N + 1, 2 * m))
+    X[0] = x0
+    q = np.array(x0[:m], dtype=float)
+    v = np.array(x0[m:], dtype=float)
+    h = dt / S
+    h2, h6 = 0.5 * h, h / 6.0
+    for k in range(N):
+        u = U[k]
+        for _ in range(S):
+            a1 = aba(model, data, q, v, u - K * v)
+            v2 = v + h2 * a1
+            a2 = aba(model, data, q + h2 * v, v2, u - K * v2)
+            v3 = v + h2 * a2
+            a3 = aba(model, data, q + h2 * v2, v3, u - K * v3)
+            v4 = v + h * a3
+            a4 = aba(model, data, q + h * v3, v4, u - K * v4)
+            q = q + h6 * (v + 2.0 * (v2 + v3) + v4)
+            v = v + h6 * (a1 + 2.0 * (a2 + a3) + a4)
+        X[k + 1, :m] = q
+        X[k + 1, m:] = v
+    return X
+
+
+def _linearize_robot(dyn: RobotDynamics, x0, U, dt, S):
+    """:func:`linearize` for a robot: the forward pass keeps Pinocchio's raw ABA
+    derivatives per stage; the stage Jacobians ``[[0, I], [da/dq, da/dv - Minv K]]`` and
+    ``[[0], [Minv]]`` are assembled for all stages at once afterwards."""
+    model, data, K, m = dyn.model, dyn.data, dyn.K, dyn.m
+    deriv = pin.computeABADerivatives
+    N = U.shape[0]
+    n = 2 * m
+    T = N * S
+    h = dt / S
+    h2, h6 = 0.5 * h, h / 6.0
+    dq = np.empty((T, 4, m, m))
+    dv = np.empty((T, 4, m, m))
+    minv = np.empty((T, 4, m, m))
+    ks = np.empty((T, 4, n))  # stage derivatives [v_i, a_i]
+    X = np.empty((N + 1, n))
+    X[0] = x0
+    q = np.array(x0[:m], dtype=float)
+    v = np.array(x0[m:], dtype=float)
+    t = 0
+    for k in range(N):
+        u = U[k]
+        for _ in range(S):
+            kt, dqt, dvt, mt = ks[t], dq[t], dv[t], minv[t]
+            qi, vi = q, v
+            for i, c in ((0, h2), (1, h2), (2, h), (3, 0.0)):
+                # the returned arrays alias data: copy them before the next call
+                dqt[i], dvt[i], mt[i] = deriv(model, data, qi, vi, u - K * vi)
+                ai = data.ddq
+                kt[i, :m] = vi
+                kt[i, m:] = ai
+                if c:
+                    qi = q + c * vi
+                    vi = v + c * ai
+            q = q + h6 * (kt[0, :m] + 2.0 * (kt[1, :m] + kt[2, :m]) + kt[3, :m])
+            v = v + h6 * (kt[0, m:] + 2.0 * (kt[1, m:] + kt[2, m:]) + kt[3, m:])
+            t += 1
+        X[k + 1, :m] = q
+        X[k + 1, m:] = v
+    fx = np.zeros((T, 4, n, n))
+    fx[:, :, :m, m:] = np.eye(m)
+    fx[:, :, m:, :m] = dq
+    fx[:, :, m:, m:] = dv - minv * K  # d/dv of ABA(q, v, u - K v)
+    fu = np.zeros((T, 4, n, m))
+    fu[:, :, m:] = minv
     A, B, c = _chain_stages(fx, fu, ks, N, S, dt)
     return X, A, B, c
 

@@ -4,8 +4,9 @@
 iterations, then Gauss-Newton until the step is below 1e-5, the 21 + 21 log-spaced line
 search on every iteration, ``eps = 1e-3``, trust region ``u_max / 2`` and 0.5 s.
 ``SolverSettings()`` (the default) keeps the same method and switching rule but tries the
-Gauss-Newton step at full length first (backtracking: far fewer rollouts per iteration)
-and uses ``eps = 1e-6`` (see :class:`GaussNewtonSettings`).
+Gauss-Newton step at full length first and the CG step at the minimiser of the
+Gauss-Newton model along it (backtracking from there: a few rollouts per iteration instead
+of 42), and uses ``eps = 1e-6`` (see :class:`GaussNewtonSettings`).
 """
 
 from __future__ import annotations
@@ -33,11 +34,14 @@ class LineSearchSettings:
 
     Parameters
     ----------
-    kind : {'grid', 'backtracking'}
+    kind : {'grid', 'backtracking', 'model'}
         ``'grid'`` is the paper's fixed-cost search: ``trials`` values
         ``alpha_j = alpha_max * span**(j / (trials - 1))``, then ``refine`` values in the
         neighbourhood of the best. ``'backtracking'`` tries ``alpha = min(1, alpha_max)``
         and shrinks it by ``factor`` until J decreases (at most ``max_trials``).
+        ``'model'`` backtracks from the minimiser of the Gauss-Newton model of J along the
+        direction, ``alpha = -g.d / (2 |S d|_Q^2)`` (for CG directions, whose length says
+        nothing about the step).
     trials : int
         First-pass trials of the grid search (paper: 21).
     refine : int
@@ -50,12 +54,16 @@ class LineSearchSettings:
         Backtracking trial limit.
     """
 
-    kind: Literal["grid", "backtracking"] = "grid"
+    kind: Literal["grid", "backtracking", "model"] = "grid"
     trials: int = 21
     refine: int = 21
     span: float = 1e-4
     factor: float = 0.5
     max_trials: int = 12
+    linearize_first: bool = True
+    """Backtracking and model searches: evaluate the first trial with its Jacobians, so
+    that when it is accepted (the usual case) the next iteration's linearisation is
+    already done."""
 
 
 @dataclass(frozen=True)
@@ -82,7 +90,7 @@ class GaussNewtonSettings:
     """
 
     eps: float = 1e-6
-    qp_eps_abs: float = 1e-10
+    qp_eps_abs: float = 1e-9
     qp_max_iter: int = 1000
 
 
@@ -155,7 +163,9 @@ class SolverSettings:
     """
 
     method: Literal["switching", "cg", "gn"] = "switching"
-    cg_line_search: LineSearchSettings = field(default_factory=LineSearchSettings)
+    cg_line_search: LineSearchSettings = field(
+        default_factory=lambda: LineSearchSettings(kind="model")
+    )
     gn_line_search: LineSearchSettings = field(
         default_factory=lambda: LineSearchSettings(kind="backtracking")
     )
@@ -172,6 +182,7 @@ class SolverSettings:
     def paper(cls, **changes) -> "SolverSettings":
         """Section 3 of the paper: the 21 + 21 grid line search on every iteration."""
         base = cls(
+            cg_line_search=LineSearchSettings(kind="grid"),
             gn_line_search=LineSearchSettings(kind="grid"),
             gauss_newton=GaussNewtonSettings(eps=1e-3),
             restart_with_cg=True,
@@ -195,8 +206,10 @@ class SolverSettings:
         if self.method not in ("switching", "cg", "gn"):
             raise InputError(f"method must be 'switching', 'cg' or 'gn', got {self.method!r}")
         for ls, name in ((self.cg_line_search, "cg_line_search"), (self.gn_line_search, "gn_line_search")):
-            if ls.kind not in ("grid", "backtracking"):
-                raise InputError(f"{name}.kind must be 'grid' or 'backtracking', got {ls.kind!r}")
+            if ls.kind not in ("grid", "backtracking", "model"):
+                raise InputError(
+                    f"{name}.kind must be 'grid', 'backtracking' or 'model', got {ls.kind!r}"
+                )
             if ls.trials < 2 or ls.refine < 0 or not (0 < ls.span < 1):
                 raise InputError(f"{name}: need trials >= 2, refine >= 0, 0 < span < 1")
             if not (0 < ls.factor < 1) or ls.max_trials < 1:

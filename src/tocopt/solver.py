@@ -102,7 +102,7 @@ class _Solver:
         self.N = problem.N
         self.weights = settings.initial_weights(problem.n)
         self.obj = Objective(problem, self.weights, settings.jacobians)
-        self.qp = GaussNewtonQP(problem.num_variables, settings.gauss_newton)
+        self.qp = GaussNewtonQP(problem.num_variables, problem.n, settings.gauss_newton)
         umax = np.maximum(np.abs(problem.u_lower), np.abs(problem.u_upper))
         self.du_max = settings.trust_region.du_fraction * umax
         self.ddt_max = settings.trust_region.ddt_max

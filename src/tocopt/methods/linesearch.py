@@ -6,7 +6,8 @@ trial point is clipped to the bounds and the lowest J wins. ``alpha_max`` is the
 alpha that keeps ``|alpha du_ik| <= du_max_i`` and ``|alpha d dt| <= ddt_max``.
 
 A backtracking search (try ``min(1, alpha_max)``, shrink until J decreases) is offered for
-Gauss-Newton directions, whose natural length is 1.
+Gauss-Newton directions, whose natural length is 1, and a model search for CG directions:
+backtracking from the minimiser of the Gauss-Newton model of J along the direction.
 """
 
 from __future__ import annotations
@@ -65,12 +66,32 @@ def line_search(
     if not np.isfinite(alpha_max) or alpha_max <= 0 or not np.any(d):
         return LineSearchResult(0.0, start, 0, False)
     if settings.kind == "backtracking":
-        return _backtracking(obj, start, d, alpha_max, settings)
+        return _backtracking(obj, start, d, min(1.0, alpha_max), settings)
+    if settings.kind == "model":
+        return _backtracking(obj, start, d, min(model_alpha(obj, start, d), alpha_max), settings)
     return _grid(obj, start, d, alpha_max, settings)
 
 
-def _trial(obj: Objective, start: Evaluation, d: np.ndarray, alpha: float) -> Evaluation:
-    return obj.evaluate(clip(start.p + alpha * d, obj.lower, obj.upper))
+def model_alpha(obj: Objective, start: Evaluation, d: np.ndarray) -> float:
+    """Minimiser of ``J(p + alpha d)`` with x_N linearised: ``-g.d / (2 |S d|_Q^2)``.
+
+    Needs ``start`` with its linearisation; infinite when the model is flat along d.
+    """
+    if start.lin is None or start.gradient is None:
+        return np.inf
+    slope = float(start.gradient @ d)
+    Sd = start.lin.final_state_jacobian() @ d
+    curv = 2.0 * float(Sd @ (obj.weights * Sd))
+    if slope >= 0:
+        return 0.0
+    return -slope / curv if curv > 0 else np.inf
+
+
+def _trial(
+    obj: Objective, start: Evaluation, d: np.ndarray, alpha: float, with_jacobians: bool = False
+) -> Evaluation:
+    p = clip(start.p + alpha * d, obj.lower, obj.upper)
+    return obj.linearize(p) if with_jacobians else obj.evaluate(p)
 
 
 def _grid(obj, start, d, alpha_max, settings) -> LineSearchResult:
@@ -97,10 +118,12 @@ def _grid(obj, start, d, alpha_max, settings) -> LineSearchResult:
     return LineSearchResult(float(best_alpha), best_eval, count, True)
 
 
-def _backtracking(obj, start, d, alpha_max, settings) -> LineSearchResult:
-    alpha = min(1.0, alpha_max)
+def _backtracking(obj, start, d, alpha0, settings) -> LineSearchResult:
+    alpha = alpha0
+    if not (np.isfinite(alpha) and alpha > 0):
+        return LineSearchResult(0.0, start, 0, False)
     for count in range(1, settings.max_trials + 1):
-        e = _trial(obj, start, d, alpha)
+        e = _trial(obj, start, d, alpha, with_jacobians=settings.linearize_first and count == 1)
         if np.isfinite(e.J) and e.J < start.J:
             return LineSearchResult(alpha, e, count, True)
         alpha *= settings.factor
