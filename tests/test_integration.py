@@ -109,8 +109,15 @@ def analytic_one_joint(q, v, u, K, inertia, t):
     return q_t, v_t
 
 
-@pytest.mark.parametrize("damping, tol", [(0.0, 1e-12), (0.5, 1e-9)])
-def test_single_joint_constant_torque_closed_form(tmp_path, damping, tol):
+@pytest.mark.parametrize(
+    "damping, substeps, tol",
+    [
+        (0.0, None, 1e-12),  # RK4 integrates the parabola exactly
+        (0.5, None, 1e-6),  # default substeps: h * K / I ~ 0.09, RK4 error ~ 3e-7
+        (0.5, 64, 1e-9),  # 8 times finer: the error falls by about 8^4
+    ],
+)
+def test_single_joint_constant_torque_closed_form(tmp_path, damping, substeps, tol):
     mass, cx, izz = 0.8, 0.15, 0.004
     path = tmp_path / "one_joint.urdf"
     path.write_text(ONE_JOINT.format(damping=damping, cx=cx, mass=mass, izz=izz))
@@ -120,7 +127,9 @@ def test_single_joint_constant_torque_closed_form(tmp_path, damping, tol):
     rng = np.random.default_rng(5)
     N, dt = 12, 0.03
     U = rng.uniform(-2, 2, (N, 1))
-    problem = tocopt.TimeOptimalProblem(robot, [0.2], [1.0], N=N, v0=[0.7])
+    problem = tocopt.TimeOptimalProblem(
+        robot, [0.2], [1.0], N=N, v0=[0.7], integrator=Integrator(substeps_fixed=substeps)
+    )
     X = problem.rollout(U, dt)
     q, v = 0.2, 0.7
     for k in range(N):
