@@ -164,7 +164,7 @@ class SolverSettings:
 
     method: Literal["switching", "cg", "gn"] = "switching"
     cg_line_search: LineSearchSettings = field(
-        default_factory=lambda: LineSearchSettings(kind="model")
+        default_factory=lambda: LineSearchSettings(kind="model", max_trials=6)
     )
     gn_line_search: LineSearchSettings = field(
         default_factory=lambda: LineSearchSettings(kind="backtracking")

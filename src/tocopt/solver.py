@@ -120,6 +120,8 @@ class _Solver:
         else:
             self.tol = np.full(problem.n, pen.tol_position)
         self.guess: dict = {}
+        # the last DOP853 check, (p, error): re-simulation is the costliest single call
+        self._checked: tuple[np.ndarray, FinalStateError] | None = None
 
     # ------------------------------------------------------------------ one iteration
     def _cg_iteration(self, current: Evaluation, d_old: np.ndarray | None):
@@ -158,7 +160,7 @@ class _Solver:
             if self.iteration >= self.settings.max_iterations:
                 return current, False
             mode = rule.current
-            rollouts_before = self.obj.rollouts
+            work_before = self.obj.rollouts + self.obj.linearizations
             # every iteration starts from a linearisation at the current point
             if current.lin is None:
                 current = self.obj.linearize(current.p)
@@ -184,7 +186,7 @@ class _Solver:
                 residual=float(np.max(np.abs(current.residual))),
                 step=step,
                 alpha=ls.alpha,
-                rollouts=self.obj.rollouts - rollouts_before,
+                rollouts=self.obj.rollouts + self.obj.linearizations - work_before,
                 time=time.perf_counter() - self.t_start,
                 stage=stage,
                 q_max=float(self.weights.max()),
@@ -244,23 +246,26 @@ class _Solver:
         return self._solution(current, status, message)
 
     def _final_state_error(self, current: Evaluation) -> FinalStateError:
+        if self._checked is not None and np.array_equal(self._checked[0], current.p):
+            return self._checked[1]
         U, dt = self.obj.unpack(current.p)
         X_ref, _, _ = self.problem.resimulate(U, dt, rtol=1e-10, atol=1e-12)
         xf = np.array(self.problem.xf)
         res_ref = X_ref[-1] - xf
         m = self.problem.m if self.problem.is_robot else self.problem.n
-        return FinalStateError(
+        err = FinalStateError(
             residual=current.residual.copy(),
             residual_resimulated=res_ref,
             position=float(np.max(np.abs(res_ref[:m]))),
             velocity=float(np.max(np.abs(res_ref[m:]))) if self.problem.n > m else 0.0,
             integration=float(np.max(np.abs(current.residual - res_ref))),
         )
+        self._checked = (current.p.copy(), err)
+        return err
 
     def _solution(self, current: Evaluation, status: Status, message: str) -> Solution:
         U, dt = self.obj.unpack(current.p)
-        states = self.problem.rollout(U, dt)
-        current = Evaluation(current.p, current.J, states[-1] - np.array(self.problem.xf))
+        states = current.lin.X if current.lin is not None else self.problem.rollout(U, dt)
         err = self._final_state_error(current)
         if status is Status.CONVERGED and not (
             np.all(np.abs(err.residual_resimulated) <= self.tol)
