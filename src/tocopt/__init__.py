@@ -15,6 +15,7 @@ The public names::
 """
 
 from .errors import InfeasibleProblemError, InputError
+from .io import load
 from .integration import Integrator
 from .problem import Linearization, ODESystem, TimeOptimalProblem
 from .robot import Robot
@@ -48,6 +49,7 @@ __all__ = [
     "PenaltySettings",
     "InputError",
     "InfeasibleProblemError",
+    "load",
 ]
 
 __version__ = "0.1.0"

@@ -1,0 +1,500 @@
+"""Saving and loading results: a JSON file that reproduces the solve, and a CSV of the motion.
+
+A result file holds every input of the solve (the problem's description with the robot's
+source and overrides, the solver settings, the initial guess) and every output (t_f, dt,
+controls, states, status, final-state error, history, counters), so that
+:func:`load` gives back a :class:`tocopt.Solution` equal to the saved one, array for
+array: float64 values are written with ``repr`` precision and read back bit for bit.
+
+Loading rebuilds the robot from its recorded source (a URDF path, or
+``example-robot-data:NAME``) with the recorded torque bounds, friction and locked joints,
+then the problem. A file that is not a tocopt result, is truncated or corrupt, or whose
+robot no longer matches (other joints, or dynamics that do not reproduce the recorded
+states) raises :class:`tocopt.InputError`.
+
+Every write is atomic: the data go to a temporary file in the target's folder, which is
+flushed, ``fsync``-ed and renamed over the target with :func:`os.replace`. An exception
+part-way leaves the target as it was (absent, or the previous version) and no temporary
+file behind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import IO, Any, Callable
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = [
+    "FORMAT",
+    "FORMAT_VERSION",
+    "save",
+    "load",
+    "save_csv",
+    "solution_to_dict",
+    "solution_from_dict",
+    "atomic_write",
+]
+
+FORMAT = "tocopt-result"
+"""The value of the ``"format"`` key that marks a tocopt result file."""
+
+FORMAT_VERSION = 1
+"""The result-file layout this version writes; files of a higher version are refused."""
+
+# Relative deviation of re-computed states from the recorded ones above which the robot on
+# disk is taken to be a different robot. Same model, same library: ~1e-15.
+_REPRODUCE_RTOL = 1e-8
+
+
+# --------------------------------------------------------------------------- atomic files
+def _file_mode() -> int:
+    """Permissions a plainly created file would get (0o666 minus the umask)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def atomic_write(path: str | os.PathLike, write: Callable[[IO], Any], *, binary: bool = False) -> Path:
+    """Write a file atomically: all of it, or nothing.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The target. Its folder is created if missing.
+    write : callable(file object)
+        Writes the content into the open temporary file.
+    binary : bool
+        Open the temporary file in binary mode (for images) instead of UTF-8 text.
+
+    Returns
+    -------
+    Path
+        The target path.
+
+    Notes
+    -----
+    The temporary file ``.NAME.XXXX.tmp`` sits in the target's folder (so that
+    :func:`os.replace` is a rename on one file system); it is flushed and ``fsync``-ed
+    before the rename, and removed if anything (``KeyboardInterrupt`` included) is raised.
+    """
+    target = Path(path)
+    folder = target.parent
+    folder.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{target.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8", "newline": ""})) as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, _file_mode())
+        os.replace(tmp, target)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    try:  # make the rename itself durable
+        dfd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    except OSError:  # pragma: no cover - some file systems refuse fsync on folders
+        pass
+    return target
+
+
+# --------------------------------------------------------------------------- to / from dict
+def _plain(value: Any) -> Any:
+    """Numpy scalars and arrays (and tuples) as JSON-ready Python values."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    if hasattr(value, "value") and hasattr(value, "name") and not isinstance(value, (str, int, float)):
+        return value.value  # an Enum
+    return value
+
+
+def solution_to_dict(solution) -> dict:
+    """The JSON-ready content of a result file.
+
+    Parameters
+    ----------
+    solution : tocopt.Solution
+        A solution of a robot problem (an :class:`tocopt.ODESystem` cannot be rebuilt
+        from a file, so it is refused).
+
+    Returns
+    -------
+    dict
+        ``format``, ``format_version``, ``tocopt_version``, ``problem``
+        (:meth:`TimeOptimalProblem.describe`), ``settings``, ``initial_guess`` and
+        ``result`` (status, message, t_final [s], dt [s], controls (N, m) [N m], states
+        (N + 1, 2 m) [rad, rad/s], final_state_error, iterations, rollouts,
+        linearizations, wall_time [s], weights (2 m,), history).
+
+    Raises
+    ------
+    InputError
+        The solution is not of a robot problem.
+    """
+    from . import __version__
+
+    problem = solution.problem
+    if not getattr(problem, "is_robot", False):
+        raise InputError(
+            "only solutions of robot problems can be saved: an ODESystem's functions cannot "
+            "be written to a file and rebuilt"
+        )
+    return _plain(
+        {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "tocopt_version": __version__,
+            "problem": problem.describe(),
+            "settings": solution.settings,
+            "initial_guess": solution.initial_guess,
+            "result": {
+                "status": solution.status.value,
+                "message": solution.message,
+                "t_final": solution.t_final,
+                "dt": float(solution.dt),
+                "controls": np.asarray(solution.controls, dtype=float),
+                "states": np.asarray(solution.states, dtype=float),
+                "final_state_error": solution.final_state_error.to_dict(),
+                "iterations": int(solution.iterations),
+                "rollouts": int(solution.rollouts),
+                "linearizations": int(solution.linearizations),
+                "wall_time": float(solution.wall_time),
+                "weights": np.asarray(solution.weights, dtype=float),
+                "history": [rec.to_dict() for rec in solution.history],
+            },
+        }
+    )
+
+
+def _get(data: dict, dotted: str, where: str) -> Any:
+    node: Any = data
+    for key in dotted.split("."):
+        if not isinstance(node, dict) or key not in node:
+            raise InputError(f"{where}: not a complete tocopt result: '{dotted}' is missing")
+        node = node[key]
+    return node
+
+
+def _array(data: dict, dotted: str, shape: tuple[int, ...], where: str) -> np.ndarray:
+    value = _get(data, dotted, where)
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: '{dotted}' must be numbers of shape {shape}") from None
+    if arr.shape != shape:
+        raise InputError(f"{where}: '{dotted}' has shape {arr.shape}, expected {shape}")
+    return arr
+
+
+def _find_urdf(system: dict, base_dir: Path | None, where: str) -> Path:
+    """The URDF a result refers to: the absolute path recorded at save time, then the
+    recorded source relative to the working folder, then relative to the result file's
+    folder. The recorded source string is kept when it names the same file, so that the
+    rebuilt robot describes itself as the saved one did."""
+    source = system.get("source")
+    absolute = system.get("urdf_path")
+    candidates: list[Path] = []
+    if absolute:
+        candidates.append(Path(absolute))
+    if source:
+        candidates.append(Path(source))
+        if base_dir is not None and not Path(source).is_absolute():
+            candidates.append(base_dir / source)
+    for cand in candidates:
+        if cand.is_file():
+            if source and Path(source).is_file() and Path(source).resolve() == cand.resolve():
+                return Path(source)
+            return cand
+    listing = ", ".join(f"'{t}'" for t in dict.fromkeys(str(t) for t in candidates)) or "none recorded"
+    raise InputError(f"{where}: the robot's URDF is not found (tried {listing})")
+
+
+def _rebuild_robot(system: dict, base_dir: Path | None, where: str):
+    from .robot import Robot
+
+    source = system.get("source")
+    if not isinstance(source, str):
+        raise InputError(f"{where}: not a complete tocopt result: 'problem.system.source' is missing")
+    if source == "ode":
+        raise InputError(f"{where}: the problem is an ODESystem, which cannot be rebuilt from a file")
+    try:
+        bounds = (system["torque_lower"], system["torque_upper"])
+        friction = system["friction"]
+        locked = system.get("locked_joints", [])
+        names = system["joint_names"]
+    except KeyError as exc:
+        raise InputError(f"{where}: not a complete tocopt result: 'problem.system.{exc.args[0]}' is missing") from None
+    try:
+        if source.startswith("example-robot-data:"):
+            robot = Robot.from_example_robot_data(
+                source.split(":", 1)[1], torque_bounds=bounds, friction=friction
+            )
+            origin = source
+        else:
+            urdf = _find_urdf(system, base_dir, where)
+            robot = Robot.from_urdf(
+                urdf, torque_bounds=bounds, friction=friction, locked_joints=locked,
+                name=system.get("name"),
+            )
+            origin = str(urdf)
+    except InputError as exc:
+        # wrong joint count in the recorded overrides comes out here too
+        raise InputError(f"{where}: the recorded robot cannot be rebuilt: {exc}") from None
+    if list(robot.joint_names) != list(names):
+        raise InputError(
+            f"{where}: the robot at {origin} does not match the result: it has "
+            f"{robot.nq} joints {robot.joint_names}, the result was computed for "
+            f"{len(names)} joints {list(names)}"
+        )
+    return robot
+
+
+def solution_from_dict(data: Any, *, where: str = "result", base_dir: str | os.PathLike | None = None,
+                       check: bool = True):
+    """Rebuild a :class:`tocopt.Solution` from :func:`solution_to_dict`'s output.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed JSON.
+    where : str
+        Names the origin in error messages (the file path).
+    base_dir : path, optional
+        Folder against which a relative URDF path is also tried.
+    check : bool
+        Re-run the fixed-step rollout of the recorded controls on the rebuilt robot and
+        refuse the file if it does not reproduce the recorded states (relative deviation
+        above 1e-8): the robot's dynamics changed since the result was saved.
+
+    Returns
+    -------
+    tocopt.Solution
+
+    Raises
+    ------
+    InputError
+        Not a tocopt result, a newer format, missing or malformed entries, or a robot that
+        does not match.
+    """
+    from .integration import Integrator
+    from .problem import TimeOptimalProblem
+    from .solution import FinalStateError, IterationRecord, Solution, Status
+
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise InputError(
+            f"{where}: not a tocopt result file (expected a JSON object with "
+            f"\"format\": \"{FORMAT}\", as written by Solution.save)"
+        )
+    version = data.get("format_version")
+    if not isinstance(version, int) or version < 1:
+        raise InputError(f"{where}: 'format_version' must be a positive integer, got {version!r}")
+    if version > FORMAT_VERSION:
+        raise InputError(
+            f"{where}: written in result format {version} by tocopt "
+            f"{data.get('tocopt_version', '?')}; this tocopt reads format {FORMAT_VERSION} "
+            "(upgrade tocopt)"
+        )
+    base = Path(base_dir) if base_dir is not None else None
+    pd = _get(data, "problem", where)
+    system = _get(data, "problem.system", where)
+    if not isinstance(system, dict):
+        raise InputError(f"{where}: 'problem.system' must be an object")
+    robot = _rebuild_robot(system, base, where)
+    m = robot.nq
+    try:
+        N = int(_get(data, "problem.N", where))
+        x0 = _array(data, "problem.x0", (2 * m,), where)
+        xf = _array(data, "problem.xf", (2 * m,), where)
+        ul = _array(data, "problem.u_lower", (m,), where)
+        uu = _array(data, "problem.u_upper", (m,), where)
+        dtb = _array(data, "problem.dt_bounds", (2,), where)
+        integ = _get(data, "problem.integrator", where)
+        problem = TimeOptimalProblem.from_states(
+            robot, x0, xf, N, (float(dtb[0]), float(dtb[1])),
+            control_bounds=(ul, uu),
+            integrator=Integrator(**integ),
+            jacobians=pd.get("jacobians", "analytic"),
+            check_feasibility=False,
+        )
+    except InputError as exc:
+        raise InputError(f"{where}: the recorded problem cannot be rebuilt: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{where}: malformed problem description ({exc})") from None
+
+    res = _get(data, "result", where)
+    n = 2 * m
+    controls = _array(data, "result.controls", (N, m), where)
+    states = _array(data, "result.states", (N + 1, n), where)
+    weights = _array(data, "result.weights", (n,), where)
+    fse = _get(data, "result.final_state_error", where)
+    try:
+        status = Status(res["status"])
+        error = FinalStateError(
+            residual=_array(data, "result.final_state_error.residual", (n,), where),
+            residual_resimulated=_array(data, "result.final_state_error.residual_resimulated", (n,), where),
+            position=float(fse["position"]),
+            velocity=float(fse["velocity"]),
+            integration=float(fse["integration"]),
+        )
+        history = tuple(IterationRecord(**rec) for rec in res["history"])
+        dt = float(res["dt"])
+        solution = Solution(
+            problem=problem,
+            controls=controls,
+            dt=dt,
+            states=states,
+            status=status,
+            message=str(res["message"]),
+            final_state_error=error,
+            iterations=int(res["iterations"]),
+            history=history,
+            rollouts=int(res["rollouts"]),
+            linearizations=int(res["linearizations"]),
+            wall_time=float(res["wall_time"]),
+            weights=weights,
+            settings=dict(_get(data, "settings", where)),
+            initial_guess=dict(_get(data, "initial_guess", where)),
+        )
+    except KeyError as exc:
+        raise InputError(f"{where}: not a complete tocopt result: 'result.{exc.args[0]}' is missing") from None
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{where}: malformed result entry ({exc})") from None
+    if not (dt > 0 and np.isfinite(dt)):
+        raise InputError(f"{where}: 'result.dt' must be a positive number of seconds, got {dt!r}")
+
+    if check:
+        X = problem.rollout(controls, dt)
+        dev = float(np.max(np.abs(X - states)))
+        scale = 1.0 + float(np.max(np.abs(states)))
+        if not dev <= _REPRODUCE_RTOL * scale:
+            raise InputError(
+                f"{where}: the robot from {robot.source} does not reproduce the recorded motion "
+                f"(states differ by up to {dev:.3g}): its inertias or geometry changed since the "
+                "result was saved (load(..., check=False) to read the file anyway)"
+            )
+    return solution
+
+
+# --------------------------------------------------------------------------- files
+def save(solution, path: str | os.PathLike) -> Path:
+    """Write a solution to a JSON result file, atomically.
+
+    Parameters
+    ----------
+    solution : tocopt.Solution
+    path : str or PathLike
+        The file (conventionally ``*.json``); its folder is created if missing.
+
+    Returns
+    -------
+    Path
+        The path written.
+
+    Raises
+    ------
+    InputError
+        The solution is not of a robot problem.
+    """
+    data = solution_to_dict(solution)
+    return atomic_write(path, lambda f: json.dump(data, f, indent=1))
+
+
+def load(path: str | os.PathLike, *, check: bool = True):
+    """Read a result file written by :meth:`Solution.save` back into a Solution.
+
+    The robot is rebuilt from its recorded source: the URDF (tried at its absolute path
+    at save time, then at the recorded path relative to the working folder, then relative
+    to the result file's folder) or the example-robot-data name, with the recorded torque
+    bounds, friction and locked joints.
+
+    Parameters
+    ----------
+    path : str or PathLike
+    check : bool
+        Refuse the file if the rebuilt robot does not reproduce the recorded states (see
+        :func:`solution_from_dict`).
+
+    Returns
+    -------
+    tocopt.Solution
+        Equal to the saved one: ``np.array_equal`` on controls, states, weights and the
+        final-state residuals, identical dt, status, history and counters.
+
+    Raises
+    ------
+    InputError
+        The file is missing, not JSON (truncated, corrupt), not a tocopt result, of a newer
+        format, or its robot does not match.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"result file not found: '{p}'")
+    try:
+        with open(p, encoding="utf-8") as f:
+            data = json.load(f)
+    except UnicodeDecodeError:
+        raise InputError(f"{p}: not a tocopt result file (not UTF-8 text)") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(
+            f"{p}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno}); "
+            "the file is truncated or corrupt"
+        ) from None
+    return solution_from_dict(data, where=str(p), base_dir=p.parent, check=check)
+
+
+def save_csv(solution, path: str | os.PathLike) -> Path:
+    """Write the motion sampled at the control rate as CSV, atomically.
+
+    Columns ``t, u_1..u_m, q_1..q_m, v_1..v_m`` [s, N m, rad, rad/s]; one header row,
+    then N + 1 rows at ``t_k = k dt``: row k holds the torque applied on
+    ``[t_k, t_{k+1})`` and the state at ``t_k`` (fixed-step integration, as
+    ``solution.states``). The last row holds the final state; its torque cells are
+    empty. Numbers are written with ``repr`` precision.
+
+    Parameters
+    ----------
+    solution : tocopt.Solution
+    path : str or PathLike
+
+    Returns
+    -------
+    Path
+    """
+    U = np.asarray(solution.controls, dtype=float)
+    X = np.asarray(solution.states, dtype=float)
+    t = np.asarray(solution.times, dtype=float)
+    N, m = U.shape
+    header = (["t"] + [f"u_{i + 1}" for i in range(m)] + [f"q_{i + 1}" for i in range(m)]
+              + [f"v_{i + 1}" for i in range(m)])
+
+    def write(f):
+        f.write(",".join(header) + "\n")
+        for k in range(N + 1):
+            u = [repr(float(x)) for x in U[k]] if k < N else [""] * m
+            row = [repr(float(t[k]))] + u + [repr(float(x)) for x in X[k]]
+            f.write(",".join(row) + "\n")
+
+    return atomic_write(path, write)
