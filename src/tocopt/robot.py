@@ -103,6 +103,25 @@ def _urdf_has_continuous_or_floating(path: Path, locked: Sequence[str] = ()) -> 
                 f"{path}: joint '{joint.get('name')}' is {jtype}; tocopt supports "
                 "revolute joints only (type=\"revolute\" with <limit lower upper effort>)"
             )
+        if jtype == "revolute" and joint.get("name") not in locked:
+            # Pinocchio's URDF parser refuses these without naming the joint.
+            limit = joint.find("limit")
+            effort = None if limit is None else limit.get("effort")
+            if effort is None:
+                raise InputError(
+                    f"{path}: joint '{joint.get('name')}' has no <limit effort=...>; a "
+                    "revolute joint needs <limit effort lower upper velocity> (effort is "
+                    "its torque bound in N m)"
+                )
+            try:
+                negative = float(effort) < 0
+            except ValueError:
+                negative = True
+            if negative:
+                raise InputError(
+                    f"{path}: joint '{joint.get('name')}' has <limit effort=\"{effort}\">; "
+                    "effort is the joint's torque bound and must be a number > 0 N m"
+                )
 
 
 @dataclass(frozen=True, eq=False)
