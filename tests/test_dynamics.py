@@ -172,3 +172,24 @@ def test_derivatives_do_not_alias_pinocchio_data(mk2):
     np.testing.assert_array_equal(fx[0], kept[0])
     np.testing.assert_array_equal(fu[0], kept[1])
     assert np.abs(fx[0] - fx[1]).max() > 1e-3  # different states, different Jacobians
+
+
+@pytest.mark.parametrize("n_joints, seed", [(2, 1), (3, 2), (5, 3), (6, 4)])
+def test_random_chains_of_several_sizes(random_chain_urdf, n_joints, seed):
+    # Random axes, turned joint origins and turned principal axes of inertia: f against
+    # the CRBA route and its Jacobians against central differences.
+    from tocopt import Robot
+
+    robot = Robot.from_urdf(random_chain_urdf(n_joints, seed, damping=0.3))
+    dyn = RobotDynamics(robot)
+    rng = np.random.default_rng(seed)
+    m = robot.nq
+    for q, v, u in random_states(robot, rng, 3):
+        x = np.concatenate((q, v))
+        ref = inverse_dynamics_acceleration(robot, q, v, u)
+        np.testing.assert_allclose(dyn.f(x, u)[m:], ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+        fx, fu = dyn.jacobian_buffers(1)
+        dyn.derivatives(x, u, fx[0], fu[0])
+        fx_ref, fu_ref = central_jacobians(dyn, x, u)
+        np.testing.assert_allclose(fx[0], fx_ref, rtol=1e-5, atol=1e-6 * np.abs(fx_ref).max())
+        np.testing.assert_allclose(fu[0], fu_ref, rtol=1e-5, atol=1e-6 * np.abs(fu_ref).max())
