@@ -20,7 +20,7 @@
   * Inertias (Table 2) are principal moments about the COM, axes along DH frame i.
   * Link 1's Ixx and Iyy are lost in the scan. Link 1 turns only about its own z axis,
     so they cannot affect the joint-space dynamics; they are set equal to Izz = 0.333
-    kg m^2, which satisfies the triangle inequality (tests/test_mk2.py shows that other
+    kg m^2, which satisfies the triangle inequality (tests/test_mk2_urdf.py shows that other
     values leave the dynamics unchanged).
   * Torque limits (Table 3): 15, 10, 5, 5, 5 N m, symmetric, as <limit effort>.
   * Viscous friction (Table 3): K = 0.5 N m s/rad on every joint, as <dynamics damping>;

@@ -53,7 +53,9 @@ def finite_scalar(value: Any, name: str) -> float:
 
 def positive_int(value: Any, name: str) -> int:
     """Return ``value`` as an int >= 1, or raise InputError."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+    if isinstance(value, (bool, np.bool_)):
+        raise InputError(f"{name} must be a whole number >= 1, got {value!r}")
+    if not isinstance(value, (int, np.integer)):
         try:
             as_float = float(value)
         except (TypeError, ValueError):

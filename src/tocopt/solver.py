@@ -4,13 +4,17 @@ Each penalty stage runs the switching rule (CG / Gauss-Newton) to its terminatio
 fixed weights Q. If the final-state residual is then above tolerance, the weights grow
 (see :class:`tocopt.settings.PenaltySettings`) and the next stage starts from the current
 iterate. The result is checked by re-simulating the controls with DOP853: a solution is
-``converged`` only if that re-simulated final state is within tolerance.
+``converged`` only if that re-simulated final state is within tolerance. When the gap
+between the fixed-step and the re-simulated final state is itself above half the
+tolerance, the RK4 substep is halved (up to three times) and the solve continues; the
+returned ``Solution.problem`` then carries the finer integrator.
 """
 
 from __future__ import annotations
 
 import logging
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -120,6 +124,8 @@ class _Solver:
         else:
             self.tol = np.full(problem.n, pen.tol_position)
         self.guess: dict = {}
+        self.refinements = 0
+        self.max_refinements = 3
         # the last DOP853 check, (p, error): re-simulation is the costliest single call
         self._checked: tuple[np.ndarray, FinalStateError] | None = None
 
@@ -221,6 +227,14 @@ class _Solver:
                     if np.all(np.abs(err.residual_resimulated) <= self.tol):
                         status, message = Status.CONVERGED, "switching rule terminated; final state within tolerance"
                         break
+                    gap = np.abs(err.residual - err.residual_resimulated)
+                    if np.any(gap > 0.5 * self.tol) and self.refinements < self.max_refinements:
+                        # The fixed-step map itself is off by a share of the tolerance
+                        # (fast friction transients of large amplitude): no weight can
+                        # fix that. Halve the substep and carry on from here.
+                        current = self._refine_integrator(current)
+                        stage += 1
+                        continue
                     r = np.maximum(r, np.abs(err.residual_resimulated))
                 dt = current.p[-1]
                 at_dt_max = dt >= self.problem.dt_bounds[1] * (1 - 1e-9)
@@ -244,6 +258,24 @@ class _Solver:
         except KeyboardInterrupt:
             status, message = Status.INTERRUPTED, "interrupted by the user; best iterate so far"
         return self._solution(current, status, message)
+
+    def _refine_integrator(self, current: Evaluation) -> Evaluation:
+        """Continue on the same problem with half the RK4 substep."""
+        integ = self.problem.integrator
+        finer = replace(
+            integ,
+            step_rate=integ.step_rate / 2,
+            max_substep=integ.max_substep / 2,
+            substeps_fixed=None if integ.substeps_fixed is None else 2 * integ.substeps_fixed,
+        )
+        self.problem = self.problem.replace(integrator=finer)
+        old = self.obj
+        self.obj = Objective(self.problem, self.weights, self.settings.jacobians)
+        self.obj.rollouts, self.obj.linearizations = old.rollouts, old.linearizations
+        self.refinements += 1
+        self._checked = None
+        log.info("integration error above tolerance: RK4 substep halved (%d)", self.refinements)
+        return self.obj.evaluate(current.p)
 
     def _final_state_error(self, current: Evaluation) -> FinalStateError:
         if self._checked is not None and np.array_equal(self._checked[0], current.p):
