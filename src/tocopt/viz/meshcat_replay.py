@@ -20,6 +20,7 @@ import contextlib
 import io
 import math
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -130,7 +131,9 @@ def _start_viewer():
     """A meshcat Visualizer with its own server on 127.0.0.1 (meshcat's banner, printed to
     stdout, is swallowed: stdout belongs to the caller)."""
     try:
-        import meshcat
+        with warnings.catch_warnings():  # meshcat 0.3.2 imports zmq.eventloop.ioloop (deprecated)
+            warnings.simplefilter("ignore", DeprecationWarning)
+            import meshcat
     except ImportError as exc:  # pragma: no cover - a dependency
         raise InputError(f"meshcat is needed for the replay: pip install meshcat ({exc})") from None
     with contextlib.redirect_stdout(io.StringIO()):

@@ -1,0 +1,29 @@
+"""The paper's 5-DOF case: the Eshed MK2 from q = 0 to (90, -90, 90, 0, 0) deg, N = 20,
+dt in [0.005, 0.25] s, starting from u = 0, dt = dt_min (paper: t_f = 0.56 s).
+
+    python examples/mk2_paper.py [OUTPUT_FOLDER]
+
+Writes result.json, result.csv, controls.png, positions.png, velocities.png and
+replay.html into OUTPUT_FOLDER (default: a new temporary folder).
+"""
+
+import sys
+import tempfile
+from pathlib import Path
+
+import tocopt
+from tocopt.examples import example_problem
+from tocopt.io import save_csv
+from tocopt.viz import save_plots
+
+out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="tocopt-mk2-"))
+
+problem = example_problem("mk2")
+solution = tocopt.solve(problem)
+print(solution.summary())
+
+solution.save(out / "result.json")
+save_csv(solution, out / "result.csv")
+save_plots(solution, out)
+solution.to_html(out / "replay.html")
+print(f"written to {out}")

@@ -1,0 +1,32 @@
+"""The paper's 2-DOF case on the planar two-link arm of robots/two_link.urdf (the URDF's
+comment block documents the arm): from (0, 0) to (90, 0) deg, N = 20, dt in
+[0.005, 0.15] s (paper: t_f = 0.389 s on its own, unpublished arm).
+
+    python examples/two_link.py [OUTPUT_FOLDER]
+"""
+
+import sys
+import tempfile
+from pathlib import Path
+
+import tocopt
+from tocopt.examples import EXAMPLES, ROBOTS_DIR, example_problem
+from tocopt.io import save_csv
+from tocopt.viz import save_plots
+
+urdf = ROBOTS_DIR / EXAMPLES["2dof"]["urdf"]
+if not urdf.is_file():
+    print(f"skipped: {urdf} does not exist, so the 2-DOF case cannot be solved")
+    sys.exit(0)
+
+out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="tocopt-2dof-"))
+
+problem = example_problem("2dof")
+solution = tocopt.solve(problem)
+print(solution.summary())
+
+solution.save(out / "result.json")
+save_csv(solution, out / "result.csv")
+save_plots(solution, out)
+solution.to_html(out / "replay.html")
+print(f"written to {out}")
