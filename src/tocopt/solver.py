@@ -125,6 +125,7 @@ class _Solver:
             self.tol = np.full(problem.n, pen.tol_position)
         self.guess: dict = {}
         self.refinements = 0
+        self._last_gn_alpha = 1.0
         self.max_refinements = 3
         # the last DOP853 check, (p, error): re-simulation is the costliest single call
         self._checked: tuple[np.ndarray, FinalStateError] | None = None
@@ -140,7 +141,8 @@ class _Solver:
         if float(current.gradient @ d) >= 0:  # not a descent direction: restart
             d = d_new
         alpha_max = trust_region_alpha(d, self.du_max, self.ddt_max, self.m)
-        ls = line_search(self.obj, current, d, alpha_max, self.settings.cg_line_search)
+        ls = line_search(self.obj, current, d, alpha_max, self.settings.cg_line_search,
+                         min_step=self.settings.switching.tol)
         return ls, d
 
     def _gn_iteration(self, current: Evaluation):
@@ -152,7 +154,13 @@ class _Solver:
         upper = np.minimum(self.obj.upper - p, self.tr_box)
         d = self.qp.step(S, current.residual, self.weights, self.N, lower, upper)
         alpha_max = trust_region_alpha(d, self.du_max, self.ddt_max, self.m)
-        ls = line_search(self.obj, current, d, alpha_max, self.settings.gn_line_search)
+        # Linearise the first trial only while full steps are being accepted: during the
+        # globalisation phase most first trials are rejected.
+        ls = line_search(self.obj, current, d, alpha_max, self.settings.gn_line_search,
+                         min_step=self.settings.switching.tol,
+                         linearize_first=self.settings.gn_line_search.linearize_first
+                         and self._last_gn_alpha >= 1.0)
+        self._last_gn_alpha = ls.alpha
         return ls, d
 
     # ------------------------------------------------------------------ one stage

@@ -61,14 +61,25 @@ def line_search(
     d: np.ndarray,
     alpha_max: float,
     settings: LineSearchSettings,
+    min_step: float = 0.0,
+    linearize_first: bool | None = None,
 ) -> LineSearchResult:
-    """Choose alpha along ``d`` from ``start`` (see module docstring)."""
+    """Choose alpha along ``d`` from ``start`` (see module docstring).
+
+    Parameters
+    ----------
+    min_step : float
+        Backtracking stops once ``|alpha d|`` falls below this: a step that short counts
+        as no step for the switching rule, so trying it is wasted work.
+    linearize_first : bool or None
+        Overrides ``settings.linearize_first`` for this search.
+    """
     if not np.isfinite(alpha_max) or alpha_max <= 0 or not np.any(d):
         return LineSearchResult(0.0, start, 0, False)
-    if settings.kind == "backtracking":
-        return _backtracking(obj, start, d, min(1.0, alpha_max), settings)
-    if settings.kind == "model":
-        return _backtracking(obj, start, d, min(model_alpha(obj, start, d), alpha_max), settings)
+    if settings.kind in ("backtracking", "model"):
+        alpha0 = 1.0 if settings.kind == "backtracking" else model_alpha(obj, start, d)
+        lin_first = settings.linearize_first if linearize_first is None else linearize_first
+        return _backtracking(obj, start, d, min(alpha0, alpha_max), settings, min_step, lin_first)
     return _grid(obj, start, d, alpha_max, settings)
 
 
@@ -118,13 +129,17 @@ def _grid(obj, start, d, alpha_max, settings) -> LineSearchResult:
     return LineSearchResult(float(best_alpha), best_eval, count, True)
 
 
-def _backtracking(obj, start, d, alpha0, settings) -> LineSearchResult:
+def _backtracking(obj, start, d, alpha0, settings, min_step, lin_first) -> LineSearchResult:
     alpha = alpha0
     if not (np.isfinite(alpha) and alpha > 0):
         return LineSearchResult(0.0, start, 0, False)
+    norm = float(np.linalg.norm(d))
+    count = 0
     for count in range(1, settings.max_trials + 1):
-        e = _trial(obj, start, d, alpha, with_jacobians=settings.linearize_first and count == 1)
+        if alpha * norm < min_step:
+            break
+        e = _trial(obj, start, d, alpha, with_jacobians=lin_first and count == 1)
         if np.isfinite(e.J) and e.J < start.J:
             return LineSearchResult(alpha, e, count, True)
         alpha *= settings.factor
-    return LineSearchResult(0.0, start, settings.max_trials, False)
+    return LineSearchResult(0.0, start, count, False)
