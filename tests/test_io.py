@@ -39,8 +39,10 @@ def test_round_trip_is_exact(mk2_result, tmp_path):
     path = mk2_result.save(tmp_path / "r.json")
     back = tocopt.load(path)
     _assert_same(mk2_result, back)
-    # the rebuilt problem is a working problem: its rollout gives the recorded states
-    assert np.array_equal(back.problem.rollout(back.controls, back.dt), mk2_result.states)
+    # the rebuilt problem is a working problem: its rollout gives the recorded states (to
+    # rounding: the solver's own rollout path may order the operations differently)
+    X = back.problem.rollout(back.controls, back.dt)
+    assert np.max(np.abs(X - mk2_result.states)) < 1e-12
     # and the file is plain JSON a user can read without tocopt
     data = json.loads(path.read_text())
     assert data["format"] == "tocopt-result" and data["format_version"] == tio.FORMAT_VERSION
