@@ -212,7 +212,7 @@ class TimeOptimalProblem:
 
         if self.control_bounds is not None:
             cb = self.control_bounds
-            if len(cb) != 2:
+            if not hasattr(cb, "__len__") or len(cb) != 2:
                 raise InputError("control_bounds must be a pair (lower, upper) of per-joint lists")
             ul = finite_vector(cb[0], m, "control_bounds lower", " [N m]")
             uu = finite_vector(cb[1], m, "control_bounds upper", " [N m]")

@@ -305,7 +305,7 @@ class Robot:
         names = [model.names[j] for j in range(1, model.njoints)]
 
         if torque_bounds is not None:
-            if len(torque_bounds) != 2:
+            if not hasattr(torque_bounds, "__len__") or len(torque_bounds) != 2:
                 raise InputError("torque_bounds must be a pair (lower, upper) of per-joint lists")
             lower = finite_vector(torque_bounds[0], m, "torque_bounds lower", " [N m]")
             upper = finite_vector(torque_bounds[1], m, "torque_bounds upper", " [N m]")
@@ -334,13 +334,44 @@ class Robot:
         if friction is None:
             K = np.array(model.damping, dtype=float)
         elif np.ndim(friction) == 0:
-            K = np.full(m, float(friction))
+            try:
+                K = np.full(m, float(friction))
+            except (TypeError, ValueError):
+                raise InputError(
+                    f"friction must be a number or a list of {m} numbers [N m s/rad], "
+                    f"got {friction!r}"
+                ) from None
         else:
             K = finite_vector(friction, m, "friction", " [N m s/rad]")
         if not np.all(np.isfinite(K)) or np.any(K < 0):
             raise InputError(
                 f"friction must be finite and >= 0 N m s/rad on every joint, got {K.tolist()}"
             )
+
+        # Joint ranges from the URDF: lower <= upper, or no configuration is admissible.
+        lo, hi = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
+        reversed_ = [i for i in range(m) if not lo[i] <= hi[i]]
+        if reversed_:
+            listing = ", ".join(f"'{names[i]}' [{lo[i]:g}, {hi[i]:g}]" for i in reversed_)
+            raise InputError(
+                f"{source}: joint ranges need <limit lower> <= <limit upper> (rad); {listing}"
+            )
+
+        # Every body's inertia must be physical: mass >= 0 and principal moments that are
+        # >= 0 and satisfy the triangle inequality (I1 + I2 >= I3). Pinocchio accepts any
+        # numbers, and the dynamics of a non-physical body are not those of a real arm.
+        for jid in range(1, model.njoints):
+            inertia = model.inertias[jid]
+            moments = np.sort(np.linalg.eigvalsh(np.array(inertia.inertia)))
+            scale = max(float(moments[-1]), 1e-300)
+            if (inertia.mass < 0 or moments[0] < -1e-9 * scale
+                    or moments[0] + moments[1] < moments[2] - 1e-9 * scale):
+                raise InputError(
+                    f"{source}: the body moved by joint '{model.names[jid]}' has a "
+                    f"non-physical inertia (mass {inertia.mass:g} kg, principal moments "
+                    f"{', '.join(f'{x:.4g}' for x in moments)} kg m^2); a real body needs "
+                    "mass >= 0 and moments >= 0 with each at most the sum of the other two"
+                )
 
         # The joint-space inertia must be positive definite, or the ODE is not defined.
         data = model.createData()
