@@ -101,7 +101,8 @@ def _urdf_has_continuous_or_floating(path: Path, locked: Sequence[str] = ()) -> 
         ):
             raise InputError(
                 f"{path}: joint '{joint.get('name')}' is {jtype}; tocopt supports "
-                "revolute joints only (type=\"revolute\" with <limit lower upper effort>)"
+                "revolute joints only (type=\"revolute\" with <limit lower upper effort>), "
+                f"or freeze it with locked_joints=['{joint.get('name')}']"
             )
         if jtype == "revolute" and joint.get("name") not in locked:
             # Pinocchio's URDF parser refuses these without naming the joint.
