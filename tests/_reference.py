@@ -1,0 +1,110 @@
+"""Independent references for the solver's answers.
+
+``direct_min_time`` solves the same discrete problem as tocopt (the paper's Problem 2:
+N piecewise-constant controls, one interval width dt) by a different method: scipy's
+SLSQP on ``min N dt`` with the terminal state as a hard equality constraint
+``x_N(p) = x_f`` (no penalty, no CG/Gauss-Newton, no line search of tocopt's), using only
+the problem's rollout and its exact final-state Jacobian ``S = dx_N/dp``.
+
+``resimulated_final_state`` re-integrates piecewise-constant controls with scipy's DOP853
+directly from the problem's right-hand side, independently of the solver's own report.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import minimize
+
+
+@dataclass
+class DirectResult:
+    t_final: float
+    controls: np.ndarray
+    dt: float
+    constraint_violation: float  # max |x_N - x_f| (fixed-step map) at the end
+    success: bool
+    message: str
+    iterations: int
+
+
+def direct_min_time(problem, controls, dt, maxiter: int = 500, ftol: float = 1e-12) -> DirectResult:
+    """SLSQP with ``x_N = x_f`` as a hard equality constraint, from (controls, dt).
+
+    The variables are scaled to order one: ``z = [u / u_scale, dt / dt_scale]``.
+    """
+    N, m = problem.N, problem.m
+    lo_u, hi_u = np.array(problem.u_lower), np.array(problem.u_upper)
+    u_scale = np.tile(np.maximum(np.abs(lo_u), np.abs(hi_u)), N)
+    dt_scale = float(dt)
+    scale = np.concatenate((u_scale, [dt_scale]))
+    xf = np.array(problem.xf)
+    t_ref = N * dt_scale
+
+    def unpack(z):
+        p = z * scale
+        return p[:-1].reshape(N, m), float(p[-1])
+
+    cache: dict = {}
+
+    def final_state(z):
+        key = z.tobytes()
+        if cache.get("x_key") != key:
+            U, t = unpack(z)
+            cache["x_key"], cache["x"] = key, problem.final_state(U, t)
+        return cache["x"]
+
+    def jacobian(z):
+        key = z.tobytes()
+        if cache.get("S_key") != key:
+            U, t = unpack(z)
+            xN, S = problem.final_state_jacobian(U, t)
+            cache["S_key"], cache["S"] = key, S
+            cache["x_key"], cache["x"] = key, xN
+        return cache["S"]
+
+    def objective(z):
+        return N * z[-1] * dt_scale / t_ref
+
+    def objective_grad(z):
+        g = np.zeros_like(z)
+        g[-1] = N * dt_scale / t_ref
+        return g
+
+    def cons(z):
+        return final_state(z) - xf
+
+    def cons_jac(z):
+        return jacobian(z) * scale[None, :]
+
+    lower = np.concatenate((np.tile(lo_u, N), [problem.dt_bounds[0]])) / scale
+    upper = np.concatenate((np.tile(hi_u, N), [problem.dt_bounds[1]])) / scale
+    z0 = np.clip(np.concatenate((np.ravel(controls), [dt])) / scale, lower, upper)
+    res = minimize(
+        objective, z0, jac=objective_grad, method="SLSQP",
+        bounds=list(zip(lower, upper)),
+        constraints=[{"type": "eq", "fun": cons, "jac": cons_jac}],
+        options={"maxiter": maxiter, "ftol": ftol},
+    )
+    U, t = unpack(np.clip(res.x, lower, upper))
+    viol = float(np.max(np.abs(problem.final_state(U, t) - xf)))
+    return DirectResult(N * t, U, t, viol, bool(res.success), str(res.message), int(res.nit))
+
+
+def resimulated_final_state(problem, controls, dt, rtol=1e-11, atol=1e-12) -> np.ndarray:
+    """x_N by DOP853, one initial-value problem per interval, from the problem's f."""
+    f = problem.workspace().dynamics.f
+    x = np.array(problem.x0, dtype=float)
+    for k, u in enumerate(np.asarray(controls, dtype=float)):
+        sol = solve_ivp(lambda _t, y, u=u: f(y, u), (k * dt, (k + 1) * dt), x,
+                        method="DOP853", rtol=rtol, atol=atol)
+        assert sol.success, sol.message
+        x = sol.y[:, -1]
+    return x
+
+
+def interpolate_controls(controls, factor: int) -> np.ndarray:
+    """Piecewise-constant controls on a grid ``factor`` times finer (each repeated)."""
+    return np.repeat(np.asarray(controls), factor, axis=0)
