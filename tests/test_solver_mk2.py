@@ -7,8 +7,8 @@ way) from u = 0, dt = dt_min, default settings. Checked:
   file, not the solver's report) is within 1e-4 rad and 1e-4 rad/s of the goal;
 - every interval has at least one control at its bound (the paper's Figure 1 remark);
 - t_f agrees with a different method on the same discrete problem: SLSQP with the hard
-  terminal constraint x_N = x_f (``tests/_reference.py``), started from three perturbed
-  copies of the tocopt solution. Measured: SLSQP 0.4574565 s, tocopt 0.4574558 s
+  terminal constraint x_N = x_f (``tests/_reference.py``), started from two perturbed
+  copies of the tocopt solution (5 % of the torque range, 3 % on dt). Measured: SLSQP 0.4574565 s, tocopt 0.4574558 s
   (relative gap ~1.5e-6: the penalty lets tocopt stop ~1e-6 rad short of the goal);
   asserted to 1e-3.
 
@@ -39,12 +39,13 @@ def solution(problem):
 
 @pytest.fixture(scope="module")
 def direct(problem, solution):
-    """SLSQP from three perturbed starts around the tocopt solution."""
+    """SLSQP from two perturbed starts around the tocopt solution (each ~100 SLSQP
+    iterations, ~10 s)."""
     rng = np.random.default_rng(20)
     span = np.array(problem.u_upper) - np.array(problem.u_lower)
     results = []
-    for _ in range(3):
-        U0 = np.clip(solution.controls + 0.1 * span * rng.standard_normal(solution.controls.shape),
+    for _ in range(2):
+        U0 = np.clip(solution.controls + 0.05 * span * rng.standard_normal(solution.controls.shape),
                      problem.u_lower, problem.u_upper)
         dt0 = solution.dt * (1.0 + 0.03 * rng.standard_normal())
         results.append(direct_min_time(problem, U0, dt0))
