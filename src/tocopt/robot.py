@@ -264,7 +264,8 @@ class Robot:
             torque_limits=torque_limits,
             torque_bounds=torque_bounds,
             friction=friction,
-            package_dirs=[str(root.parent), str(root)],
+            # package://example-robot-data/robots/... resolves against share/
+            package_dirs=[str(root.parent.parent), str(root.parent), str(root)],
             locked_joints=locked,
             name=key,
         )

@@ -6,7 +6,7 @@ search on every iteration, ``eps = 1e-3``, trust region ``u_max / 2`` and 0.5 s.
 ``SolverSettings()`` (the default) keeps the same method and switching rule but tries the
 Gauss-Newton step at full length first and the CG step at the minimiser of the
 Gauss-Newton model along it (backtracking from there: a few rollouts per iteration instead
-of 42), and uses ``eps = 1e-6`` (see :class:`GaussNewtonSettings`).
+of 42), and uses ``eps = 1e-8`` (see :class:`GaussNewtonSettings`).
 """
 
 from __future__ import annotations
@@ -85,11 +85,22 @@ class GaussNewtonSettings:
     flat in the directions the final state does not see (the null space of S, 24 of the
     MK2's 101 directions at its optimum), and there ``eps`` alone limits the step to
     ``-g / (2 eps)``: with 1e-3 the MK2 solve creeps (J falls by ~1e-5 per iteration,
-    300 iterations without converging). The default 1e-6 still keeps the QP strictly
-    convex; the trust region and the line search bound the step.
+    300 iterations without converging). Measured iterations to convergence (cap 400):
+
+    ==========  =====  =====  ======  =====  =====
+    eps         MK2    2-DOF  MK2/40  UR5    Panda
+    ==========  =====  =====  ======  =====  =====
+    1e-6        29     19     78      >400   >400
+    1e-7        24     19     29      342    210
+    1e-8        24     19     30      40     56
+    ==========  =====  =====  ======  =====  =====
+
+    The default 1e-8 still keeps the QP strictly convex; the trust region and the line
+    search bound the step. Smaller eps makes the QP more LP-like, and proxsuite needs
+    more iterations for it (hundreds at N m = 200).
     """
 
-    eps: float = 1e-6
+    eps: float = 1e-8
     qp_eps_abs: float = 1e-9
     qp_max_iter: int = 1000
 

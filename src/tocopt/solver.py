@@ -305,7 +305,8 @@ class _Solver:
 
     def _solution(self, current: Evaluation, status: Status, message: str) -> Solution:
         U, dt = self.obj.unpack(current.p)
-        states = current.lin.X if current.lin is not None else self.problem.rollout(U, dt)
+        # the plain rollout, so that sol.states is exactly what problem.rollout gives
+        states = self.problem.rollout(U, dt)
         err = self._final_state_error(current)
         if status is Status.CONVERGED and not (
             np.all(np.abs(err.residual_resimulated) <= self.tol)
