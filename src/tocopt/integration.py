@@ -187,24 +187,23 @@ def _rollout_robot(dyn: RobotDynamics, x0, U, dt, S):
     N = U.shape[0]
     X = np.empty((N + 1, 2 * m))
     X[0] = x0
-    q = np.array(x0[:m], dtype=float)
-    v = np.array(x0[m:], dtype=float)
+    x = np.array(x0, dtype=float)
     h = dt / S
     h2, h6 = 0.5 * h, h / 6.0
+    rk4 = np.array([h6, 2.0 * h6, 2.0 * h6, h6])
+    kt = np.empty((4, 2 * m))  # stage derivatives [v_i, a_i]
     for k in range(N):
         u = U[k]
         for _ in range(S):
-            a1 = aba(model, data, q, v, u - K * v)
-            v2 = v + h2 * a1
-            a2 = aba(model, data, q + h2 * v, v2, u - K * v2)
-            v3 = v + h2 * a2
-            a3 = aba(model, data, q + h2 * v2, v3, u - K * v3)
-            v4 = v + h * a3
-            a4 = aba(model, data, q + h * v3, v4, u - K * v4)
-            q = q + h6 * (v + 2.0 * (v2 + v3) + v4)
-            v = v + h6 * (a1 + 2.0 * (a2 + a3) + a4)
-        X[k + 1, :m] = q
-        X[k + 1, m:] = v
+            xi = x
+            for i, c in ((0, h2), (1, h2), (2, h), (3, 0.0)):
+                vi = xi[m:]
+                kt[i, :m] = vi
+                kt[i, m:] = aba(model, data, xi[:m], vi, u - K * vi)
+                if c:
+                    xi = x + c * kt[i]
+            x = x + rk4 @ kt
+        X[k + 1] = x
     return X
 
 
@@ -225,28 +224,27 @@ def _linearize_robot(dyn: RobotDynamics, x0, U, dt, S):
     ks = np.empty((T, 4, n))  # stage derivatives [v_i, a_i]
     X = np.empty((N + 1, n))
     X[0] = x0
-    q = np.array(x0[:m], dtype=float)
-    v = np.array(x0[m:], dtype=float)
+    x = np.array(x0, dtype=float)
+    rk4 = np.array([h6, 2.0 * h6, 2.0 * h6, h6])
     t = 0
+    # Python-level numpy calls cost about as much as the ABA derivatives themselves at
+    # this size: the loop keeps them few (one stage state, one weighted sum per substep).
     for k in range(N):
         u = U[k]
         for _ in range(S):
             kt, dqt, dvt, mt = ks[t], dq[t], dv[t], minv[t]
-            qi, vi = q, v
+            xi = x
             for i, c in ((0, h2), (1, h2), (2, h), (3, 0.0)):
+                vi = xi[m:]
                 # the returned arrays alias data: copy them before the next call
-                dqt[i], dvt[i], mt[i] = deriv(model, data, qi, vi, u - K * vi)
-                ai = data.ddq
+                dqt[i], dvt[i], mt[i] = deriv(model, data, xi[:m], vi, u - K * vi)
                 kt[i, :m] = vi
-                kt[i, m:] = ai
+                kt[i, m:] = data.ddq
                 if c:
-                    qi = q + c * vi
-                    vi = v + c * ai
-            q = q + h6 * (kt[0, :m] + 2.0 * (kt[1, :m] + kt[2, :m]) + kt[3, :m])
-            v = v + h6 * (kt[0, m:] + 2.0 * (kt[1, m:] + kt[2, m:]) + kt[3, m:])
+                    xi = x + c * kt[i]
+            x = x + rk4 @ kt
             t += 1
-        X[k + 1, :m] = q
-        X[k + 1, m:] = v
+        X[k + 1] = x
     fx = np.zeros((T, 4, n, n))
     fx[:, :, :m, m:] = np.eye(m)
     fx[:, :, m:, :m] = dq
