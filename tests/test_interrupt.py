@@ -89,11 +89,6 @@ def test_interrupted_solution_can_warm_start_the_next_solve(problem):
     )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="solver.py: a KeyboardInterrupt inside a penalty stage returns the iterate the "
-    "stage started from, not the last accepted one (the stage's progress is lost)",
-)
 @pytest.mark.parametrize("after", [4, 9])
 def test_interrupt_keeps_the_progress_of_the_current_stage(problem, after):
     callback, seen = interrupt_after(after)

@@ -102,7 +102,7 @@ class GaussNewtonSettings:
 
     eps: float = 1e-8
     qp_eps_abs: float = 1e-9
-    qp_max_iter: int = 1000
+    qp_max_iter: int = 500
 
 
 @dataclass(frozen=True)
@@ -113,6 +113,16 @@ class SwitchingSettings:
 
     n_cg: int = 3
     tol: float = 1e-5
+    ftol: float = 1e-8
+    """A Gauss-Newton iteration also counts as small when its QP predicts a decrease of J
+    below ``ftol * max(1, |J|)``: on singular arcs J is flat in directions that steps of
+    1e-3 keep drifting along (2-DOF with dt in [0.0385, 0.04]: 500 iterations at J falling
+    3e-9 each). 0 in the paper preset, which stops on the step alone."""
+    stationarity_tol: float = 1e-6
+    """After the rule terminates, one more Gauss-Newton QP is solved at the result: if it
+    still predicts a decrease of J above ``stationarity_tol * max(1, |J|)`` the point is
+    not optimal and the status is ``stalled``, whatever the step sizes said (CG alone
+    stops on small steps far from the optimum in badly scaled problems)."""
 
 
 @dataclass(frozen=True)
@@ -142,7 +152,7 @@ class PenaltySettings:
     """
 
     q_initial: Any = 1e4
-    q_max: float = 1e9
+    q_max: float = 1e7
     tol_position: float = 1e-4
     tol_velocity: float = 1e-4
     target: float = 0.3
@@ -196,6 +206,7 @@ class SolverSettings:
             cg_line_search=LineSearchSettings(kind="grid"),
             gn_line_search=LineSearchSettings(kind="grid"),
             gauss_newton=GaussNewtonSettings(eps=1e-3),
+            switching=SwitchingSettings(ftol=0.0),
             restart_with_cg=True,
         )
         return replace(base, **changes)
@@ -213,36 +224,86 @@ class SolverSettings:
         return replace(self, **changes)
 
     def validate(self, n: int) -> None:
-        """Raise InputError on settings that cannot work (before any solve)."""
+        """Raise InputError on settings that cannot work (before any solve).
+
+        Every number must be finite and of the right sign; ``n`` is the state dimension
+        (the length a per-state Q must have).
+        """
+
+        def number(value, name: str, *, low: float = 0.0, strict: bool = True) -> float:
+            try:
+                x = float(value)
+            except (TypeError, ValueError):
+                raise InputError(f"{name} must be a number, got {value!r}") from None
+            if not np.isfinite(x) or (x <= low if strict else x < low):
+                sign = ">" if strict else ">="
+                raise InputError(f"{name} must be finite and {sign} {low:g}, got {value!r}")
+            return x
+
+        def whole(value, name: str, low: int) -> int:
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+                raise InputError(f"{name} must be a whole number >= {low}, got {value!r}")
+            if value < low:
+                raise InputError(f"{name} must be >= {low}, got {value}")
+            return int(value)
+
         if self.method not in ("switching", "cg", "gn"):
             raise InputError(f"method must be 'switching', 'cg' or 'gn', got {self.method!r}")
         for ls, name in ((self.cg_line_search, "cg_line_search"), (self.gn_line_search, "gn_line_search")):
+            if not isinstance(ls, LineSearchSettings):
+                raise InputError(f"{name} must be a tocopt.LineSearchSettings")
             if ls.kind not in ("grid", "backtracking", "model"):
                 raise InputError(
                     f"{name}.kind must be 'grid', 'backtracking' or 'model', got {ls.kind!r}"
                 )
-            if ls.trials < 2 or ls.refine < 0 or not (0 < ls.span < 1):
-                raise InputError(f"{name}: need trials >= 2, refine >= 0, 0 < span < 1")
-            if not (0 < ls.factor < 1) or ls.max_trials < 1:
-                raise InputError(f"{name}: need 0 < factor < 1 and max_trials >= 1")
-        q = np.array(self.penalty.q_initial, dtype=float)
+            whole(ls.trials, f"{name}.trials", 2)
+            whole(ls.refine, f"{name}.refine", 0)
+            whole(ls.max_trials, f"{name}.max_trials", 1)
+            if not (0 < number(ls.span, f"{name}.span") < 1):
+                raise InputError(f"{name}.span must lie in (0, 1), got {ls.span!r}")
+            if not (0 < number(ls.factor, f"{name}.factor") < 1):
+                raise InputError(f"{name}.factor must lie in (0, 1), got {ls.factor!r}")
+        pen = self.penalty
+        try:
+            q = np.array(pen.q_initial, dtype=float)
+        except (TypeError, ValueError):
+            q = np.array([np.nan])
         if q.ndim == 0:
             q = np.full(n, float(q))
         if q.shape != (n,) or not np.all(np.isfinite(q)) or np.any(q <= 0):
             raise InputError(
                 f"penalty.q_initial (the weight Q) must be a positive number or {n} positive "
-                f"numbers, got {self.penalty.q_initial!r}"
+                f"numbers, got {pen.q_initial!r}"
             )
-        if self.penalty.tol_position <= 0 or self.penalty.tol_velocity <= 0:
-            raise InputError("penalty tolerances must be > 0")
-        if self.gauss_newton.eps <= 0:
-            raise InputError(f"gauss_newton.eps must be > 0, got {self.gauss_newton.eps}")
-        if self.trust_region.du_fraction <= 0 or self.trust_region.ddt_max <= 0:
-            raise InputError("trust region sizes must be > 0")
-        if self.switching.n_cg < 1 or self.switching.tol <= 0:
-            raise InputError("switching: need n_cg >= 1 and tol > 0")
-        if int(self.max_iterations) < 1:
-            raise InputError(f"max_iterations must be >= 1, got {self.max_iterations}")
+        if number(pen.q_max, "penalty.q_max") < q.max():
+            raise InputError(
+                f"penalty.q_max ({pen.q_max:g}) must be >= the largest initial weight ({q.max():g})"
+            )
+        number(pen.tol_position, "penalty.tol_position")
+        number(pen.tol_velocity, "penalty.tol_velocity")
+        if not (0 < number(pen.target, "penalty.target") <= 1):
+            raise InputError(f"penalty.target must lie in (0, 1], got {pen.target!r}")
+        if number(pen.growth_max, "penalty.growth_max") < number(pen.growth_min, "penalty.growth_min", low=1.0, strict=False):
+            raise InputError("penalty.growth_max must be >= penalty.growth_min (>= 1)")
+        gn = self.gauss_newton
+        number(gn.eps, "gauss_newton.eps")
+        number(gn.qp_eps_abs, "gauss_newton.qp_eps_abs")
+        whole(gn.qp_max_iter, "gauss_newton.qp_max_iter", 1)
+        number(self.trust_region.du_fraction, "trust_region.du_fraction")
+        number(self.trust_region.ddt_max, "trust_region.ddt_max")
+        sw = self.switching
+        whole(sw.n_cg, "switching.n_cg", 1)
+        number(sw.tol, "switching.tol")
+        number(sw.ftol, "switching.ftol", strict=False)
+        number(sw.stationarity_tol, "switching.stationarity_tol")
+        whole(self.max_iterations, "max_iterations", 1)
+        if self.callback is not None and not callable(self.callback):
+            raise InputError(f"callback must be callable (called with each IterationRecord), got {self.callback!r}")
+        if self.jacobians is not None and self.jacobians not in ("analytic", "perturbation", "perturbation-central"):
+            raise InputError(
+                "jacobians must be None, 'analytic', 'perturbation' or 'perturbation-central', "
+                f"got {self.jacobians!r}"
+            )
 
     def initial_weights(self, n: int) -> np.ndarray:
         q = np.array(self.penalty.q_initial, dtype=float)

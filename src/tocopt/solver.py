@@ -126,6 +126,8 @@ class _Solver:
         self.guess: dict = {}
         self.refinements = 0
         self._last_gn_alpha = 1.0
+        self._stationary = False
+        self._check_qp: GaussNewtonQP | None = None
         self.max_refinements = 3
         # the last DOP853 check, (p, error): re-simulation is the costliest single call
         self._checked: tuple[np.ndarray, FinalStateError] | None = None
@@ -161,7 +163,33 @@ class _Solver:
                          linearize_first=self.settings.gn_line_search.linearize_first
                          and self._last_gn_alpha >= 1.0)
         self._last_gn_alpha = ls.alpha
+        gain = self.qp.predicted_decrease(S, current.residual, self.weights, self.N, d)
+        self._stationary = gain <= self.settings.switching.ftol * max(1.0, abs(current.J))
         return ls, d
+
+    def _gauss_newton_gain(self, current: Evaluation) -> float:
+        """Decrease of J that one more Gauss-Newton step predicts at ``current``.
+
+        Solved with the paper's eps = 1e-3 (or the solve's, if larger) in a QP of its own:
+        any eps > 0 gives a descent step wherever one exists, and a large one keeps the QP
+        well conditioned even at the largest penalty weights (at Q = 1e9 and eps = 1e-8
+        proxsuite stops at its iteration limit with a meaningless step).
+        """
+        if current.lin is None:
+            current = self.obj.linearize(current.p)
+        if self._check_qp is None:
+            gn = self.settings.gauss_newton
+            self._check_qp = GaussNewtonQP(
+                self.problem.num_variables, self.problem.n, replace(gn, eps=max(gn.eps, 1e-3))
+            )
+        S = current.lin.final_state_jacobian()
+        p = current.p
+        lower = np.maximum(self.obj.lower - p, -self.tr_box)
+        upper = np.minimum(self.obj.upper - p, self.tr_box)
+        d = self._check_qp.step(S, current.residual, self.weights, self.N, lower, upper)
+        if not self._check_qp.solved:
+            return np.inf  # nothing certified: do not call it an optimum
+        return self._check_qp.predicted_decrease(S, current.residual, self.weights, self.N, d)
 
     # ------------------------------------------------------------------ one stage
     def _stage(self, current: Evaluation, stage: int, start_with_cg: bool) -> tuple[Evaluation, bool]:
@@ -178,6 +206,7 @@ class _Solver:
             # every iteration starts from a linearisation at the current point
             if current.lin is None:
                 current = self.obj.linearize(current.p)
+            self._stationary = False
             if mode == "CG":
                 if prev_mode != "CG":
                     d_old = None
@@ -188,7 +217,8 @@ class _Solver:
             new = ls.point
             step = float(np.linalg.norm(new.p - current.p))
             current = new
-            rule.report(step)
+            self.current = current  # what an interrupt returns
+            rule.report(step, self._stationary)
             prev_mode = mode
             self.iteration += 1
             U, dt = self.obj.unpack(current.p)
@@ -217,6 +247,7 @@ class _Solver:
         self.guess = {"controls": U0.tolist(), "dt": float(dt0)}
         p0 = clip(self.obj.pack(U0, dt0), self.obj.lower, self.obj.upper)
         current = self.obj.evaluate(p0)
+        self.current = current
         status, message = Status.MAX_ITERATIONS, "iteration limit reached"
         pen = self.settings.penalty
         stage = 0
@@ -224,29 +255,42 @@ class _Solver:
             while True:
                 start_cg = stage == 0 or self.settings.restart_with_cg
                 current, terminated = self._stage(current, stage, start_cg)
+                self.current = current
+                dt = current.p[-1]
+                at_dt_max = dt >= self.problem.dt_bounds[1] * (1 - 1e-9)
                 if not terminated:
                     status = Status.MAX_ITERATIONS
                     message = f"iteration limit ({self.settings.max_iterations}) reached"
+                    r = np.abs(current.residual)
+                    if at_dt_max and np.any(r > self.tol):
+                        status = Status.UNREACHABLE
+                        message += (f" with dt at its upper bound and the goal not reached "
+                                    f"(residual {r.max():.3g}): it is likely out of reach "
+                                    f"within N * dt_max = {self.N * dt:.4g} s")
+                    break
+                # the re-simulated final state decides; the fixed-step one can only differ
+                # from it by the integration error
+                err = self._final_state_error(current)
+                r_ref = np.abs(err.residual_resimulated)
+                if np.all(r_ref <= self.tol):
+                    status, message = self._optimality(current)
                     break
                 r = np.abs(current.residual)
-                if np.all(r <= self.tol):
-                    # the fixed-step residual is small; the re-simulated one decides below
-                    err = self._final_state_error(current)
-                    if np.all(np.abs(err.residual_resimulated) <= self.tol):
-                        status, message = Status.CONVERGED, "switching rule terminated; final state within tolerance"
-                        break
-                    gap = np.abs(err.residual - err.residual_resimulated)
-                    if np.any(gap > 0.5 * self.tol) and self.refinements < self.max_refinements:
-                        # The fixed-step map itself is off by a share of the tolerance
-                        # (fast friction transients of large amplitude): no weight can
-                        # fix that. Halve the substep and carry on from here.
-                        current = self._refine_integrator(current)
-                        stage += 1
-                        continue
-                    r = np.maximum(r, np.abs(err.residual_resimulated))
-                dt = current.p[-1]
-                at_dt_max = dt >= self.problem.dt_bounds[1] * (1 - 1e-9)
+                gap = np.abs(err.residual - err.residual_resimulated)
+                if (np.all(r <= self.tol) and np.any(gap > 0.5 * self.tol)
+                        and self.refinements < self.max_refinements):
+                    # The fixed-step map itself is off by a share of the tolerance
+                    # (fast friction transients of large amplitude): no weight can fix
+                    # that. Halve the substep and carry on from here.
+                    current = self._refine_integrator(current)
+                    self.current = current
+                    stage += 1
+                    continue
+                r = np.maximum(r, r_ref)
                 if self.weights.max() >= pen.q_max:
+                    status, message = self._optimality(current)
+                    if status is Status.STALLED:
+                        break
                     if at_dt_max:
                         status = Status.UNREACHABLE
                         message = (f"goal not reached within N * dt_max = {self.N * dt:.4g} s: "
@@ -262,10 +306,29 @@ class _Solver:
                 self.obj.weights = self.weights
                 # J changed with Q: re-evaluate the iterate at the new weights
                 current = Evaluation(current.p, self.obj.value_of(dt, current.residual), current.residual)
+                self.current = current
                 stage += 1
         except KeyboardInterrupt:
+            # the last accepted iterate: every accepted step lowered J at the weights then
+            # in force, so it is the best point of the current stage
+            current = self.current
             status, message = Status.INTERRUPTED, "interrupted by the user; best iterate so far"
         return self._solution(current, status, message)
+
+    def _optimality(self, current: Evaluation) -> tuple[Status, str]:
+        """CONVERGED if no Gauss-Newton step still predicts a real decrease, else STALLED."""
+        gain = self._gauss_newton_gain(current)
+        if not np.isfinite(gain):
+            return Status.STALLED, (
+                f"the {self.settings.method} rule stopped on small steps, but optimality "
+                "could not be checked (the Gauss-Newton QP did not converge)"
+            )
+        if gain > self.settings.switching.stationarity_tol * max(1.0, abs(current.J)):
+            return Status.STALLED, (
+                f"the {self.settings.method} rule stopped on small steps, but a Gauss-Newton "
+                f"step still predicts J lower by {gain:.3g}: not an optimum"
+            )
+        return Status.CONVERGED, "switching rule terminated; final state within tolerance"
 
     def _refine_integrator(self, current: Evaluation) -> Evaluation:
         """Continue on the same problem with half the RK4 substep."""

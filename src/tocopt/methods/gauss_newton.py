@@ -27,6 +27,22 @@ from ..settings import GaussNewtonSettings
 _FREE = 1e20  # proxsuite's "no bound" for the lifted variables y
 
 
+def _aligned(shape: tuple[int, ...], align: int = 64) -> np.ndarray:
+    """A zeroed float64 array whose data starts on an ``align``-byte boundary.
+
+    proxsuite 0.8's results depend on the alignment of the input arrays: with numpy's
+    ordinary 16-byte alignment the same QP gives answers that differ by ~1e-9 from one
+    allocation to the next, and solves stop being repeatable within a process. (They
+    also vary with the state of the heap its own buffers come from, so solves in two
+    processes can still differ; in the flat directions of a small eps such a difference
+    grows to ~1e-2 in the step.)
+    """
+    count = int(np.prod(shape))
+    raw = np.zeros(count * 8 + align, dtype=np.uint8)
+    offset = (-raw.ctypes.data) % align
+    return raw[offset : offset + count * 8].view(np.float64).reshape(shape)
+
+
 class GaussNewtonQP:
     """One proxsuite dense QP with box constraints, reused across iterations.
 
@@ -51,10 +67,18 @@ class GaussNewtonQP:
         self._initialised = False
         self.last_status = None
         self.last_iterations = 0
-        self._A = np.zeros((nx, nvar + nx))
+        nz = nvar + nx
+        # persistent, aligned inputs (see _aligned); the constant parts are filled once
+        self._H = _aligned((nz, nz))
+        self._g = _aligned((nz,))
+        self._A = _aligned((nx, nz))
         self._A[:, nvar:] = -np.eye(nx)
-        self._b = np.zeros(nx)
-        self._free = np.full(nx, _FREE)
+        self._b = _aligned((nx,))
+        self._lb = _aligned((nz,))
+        self._ub = _aligned((nz,))
+        self._lb[nvar:] = -_FREE
+        self._ub[nvar:] = _FREE
+        self._H[np.arange(nvar), np.arange(nvar)] = 2.0 * settings.eps
 
     def step(
         self,
@@ -84,17 +108,16 @@ class GaussNewtonQP:
             # proxsuite reports such a box as solved: refuse it here
             raise ValueError("Gauss-Newton box has lower > upper")
         nv, nx = self.nvar, self.nx
-        H = np.zeros((nv + nx, nv + nx))
-        H[np.arange(nv), np.arange(nv)] = 2.0 * self.settings.eps
+        H, g, A = self._H, self._g, self._A
         H[np.arange(nv, nv + nx), np.arange(nv, nv + nx)] = 2.0 * weights
-        g = np.zeros(nv + nx)
+        g[:] = 0.0
         g[nv - 1] = N
         g[nv:] = 2.0 * weights * residual
-        self._A[:, :nv] = S
-        lb = np.concatenate((lower, -self._free))
-        ub = np.concatenate((upper, self._free))
+        A[:, :nv] = S
+        self._lb[:nv] = lower
+        self._ub[:nv] = upper
         if not self._initialised:
-            self.qp.init(H, g, self._A, self._b, None, None, None, lb, ub)
+            self.qp.init(H, g, A, self._b, None, None, None, self._lb, self._ub)
             self.qp.solve()
             # Warm starts need a previous result: asking for one before the first solve
             # crashes proxsuite 0.8.
@@ -103,9 +126,21 @@ class GaussNewtonQP:
             )
             self._initialised = True
         else:
-            self.qp.update(H=H, g=g, A=self._A, b=self._b, l_box=lb, u_box=ub)
+            self.qp.update(H=H, g=g, A=A, b=self._b, l_box=self._lb, u_box=self._ub)
             self.qp.solve()
         self.last_status = self.qp.results.info.status
         self.last_iterations = int(self.qp.results.info.iter)
         # proxsuite may overshoot the box by about eps_abs
         return np.clip(self.qp.results.x[:nv], lower, upper)
+
+    @property
+    def solved(self) -> bool:
+        """Whether the last QP reached proxsuite's tolerance."""
+        return self.last_status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+
+    @staticmethod
+    def predicted_decrease(S, residual, weights, N, d) -> float:
+        """What the Gauss-Newton model says step d lowers J by:
+        ``|r|_Q^2 - N d_dt - |r + S d|_Q^2``."""
+        r1 = residual + S @ d
+        return float(residual @ (weights * residual) - N * d[-1] - r1 @ (weights * r1))

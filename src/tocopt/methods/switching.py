@@ -48,11 +48,15 @@ class SwitchingRule:
         """True on the first CG iteration of a block (no previous CG direction)."""
         return self.mode == "CG" and self._count == 0
 
-    def report(self, step: float) -> None:
-        """Record the norm of the step just taken and decide what comes next."""
+    def report(self, step: float, stationary: bool = False) -> None:
+        """Record the norm of the step just taken and decide what comes next.
+
+        ``stationary`` marks a Gauss-Newton iteration whose model predicts no meaningful
+        decrease of J: it counts as a small step.
+        """
         small_cg = step <= self.tol
         if self.phase == "gn":
-            if step < self.tol:
+            if step < self.tol or stationary:
                 if self.method_kind == "gn":
                     self.terminated = True
                 else:
