@@ -118,7 +118,8 @@ def _grid(obj, start, d, alpha_max, settings) -> LineSearchResult:
         ratio = settings.span ** (1.0 / (n - 1))
         hi = alphas[best - 1] if best > 0 else alphas[0]
         lo = alphas[best + 1] if best + 1 < n else alphas[-1] * ratio
-        fine = np.geomspace(lo, hi, settings.refine)
+        # `refine` new values strictly inside [lo, hi]: both ends were tried already
+        fine = np.geomspace(lo, hi, settings.refine + 2)[1:-1]
         for a in fine:
             e = _trial(obj, start, d, a)
             count += 1
