@@ -131,10 +131,17 @@ def _grid(obj, start, d, alpha_max, settings) -> LineSearchResult:
 
 
 def _backtracking(obj, start, d, alpha0, settings, min_step, lin_first) -> LineSearchResult:
+    """Shrink alpha until J decreases.
+
+    After a failed trial the next alpha minimises the quadratic through J(0), its slope
+    along d and J(alpha), kept within [alpha / 10, factor * alpha] (Nocedal & Wright,
+    sec. 3.5); plain halving where the slope is not known.
+    """
     alpha = alpha0
     if not (np.isfinite(alpha) and alpha > 0):
         return LineSearchResult(0.0, start, 0, False)
     norm = float(np.linalg.norm(d))
+    slope = float(start.gradient @ d) if start.gradient is not None else np.nan
     count = 0
     for count in range(1, settings.max_trials + 1):
         if alpha * norm < min_step:
@@ -142,5 +149,10 @@ def _backtracking(obj, start, d, alpha0, settings, min_step, lin_first) -> LineS
         e = _trial(obj, start, d, alpha, with_jacobians=lin_first and count == 1)
         if np.isfinite(e.J) and e.J < start.J:
             return LineSearchResult(alpha, e, count, True)
-        alpha *= settings.factor
+        shrunk = settings.factor * alpha
+        if np.isfinite(e.J) and slope < 0:
+            curvature = (e.J - start.J - slope * alpha) / alpha**2
+            if curvature > 0:
+                shrunk = min(max(-slope / (2.0 * curvature), 0.1 * alpha), shrunk)
+        alpha = shrunk
     return LineSearchResult(0.0, start, count, False)
