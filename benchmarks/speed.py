@@ -160,22 +160,20 @@ def solve_mk2(repeat: int, paper_iterations: int) -> None:
 
 
 def scaling(repeat: int, Ns: list[int]) -> None:
-    print("\n## Scaling with N (MK2)")
-    print(f"{'N':>5} {'t_f [s]':>10} {'iters':>6} {'lin':>5} {'wall [s]':>24} {'lin [ms]':>10} {'QP vars':>8}")
-    prev = None
+    print("\n## Scaling with N (MK2; the paper's start u = 0, dt = dt_min; dt_min scaled by 20 / N so "
+          "that N * dt_min stays 0.1 s)")
+    print(f"{'N':>5} {'t_f [s]':>10} {'iters':>6} {'lin':>5} {'wall [s]':>24} {'lin [ms]':>10} "
+          f"{'QP [ms]':>9} {'QP vars':>8}")
     for N in Ns:
-        problem = mk2_problem(N)
-        guess = None
-        if prev is not None:  # warm start: the coarser solution held over the finer grid
-            k = N // prev.problem.N
-            guess = (np.repeat(prev.controls, k, axis=0), prev.dt / k)
-        med, lo, hi, sol = timed(lambda: tocopt.solve(problem, initial_guess=guess), repeat)
+        problem = mk2_problem(N).replace(dt_bounds=(0.005 * 20 / N, 0.25))
+        qp_time = [0.0, 0]
+        med, lo, hi, sol = timed(lambda: _solve_counting_qp(problem, qp_time), repeat)
         U = sol.controls
         lt = timed(lambda: problem.linearize(U, sol.dt), 3)[0]
         print(f"{N:5d} {sol.t_final:10.6f} {sol.iterations:6d} {sol.linearizations:5d} "
-              f"{fmt(med, lo, hi, 1, 's'):>24} {lt * 1e3:10.1f} {problem.num_variables:8d}  "
-              f"{sol.status.value}{' (warm start)' if guess is not None else ''}")
-        prev = sol
+              f"{fmt(med, lo, hi, 1, 's'):>24} {lt * 1e3:10.1f} "
+              f"{qp_time[0] / max(qp_time[1], 1) * 1e3:9.1f} {problem.num_variables:8d}  "
+              f"{sol.status.value}")
 
     print("\n## Scaling with joints (N = 40)")
     cases = []
@@ -203,6 +201,27 @@ def scaling(repeat: int, Ns: list[int]) -> None:
               f"(error {sol.final_state_error.max:.1e})")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak resident memory of this process: {peak:.0f} MiB")
+
+
+def _solve_counting_qp(problem, acc):
+    """tocopt.solve, adding the time spent in the Gauss-Newton QP into acc = [s, calls]."""
+    from tocopt.methods import gauss_newton
+
+    original = gauss_newton.GaussNewtonQP.step
+
+    def step(self, *args):
+        t = time.perf_counter()
+        try:
+            return original(self, *args)
+        finally:
+            acc[0] += time.perf_counter() - t
+            acc[1] += 1
+
+    gauss_newton.GaussNewtonQP.step = step
+    try:
+        return tocopt.solve(problem)
+    finally:
+        gauss_newton.GaussNewtonQP.step = original
 
 
 def main() -> None:
