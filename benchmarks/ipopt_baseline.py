@@ -25,9 +25,10 @@ minutes on 2 cores: gcc spends about 6.5 minutes on the generated exact-Hessian 
 from __future__ import annotations
 
 import argparse
-import math
+import atexit
 import os
 import platform
+import shutil
 import sys
 import tempfile
 import time
@@ -416,9 +417,13 @@ def main(argv=None) -> int:
     # ---- solvers: interpreted and compiled, exact and limited-memory Hessian
     variants = [("exact", False), ("limited-memory", False), ("exact", True), ("limited-memory", True)]
     solvers, build = {}, {}
-    with tempfile.TemporaryDirectory() as tmp:
+    # jit writes its C files and shared objects into tmp; CasADi deletes them when the
+    # solvers are destroyed (after main returns), the folder goes at exit.
+    tmp = tempfile.mkdtemp(prefix="tocopt_ipopt_")
+    atexit.register(shutil.rmtree, tmp, ignore_errors=True)
+    if True:
         cwd = os.getcwd()
-        os.chdir(tmp)  # jit writes its C files and shared objects here
+        os.chdir(tmp)
         try:
             for hess, comp in variants:
                 t = time.perf_counter()
@@ -478,8 +483,8 @@ def main(argv=None) -> int:
     for hess in ("exact", "limited-memory"):
         tc = median(times[hess, True])[0]
         ti = median(times[hess, False])[0]
-        print(f"Hessian {hess:14s}: tocopt / IPOPT-compiled = {t_toc / tc:.2f}, "
-              f"tocopt / IPOPT-interpreted = {t_toc / ti:.2f} "
+        print(f"Hessian {hess:14s}: tocopt / IPOPT-compiled = {t_toc / tc:.3g}, "
+              f"tocopt / IPOPT-interpreted = {t_toc / ti:.3g} "
               f"(compiled is {ti / tc:.1f}x faster than interpreted; compile time "
               f"{build[hess, True]:.1f} s = {build[hess, True] / tc:.0f} solves)")
 
