@@ -1,12 +1,14 @@
 """Run every benchmark of tocopt, one after the other, in one command.
 
-    python benchmarks/run_all.py            # about 10 minutes on 2 cores
+    python benchmarks/run_all.py            # about 5 minutes on 2 cores
     python benchmarks/run_all.py --full     # the long versions (paper preset to 300
-                                            # iterations, N up to 160): about 25 minutes
+                                            # iterations, N up to 160) and the CasADi +
+                                            # IPOPT baseline: about 45 minutes
 
 Each script prints its own tables and describes the machine; this one only runs them
 in turn (in separate processes, so that one's memory does not weigh on the next) and
-says how long each took. ``ipopt_baseline.py`` needs the optional ``bench`` extra
+says how long each took. ``ipopt_baseline.py`` (only with ``--full``: compiling its
+exact-Hessian C code alone takes gcc ~6 minutes) needs the optional ``bench`` extra
 (``pip install -e '.[bench]'``) and says so if CasADi is missing.
 """
 
@@ -29,8 +31,7 @@ def main() -> int:
         ["jacobians.py"],
         ["speed.py"] + ([] if args.full else ["--quick"]),
         ["paper.py"] + ([] if args.full else ["--paper-iterations", "60"]),
-        ["ipopt_baseline.py"],
-    ]
+    ] + ([["ipopt_baseline.py"]] if args.full else [])
     failed = 0
     for cmd in runs:
         script = HERE / cmd[0]
