@@ -34,6 +34,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from _machine import cpu_model  # benchmarks/ is sys.path[0] when run as a script
+
 import numpy as np
 
 try:
@@ -60,14 +62,7 @@ _AXES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
 
 # --------------------------------------------------------------------------- machine
 def machine() -> str:
-    cpu = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     try:
         load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
     except OSError:

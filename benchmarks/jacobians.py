@@ -44,6 +44,8 @@ import platform
 import time
 from pathlib import Path
 
+from _machine import cpu_model  # benchmarks/ is sys.path[0] when run as a script
+
 import numpy as np
 import pinocchio as pin
 import scipy
@@ -58,14 +60,7 @@ ROOT = Path(__file__).parents[1]
 
 
 def machine() -> str:
-    cpu = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     import os
 
     versions = ", ".join(

@@ -17,6 +17,8 @@ import resource
 import time
 from pathlib import Path
 
+from _machine import cpu_model  # benchmarks/ is sys.path[0] when run as a script
+
 import numpy as np
 import pinocchio as pin
 import proxsuite
@@ -31,14 +33,7 @@ TWO_LINK = ROOT / "robots" / "two_link.urdf"
 
 
 def machine() -> str:
-    cpu = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     import os
 
     return (
