@@ -152,9 +152,7 @@ def test_renamed_joint_is_a_mismatch(mk2_result, tmp_path):
 
 def test_fewer_joints_is_a_mismatch(mk2_result, tmp_path):
     urdf, path = _solution_on_copy(mk2_result, tmp_path)
-    two_link = (MK2_URDF.parent / "two_link.urdf")
-    if not two_link.is_file():
-        pytest.skip("robots/two_link.urdf is not in this checkout")
+    two_link = MK2_URDF.parent / "two_link.urdf"
     shutil.copy(two_link, urdf)  # another robot now at the recorded path
     with pytest.raises(tocopt.InputError, match="2 joints|cannot be rebuilt"):
         tocopt.load(path)
