@@ -43,11 +43,6 @@ class SwitchingRule:
         """``'CG'`` or ``'GN'``: the method of the next iteration."""
         return self.mode
 
-    @property
-    def restarted_cg(self) -> bool:
-        """True on the first CG iteration of a block (no previous CG direction)."""
-        return self.mode == "CG" and self._count == 0
-
     def report(self, step: float, stationary: bool = False) -> None:
         """Record the norm of the step just taken and decide what comes next.
 
