@@ -53,7 +53,9 @@ class Integrator:
         DOP853: 7e-7 rad/s final-state error at dt = 0.023 s; ``tests/test_integration.py``).
         The solver halves it when its DOP853 check finds the gap above tolerance.
     max_substep : float
-        Upper bound on the substep [s] regardless of stiffness, for the slow dynamics.
+        Upper bound on the substep [s] regardless of stiffness, for the slow dynamics
+        (2 ms: the UR5 move of the README ends 6e-7 from its DOP853 re-simulation, against
+        1e-5 with 4 ms).
     min_substeps : int
         At least this many substeps per interval.
     substeps_fixed : int or None
@@ -61,7 +63,7 @@ class Integrator:
     """
 
     step_rate: float = 0.5
-    max_substep: float = 0.004
+    max_substep: float = 0.002
     min_substeps: int = 2
     substeps_fixed: int | None = None
 
