@@ -151,9 +151,7 @@ class _Solver:
         if current.lin is None:
             current = self.obj.linearize(current.p)
         S = current.lin.final_state_jacobian()
-        p = current.p
-        lower = np.maximum(self.obj.lower - p, -self.tr_box)
-        upper = np.minimum(self.obj.upper - p, self.tr_box)
+        lower, upper = self._step_box(current.p)
         d = self.qp.step(S, current.residual, self.weights, self.N, lower, upper)
         alpha_max = trust_region_alpha(d, self.du_max, self.ddt_max, self.m)
         # Linearise the first trial only while full steps are being accepted: during the
@@ -166,6 +164,11 @@ class _Solver:
         gain = self.qp.predicted_decrease(S, current.residual, self.weights, self.N, d)
         self._stationary = gain <= self.settings.switching.ftol * max(1.0, abs(current.J))
         return ls, d
+
+    def _step_box(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds on dp at p: the variable bounds and the trust region (eq. 13) combined."""
+        return (np.maximum(self.obj.lower - p, -self.tr_box),
+                np.minimum(self.obj.upper - p, self.tr_box))
 
     def _gauss_newton_gain(self, current: Evaluation) -> float:
         """Decrease of J that one more Gauss-Newton step predicts at ``current``.
@@ -183,9 +186,7 @@ class _Solver:
                 self.problem.num_variables, self.problem.n, replace(gn, eps=max(gn.eps, 1e-3))
             )
         S = current.lin.final_state_jacobian()
-        p = current.p
-        lower = np.maximum(self.obj.lower - p, -self.tr_box)
-        upper = np.minimum(self.obj.upper - p, self.tr_box)
+        lower, upper = self._step_box(current.p)
         d = self._check_qp.step(S, current.residual, self.weights, self.N, lower, upper)
         if not self._check_qp.solved:
             return np.inf  # nothing certified: do not call it an optimum
