@@ -124,7 +124,8 @@ def test_interrupted_solve_saves_best_iterate(tmp_path):
     assert data["result"]["status"] == "interrupted"
     sol = tocopt.load(out / "result.json")
     assert sol.status is tocopt.Status.INTERRUPTED and sol.problem.N == 60
-    assert 1 <= sol.iterations == len(sol.history)
+    assert sol.iterations >= 1
+    assert sol.iterations == len(sol.history)
     assert "status: interrupted" in stdout
 
 
