@@ -50,7 +50,8 @@ class IterationRecord:
     alpha : float
         Step size along the direction.
     rollouts : int
-        Rollouts spent in this iteration's line search.
+        Forward integrations this iteration spent: plain rollouts and linearisations
+        (rollouts with Jacobians) together.
     time : float
         Wall time since the solve started [s].
     stage : int
@@ -138,9 +139,10 @@ class Solution:
     iterations : int
     history : tuple of IterationRecord
     rollouts : int
-        Rollouts (forward integrations) spent, line searches included.
+        Plain rollouts (no Jacobians) over the whole solve: line-search trials and J
+        evaluations.
     linearizations : int
-        Rollouts with Jacobians spent.
+        Rollouts with Jacobians over the whole solve (counted apart from ``rollouts``).
     wall_time : float
         [s].
     weights : ndarray, shape (n,)
