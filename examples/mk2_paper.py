@@ -13,8 +13,7 @@ from pathlib import Path
 
 import tocopt
 from tocopt.examples import example_problem
-from tocopt.io import save_csv
-from tocopt.viz import save_plots
+from tocopt.io import write_outputs
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="tocopt-mk2-"))
 
@@ -22,8 +21,6 @@ problem = example_problem("mk2")
 solution = tocopt.solve(problem)
 print(solution.summary())
 
-solution.save(out / "result.json")
-save_csv(solution, out / "result.csv")
-save_plots(solution, out)
-solution.to_html(out / "replay.html")
+# result.json, result.csv, the three plots and replay.html, as `tocopt solve` writes them
+write_outputs(solution, out)
 print(f"written to {out}")

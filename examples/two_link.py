@@ -11,8 +11,7 @@ from pathlib import Path
 
 import tocopt
 from tocopt.examples import EXAMPLES, ROBOTS_DIR, example_problem
-from tocopt.io import save_csv
-from tocopt.viz import save_plots
+from tocopt.io import write_outputs
 
 urdf = ROBOTS_DIR / EXAMPLES["2dof"]["urdf"]
 if not urdf.is_file():
@@ -25,8 +24,6 @@ problem = example_problem("2dof")
 solution = tocopt.solve(problem)
 print(solution.summary())
 
-solution.save(out / "result.json")
-save_csv(solution, out / "result.csv")
-save_plots(solution, out)
-solution.to_html(out / "replay.html")
+# result.json, result.csv, the three plots and replay.html, as `tocopt solve` writes them
+write_outputs(solution, out)
 print(f"written to {out}")

@@ -14,8 +14,7 @@ from pathlib import Path
 import numpy as np
 
 import tocopt
-from tocopt.io import save_csv
-from tocopt.viz import save_plots
+from tocopt.io import write_outputs
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="tocopt-ur5-"))
 
@@ -26,8 +25,6 @@ problem = tocopt.TimeOptimalProblem(robot, q0, qf, N=10, dt_bounds=(0.005, 0.25)
 solution = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=150))
 print(solution.summary())
 
-solution.save(out / "result.json")
-save_csv(solution, out / "result.csv")
-save_plots(solution, out)
-solution.to_html(out / "replay.html")
+# result.json, result.csv, the three plots and replay.html, as `tocopt solve` writes them
+write_outputs(solution, out)
 print(f"written to {out}")

@@ -195,38 +195,10 @@ def _progress(rec) -> None:
     )
 
 
-def write_outputs(solution, out: Path, *, replay: bool = True) -> list[Path]:
-    """Write result.json, result.csv, the three plots and replay.html into ``out``.
-
-    Every file is written atomically; result.json first, so that the result is on disk
-    even if a later file fails.
-
-    Parameters
-    ----------
-    solution : tocopt.Solution
-    out : Path
-        The folder, created if missing.
-    replay : bool
-        Also write replay.html (starts and stops a meshcat server on 127.0.0.1).
-
-    Returns
-    -------
-    list of Path
-    """
-    from .io import save, save_csv
-    from .viz.plots import save_plots
-
-    out.mkdir(parents=True, exist_ok=True)
-    written = [save(solution, out / "result.json"), save_csv(solution, out / "result.csv")]
-    written += list(save_plots(solution, out).values())
-    if replay:
-        from .viz.meshcat_replay import to_html
-
-        written.append(to_html(solution, out / "replay.html"))
-    return written
-
-
 def _solve(args) -> int:
+    from .io import write_outputs
+
+
     from . import solve
     from .settings import SolverSettings
     from .solution import Status

@@ -39,6 +39,7 @@ __all__ = [
     "solution_to_dict",
     "solution_from_dict",
     "atomic_write",
+    "write_outputs",
 ]
 
 FORMAT = "tocopt-result"
@@ -498,3 +499,34 @@ def save_csv(solution, path: str | os.PathLike) -> Path:
             f.write(",".join(row) + "\n")
 
     return atomic_write(path, write)
+
+
+def write_outputs(solution, out: str | os.PathLike, *, replay: bool = True) -> list[Path]:
+    """Write result.json, result.csv, the three plots and replay.html into ``out``.
+
+    Every file is written atomically; result.json first, so that the result is on disk
+    even if a later file fails.
+
+    Parameters
+    ----------
+    solution : tocopt.Solution
+    out : Path
+        The folder, created if missing.
+    replay : bool
+        Also write replay.html (starts and stops a meshcat server on 127.0.0.1).
+
+    Returns
+    -------
+    list of Path
+    """
+    from .viz.plots import save_plots  # late: the plotting stack is only needed here
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = [save(solution, out / "result.json"), save_csv(solution, out / "result.csv")]
+    written += list(save_plots(solution, out).values())
+    if replay:
+        from .viz.meshcat_replay import to_html
+
+        written.append(to_html(solution, out / "replay.html"))
+    return written
