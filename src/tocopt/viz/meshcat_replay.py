@@ -73,24 +73,8 @@ def frame_configurations(solution, *, fps: float = 30.0, speed: float = 0.25,
     return q
 
 
-def _example_robot_data_share() -> list[str]:
-    try:
-        from ..robot import _example_robot_data_root
-
-        root = _example_robot_data_root()
-    except Exception:  # pragma: no cover - a dependency
-        return []
-    # ``package://example-robot-data/robots/...`` resolves against the ``share`` folder.
-    return [str(root.parent.parent), str(root.parent), str(root)]
-
-
 def visual_model(robot):
-    """The robot's visual geometry, for drawing.
-
-    ``Robot.visual_model`` when the robot has one. When it is missing (Pinocchio could
-    not resolve the URDF's ``package://`` meshes at load time), the URDF is read again
-    with the parent folders of the robot's package folders (and example-robot-data's
-    ``share`` folder) as package roots, and reduced by the robot's locked joints.
+    """The robot's visual geometry, for drawing (``Robot.visual_model``).
 
     Returns
     -------
@@ -99,31 +83,14 @@ def visual_model(robot):
     Raises
     ------
     InputError
-        No shapes can be found for the robot.
+        The robot has no shapes (its URDF's meshes could not be found when it was loaded).
     """
-    if getattr(robot, "visual_model", None) is not None:
-        return robot.visual_model
-    import pinocchio as pin
-
-    urdf = getattr(robot, "urdf_path", None)
-    if not urdf or not os.path.isfile(urdf):
-        raise InputError(f"{robot!r} has no visual model and no URDF to read one from")
-    dirs: list[str] = []
-    for d in list(getattr(robot, "package_dirs", ())) + [os.path.dirname(urdf)]:
-        p = Path(d)
-        dirs += [str(p), str(p.parent), str(p.parent.parent)]
-    dirs += _example_robot_data_share()
-    dirs = list(dict.fromkeys(dirs))
-    try:
-        model, _collision, visual = pin.buildModelsFromUrdf(urdf, package_dirs=dirs)
-    except Exception as exc:
-        raise InputError(f"{urdf}: the robot's meshes cannot be found for the replay ({exc})") from None
-    locked = list(getattr(robot, "overrides", {}).get("locked_joints", []))
-    if locked:
-        ids = [model.getJointId(name) for name in locked]
-        model, visual = pin.buildReducedModel(model, visual, ids, pin.neutral(model))
-    if [model.names[j] for j in range(1, model.njoints)] != list(robot.joint_names):
-        raise InputError(f"{urdf}: the visual model's joints do not match the robot's")  # pragma: no cover
+    visual = getattr(robot, "visual_model", None)
+    if visual is None:
+        raise InputError(
+            f"{robot!r} has no visual model to replay: its URDF has no shapes, or its "
+            "package:// meshes were not found (pass package_dirs= to Robot.from_urdf)"
+        )
     return visual
 
 
@@ -209,6 +176,24 @@ def _check_solution(solution) -> None:
 
 
 # --------------------------------------------------------------------------- public
+def _recorded_viewer(solution, fps, speed, hold, repetitions):
+    """A meshcat server on 127.0.0.1 holding the robot and the recorded animation.
+
+    Returns (viewer, visualizer, frame configurations); the server is stopped here if
+    anything fails, otherwise the caller stops it.
+    """
+    _check_solution(solution)
+    q_frames = frame_configurations(solution, fps=fps, speed=speed, hold=hold)
+    viewer = _start_viewer()
+    try:
+        viz = _load(viewer, solution.problem.robot)
+        _record(viz, q_frames, fps, repetitions)
+    except BaseException:
+        _stop_viewer(viewer)
+        raise
+    return viewer, viz, q_frames
+
+
 def to_html(solution, path: str | os.PathLike, *, fps: float = 30.0, speed: float = 0.25,
             hold: float = 0.5, repetitions: int = 1000) -> Path:
     """Write a standalone HTML page that replays the motion in 3D.
@@ -240,12 +225,8 @@ def to_html(solution, path: str | os.PathLike, *, fps: float = 30.0, speed: floa
     InputError
         Not a robot problem, or the robot has no shapes.
     """
-    _check_solution(solution)
-    q_frames = frame_configurations(solution, fps=fps, speed=speed, hold=hold)
-    viewer = _start_viewer()
+    viewer, _viz, _q = _recorded_viewer(solution, fps, speed, hold, repetitions)
     try:
-        viz = _load(viewer, solution.problem.robot)
-        _record(viz, q_frames, fps, repetitions)
         html = viewer.static_html()
     finally:
         _stop_viewer(viewer)
@@ -320,15 +301,7 @@ def play(solution, *, fps: float = 30.0, speed: float = 0.25, hold: float = 0.5,
     Replay
         Call ``close()`` to stop the server (it is also stopped when Python exits).
     """
-    _check_solution(solution)
-    q_frames = frame_configurations(solution, fps=fps, speed=speed, hold=hold)
-    viewer = _start_viewer()
-    try:
-        viz = _load(viewer, solution.problem.robot)
-        _record(viz, q_frames, fps, repetitions)
-    except BaseException:
-        _stop_viewer(viewer)
-        raise
+    viewer, viz, q_frames = _recorded_viewer(solution, fps, speed, hold, repetitions)
     replay = Replay(url=viewer.url(), viewer=viewer, visualizer=viz, q_frames=q_frames,
                     fps=fps, repetitions=repetitions)
     if open_browser:
