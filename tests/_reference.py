@@ -6,6 +6,9 @@ SLSQP on ``min N dt`` with the terminal state as a hard equality constraint
 ``x_N(p) = x_f`` (no penalty, no CG/Gauss-Newton, no line search of tocopt's), using only
 the problem's rollout and its exact final-state Jacobian ``S = dx_N/dp``.
 
+``bvls_gauss_newton_qp`` solves the Gauss-Newton QP with scipy's bounded least squares,
+independently of proxsuite and of tocopt's interior point.
+
 ``resimulated_final_state`` re-integrates piecewise-constant controls with scipy's DOP853
 directly from the problem's right-hand side, independently of the solver's own report.
 """
@@ -16,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.optimize import minimize
+from scipy.optimize import lsq_linear, minimize
 
 
 @dataclass
@@ -108,3 +111,17 @@ def resimulated_final_state(problem, controls, dt, rtol=1e-11, atol=1e-12) -> np
 def interpolate_controls(controls, factor: int) -> np.ndarray:
     """Piecewise-constant controls on a grid ``factor`` times finer (each repeated)."""
     return np.repeat(np.asarray(controls), factor, axis=0)
+
+
+def bvls_gauss_newton_qp(S, r, w, N, eps, lower, upper):
+    """min N d_dt + |r + S dp|_Q^2 + eps |dp|^2 over the box, as bounded least squares:
+    eps |dp|^2 + N d_dt = eps |dp + N / (2 eps) e_dt|^2 - const."""
+    nv = S.shape[1]
+    sq = np.sqrt(w)
+    A = np.vstack((sq[:, None] * S, np.sqrt(eps) * np.eye(nv)))
+    shift = np.zeros(nv)
+    shift[-1] = N / (2.0 * eps)
+    b = np.concatenate((-sq * r, -np.sqrt(eps) * shift))
+    res = lsq_linear(A, b, bounds=(lower, upper), method="bvls", tol=1e-15, max_iter=100000)
+    assert res.success
+    return res.x

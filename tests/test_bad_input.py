@@ -122,6 +122,8 @@ def test_positive_penalty_vector_is_accepted(problem):
          ["cg_line_search", "factor"]),
         ({"gauss_newton": tocopt.GaussNewtonSettings(eps=0.0)}, ["gauss_newton.eps", "> 0"]),
         ({"gauss_newton": tocopt.GaussNewtonSettings(eps=-1e-3)}, ["gauss_newton.eps", "> 0"]),
+        ({"gauss_newton": tocopt.GaussNewtonSettings(qp_solver="osqp")},
+         ["gauss_newton.qp_solver", "'interior-point'", "'proxsuite'", "'osqp'"]),
         ({"penalty": tocopt.PenaltySettings(tol_position=0.0)}, ["tol_position", "> 0"]),
         ({"penalty": tocopt.PenaltySettings(tol_velocity=-1e-4)}, ["tol_velocity", "> 0"]),
         ({"trust_region": tocopt.TrustRegionSettings(du_fraction=0.0)}, ["trust_region.du_fraction", "> 0"]),

@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.optimize import lsq_linear
 
 import tocopt
 from tocopt.examples import example_problem
@@ -53,7 +52,7 @@ from tocopt.methods import (
 from tocopt.methods.linesearch import model_alpha
 from tocopt.settings import GaussNewtonSettings, LineSearchSettings, SwitchingSettings
 
-from _reference import direct_min_time
+from _reference import bvls_gauss_newton_qp, direct_min_time
 
 
 # =========================================================================== whole solves
@@ -271,22 +270,9 @@ def _qp_objective(dp, S, r, w, N, eps):
     return N * dp[-1] + y @ (w * y) + eps * dp @ dp
 
 
-def _scipy_qp(S, r, w, N, eps, lower, upper):
-    """min N d_dt + |r + S dp|_Q^2 + eps |dp|^2 as bounded least squares:
-    eps |dp|^2 + N d_dt = eps |dp + N / (2 eps) e_dt|^2 - const."""
-    nv = S.shape[1]
-    sq = np.sqrt(w)
-    A = np.vstack((sq[:, None] * S, np.sqrt(eps) * np.eye(nv)))
-    shift = np.zeros(nv)
-    shift[-1] = N / (2.0 * eps)
-    b = np.concatenate((-sq * r, -np.sqrt(eps) * shift))
-    res = lsq_linear(A, b, bounds=(lower, upper), method="bvls", tol=1e-14, max_iter=10000)
-    assert res.success
-    return res.x
-
-
+@pytest.mark.parametrize("qp_solver", ["interior-point", "proxsuite"])
 @pytest.mark.parametrize("eps", [1e-3, 1e-6])
-def test_gauss_newton_step_matches_scipy(two_link, eps):
+def test_gauss_newton_step_matches_scipy(two_link, eps, qp_solver):
     problem, switching = two_link
     # a realistic QP: the 2-DOF Jacobian at a perturbed optimum, the solver's box
     U, dt = _perturbed(problem, switching, 5)
@@ -299,20 +285,26 @@ def test_gauss_newton_step_matches_scipy(two_link, eps):
     tr = np.concatenate((np.tile(0.5 * problem.u_upper, problem.N), [0.5]))
     lower = np.maximum(obj.lower - p, -tr)
     upper = np.minimum(obj.upper - p, tr)
-    qp = GaussNewtonQP(problem.num_variables, problem.n, GaussNewtonSettings(eps=eps))
+    qp = GaussNewtonQP(problem.num_variables, problem.n,
+                       GaussNewtonSettings(eps=eps, qp_solver=qp_solver))
     dp = qp.step(S, r, w, problem.N, lower, upper)
-    ref = _scipy_qp(S, r, w, problem.N, eps, lower, upper)
+    ref = bvls_gauss_newton_qp(S, r, w, problem.N, eps, lower, upper)
     assert np.all(dp >= lower) and np.all(dp <= upper)
     f_qp = _qp_objective(dp, S, r, w, problem.N, eps)
     f_ref = _qp_objective(ref, S, r, w, problem.N, eps)
-    assert f_qp == pytest.approx(f_ref, rel=1e-6, abs=1e-8)
-    if eps == 1e-3:  # strongly convex enough for the minimiser itself to be compared
-        assert np.allclose(dp, ref, atol=1e-4 * np.max(upper - lower))
+    # the accuracy the solver needs: a small fraction of J (its smallest decision
+    # threshold is 1e-8 |J|), here |r|_Q^2 ~ 1e3 at the perturbed point
+    J = max(1.0, float(r @ (w * r)))
+    assert f_qp == pytest.approx(f_ref, abs=1e-8 * J)
+    # strong convexity: f(dp) - f* >= eps |dp - dp*|^2, so the step is as close to the
+    # minimiser as its value allows
+    excess = max(f_qp - f_ref, 0.0) + 1e-12 * J
+    assert np.linalg.norm(dp - ref) <= 1.01 * np.sqrt(excess / eps)
     # warm-started second call on a different QP
     dp2 = qp.step(S, 0.5 * r, w, problem.N, lower, upper)
-    ref2 = _scipy_qp(S, 0.5 * r, w, problem.N, eps, lower, upper)
+    ref2 = bvls_gauss_newton_qp(S, 0.5 * r, w, problem.N, eps, lower, upper)
     assert _qp_objective(dp2, S, 0.5 * r, w, problem.N, eps) == pytest.approx(
-        _qp_objective(ref2, S, 0.5 * r, w, problem.N, eps), rel=1e-6, abs=1e-8)
+        _qp_objective(ref2, S, 0.5 * r, w, problem.N, eps), abs=1e-8 * J)
 
 
 # =========================================================================== switching

@@ -148,7 +148,7 @@ def solution_to_dict(solution) -> dict:
         (:meth:`TimeOptimalProblem.describe`), ``settings``, ``initial_guess`` and
         ``result`` (status, message, t_final [s], dt [s], controls (N, m) [N m], states
         (N + 1, 2 m) [rad, rad/s], final_state_error, iterations, rollouts,
-        linearizations, wall_time [s], weights (2 m,), history).
+        linearizations, qp_counts, wall_time [s], weights (2 m,), history).
 
     Raises
     ------
@@ -182,6 +182,7 @@ def solution_to_dict(solution) -> dict:
                 "iterations": int(solution.iterations),
                 "rollouts": int(solution.rollouts),
                 "linearizations": int(solution.linearizations),
+                "qp_counts": {k: int(v) for k, v in solution.qp_counts.items()},
                 "wall_time": float(solution.wall_time),
                 "weights": np.asarray(solution.weights, dtype=float),
                 "history": [rec.to_dict() for rec in solution.history],
@@ -374,6 +375,7 @@ def solution_from_dict(data: Any, *, where: str = "result", base_dir: str | os.P
             history=history,
             rollouts=int(res["rollouts"]),
             linearizations=int(res["linearizations"]),
+            qp_counts={str(k): int(v) for k, v in dict(res.get("qp_counts", {})).items()},
             wall_time=float(res["wall_time"]),
             weights=weights,
             settings=dict(_get(data, "settings", where)),

@@ -98,11 +98,20 @@ class GaussNewtonSettings:
     The default 1e-8 still keeps the QP strictly convex; the trust region and the line
     search bound the step. Smaller eps makes the QP more LP-like, and proxsuite needs
     more iterations for it (hundreds at N m = 200).
+
+    ``qp_solver``: ``"interior-point"`` (default) tries
+    :func:`tocopt.methods.interior_point.solve_box_qp` first, which uses the rank-n
+    structure of the Hessian (15-25 iterations of O(N m n^2)) and certifies its value
+    to 1e-9 |J|, a tenth of the smallest predicted decrease the solver acts on
+    (``SwitchingSettings.ftol``); QPs it cannot certify (rounding in the flat directions
+    of a small eps, near convergence) go to proxsuite. ``"proxsuite"`` uses proxsuite
+    only. ``qp_eps_abs`` and ``qp_max_iter`` are proxsuite's.
     """
 
     eps: float = 1e-8
     qp_eps_abs: float = 1e-9
     qp_max_iter: int = 500
+    qp_solver: str = "interior-point"
 
 
 @dataclass(frozen=True)
@@ -289,6 +298,11 @@ class SolverSettings:
         number(gn.eps, "gauss_newton.eps")
         number(gn.qp_eps_abs, "gauss_newton.qp_eps_abs")
         whole(gn.qp_max_iter, "gauss_newton.qp_max_iter", 1)
+        if gn.qp_solver not in ("interior-point", "proxsuite"):
+            raise InputError(
+                f"gauss_newton.qp_solver must be 'interior-point' or 'proxsuite', "
+                f"got {gn.qp_solver!r}"
+            )
         number(self.trust_region.du_fraction, "trust_region.du_fraction")
         number(self.trust_region.ddt_max, "trust_region.ddt_max")
         sw = self.switching

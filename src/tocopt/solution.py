@@ -143,6 +143,9 @@ class Solution:
         evaluations.
     linearizations : int
         Rollouts with Jacobians over the whole solve (counted apart from ``rollouts``).
+    qp_counts : dict
+        Gauss-Newton QPs solved by each QP solver, ``{'interior-point': k,
+        'proxsuite': j}`` (the final optimality check included).
     wall_time : float
         [s].
     weights : ndarray, shape (n,)
@@ -164,6 +167,7 @@ class Solution:
     history: tuple = ()
     rollouts: int = 0
     linearizations: int = 0
+    qp_counts: dict = field(default_factory=lambda: {"interior-point": 0, "proxsuite": 0})
     wall_time: float = 0.0
     weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
     settings: dict = field(default_factory=dict)

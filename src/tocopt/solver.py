@@ -152,7 +152,8 @@ class _Solver:
             current = self.obj.linearize(current.p)
         S = current.lin.final_state_jacobian()
         lower, upper = self._step_box(current.p)
-        d = self.qp.step(S, current.residual, self.weights, self.N, lower, upper)
+        d = self.qp.step(S, current.residual, self.weights, self.N, lower, upper,
+                         scale=max(1.0, abs(current.J)))
         alpha_max = trust_region_alpha(d, self.du_max, self.ddt_max, self.m)
         # Linearise the first trial only while full steps are being accepted: during the
         # globalisation phase most first trials are rejected.
@@ -187,7 +188,8 @@ class _Solver:
             )
         S = current.lin.final_state_jacobian()
         lower, upper = self._step_box(current.p)
-        d = self._check_qp.step(S, current.residual, self.weights, self.N, lower, upper)
+        d = self._check_qp.step(S, current.residual, self.weights, self.N, lower, upper,
+                                scale=max(1.0, abs(current.J)))
         if not self._check_qp.solved:
             return np.inf  # nothing certified: do not call it an optimum
         return self._check_qp.predicted_decrease(S, current.residual, self.weights, self.N, d)
@@ -367,6 +369,13 @@ class _Solver:
         self._checked = (current.p.copy(), err)
         return err
 
+    def _qp_counts(self) -> dict:
+        counts = dict(self.qp.counts)
+        if self._check_qp is not None:
+            for k, v in self._check_qp.counts.items():
+                counts[k] += v
+        return counts
+
     def _solution(self, current: Evaluation, status: Status, message: str) -> Solution:
         U, dt = self.obj.unpack(current.p)
         # the plain rollout, so that sol.states is exactly what problem.rollout gives
@@ -388,6 +397,7 @@ class _Solver:
             history=tuple(self.history),
             rollouts=self.obj.rollouts,
             linearizations=self.obj.linearizations,
+            qp_counts=self._qp_counts(),
             wall_time=time.perf_counter() - self.t_start,
             weights=self.weights.copy(),
             settings=self.settings.describe(),

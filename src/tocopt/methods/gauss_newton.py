@@ -15,6 +15,10 @@ the lifted form
 whose Hessian is diagonal (``2 eps I`` and ``2 Q``) and whose coupling sits in n equality
 rows: the same minimiser, solved in ~10x fewer iterations. One QP object is kept for the
 whole solve and warm-started from the previous step.
+
+By default (``GaussNewtonSettings.qp_solver = "interior-point"``) the step is first tried
+with :mod:`tocopt.methods.interior_point`, which exploits the rank-n structure and
+certifies its result; proxsuite solves only the QPs that certificate does not cover.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import numpy as np
 import proxsuite
 
 from ..settings import GaussNewtonSettings
+from .interior_point import solve_box_qp
 
 _FREE = 1e20  # proxsuite's "no bound" for the lifted variables y
 
@@ -67,6 +72,9 @@ class GaussNewtonQP:
         self._initialised = False
         self.last_status = None
         self.last_iterations = 0
+        self.last_solver = None
+        #: QPs solved by each solver in this object's life
+        self.counts = {"interior-point": 0, "proxsuite": 0}
         nz = nvar + nx
         # persistent, aligned inputs (see _aligned); the constant parts are filled once
         self._H = _aligned((nz, nz))
@@ -88,6 +96,7 @@ class GaussNewtonQP:
         N: int,
         lower: np.ndarray,
         upper: np.ndarray,
+        scale: float | None = None,
     ) -> np.ndarray:
         """The Gauss-Newton step dp, shape (N m + 1,).
 
@@ -103,10 +112,27 @@ class GaussNewtonQP:
             Number of intervals (the gradient of t_f = N dt).
         lower, upper : ndarray, shape (N m + 1,)
             Box on dp (bounds and trust region combined); lower <= upper.
+        scale : float, optional
+            Size of J at the current point; the interior-point result must be within
+            ``1e-9 scale`` of the optimal QP value (default ``max(1, |r|_Q^2)``).
         """
         if np.any(lower > upper):
             # proxsuite reports such a box as solved: refuse it here
             raise ValueError("Gauss-Newton box has lower > upper")
+        if self.settings.qp_solver == "interior-point":
+            if scale is None:
+                scale = max(1.0, float(residual @ (weights * residual)))
+            res = solve_box_qp(
+                S, residual, weights, N, self.settings.eps, lower, upper, scale=scale
+            )
+            if res.certified:
+                self.last_status = "solved"
+                self.last_iterations = res.iterations
+                self.last_solver = "interior-point"
+                self.counts["interior-point"] += 1
+                return res.x
+        self.last_solver = "proxsuite"
+        self.counts["proxsuite"] += 1
         nv, nx = self.nvar, self.nx
         H, g, A = self._H, self._g, self._A
         H[np.arange(nv, nv + nx), np.arange(nv, nv + nx)] = 2.0 * weights
@@ -128,15 +154,20 @@ class GaussNewtonQP:
         else:
             self.qp.update(H=H, g=g, A=A, b=self._b, l_box=self._lb, u_box=self._ub)
             self.qp.solve()
-        self.last_status = self.qp.results.info.status
+        self.last_status = (
+            "solved"
+            if self.qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+            else str(self.qp.results.info.status)
+        )
         self.last_iterations = int(self.qp.results.info.iter)
         # proxsuite may overshoot the box by about eps_abs
         return np.clip(self.qp.results.x[:nv], lower, upper)
 
     @property
     def solved(self) -> bool:
-        """Whether the last QP reached proxsuite's tolerance."""
-        return self.last_status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        """Whether the last QP was certified by the interior point or reached
+        proxsuite's tolerance."""
+        return self.last_status == "solved"
 
     @staticmethod
     def predicted_decrease(S, residual, weights, N, d) -> float:

@@ -1,0 +1,184 @@
+"""The structured interior point for the Gauss-Newton box QP (``methods/interior_point.py``).
+
+References, independent of the interior point:
+
+- exhaustive KKT enumeration for small QPs, in exact rational arithmetic (at eps = 1e-8
+  the reduced Hessians are singular in double precision): every assignment of each
+  variable to {lower, upper, free}, the equality-constrained minimiser of each, and the
+  one assignment whose point is feasible with multipliers of the right sign. For a
+  strictly convex QP that point is the unique minimiser.
+- scipy's bounded least squares (BVLS) on the same objective, for larger QPs;
+- proxsuite's dense QP, through ``GaussNewtonSettings(qp_solver="proxsuite")``.
+
+Checked: the value of the returned x, that its certificate really bounds its excess over
+the optimal value, fixed variables, and that the solver's answer does not depend on
+which QP solver is used.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import replace
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+import tocopt
+from tocopt.examples import example_problem
+from tocopt.methods import GaussNewtonQP
+from tocopt.methods.interior_point import solve_box_qp
+from tocopt.settings import GaussNewtonSettings
+
+from _reference import bvls_gauss_newton_qp
+
+
+def _value(x, S, r, w, N, eps):
+    y = r + S @ x
+    return N * x[-1] + y @ (w * y) + eps * x @ x
+
+
+def _solve_exact(A, b):
+    """Gaussian elimination on lists of Fractions."""
+    n = len(b)
+    M = [row[:] + [bi] for row, bi in zip(A, b)]
+    for c in range(n):
+        p = next(i for i in range(c, n) if M[i][c] != 0)
+        M[c], M[p] = M[p], M[c]
+        for i in range(n):
+            if i != c and M[i][c] != 0:
+                f = M[i][c] / M[c][c]
+                M[i] = [a - f * bb for a, bb in zip(M[i], M[c])]
+    return [M[i][n] / M[i][i] for i in range(n)]
+
+
+def _enumerated_minimiser(S, r, w, N, eps, lo, hi):
+    """The exact minimiser by trying every active set (3^nv of them), in rationals."""
+    n, nv = S.shape
+    F_ = Fraction
+    Sf = [[F_(S[i, j]) for j in range(nv)] for i in range(n)]
+    wf, rf = [F_(v) for v in w], [F_(v) for v in r]
+    H = [[2 * ((F_(eps) if j == k else 0) + sum(Sf[i][j] * wf[i] * Sf[i][k] for i in range(n)))
+          for k in range(nv)] for j in range(nv)]
+    q = [(F_(N) if j == nv - 1 else 0) + 2 * sum(Sf[i][j] * wf[i] * rf[i] for i in range(n))
+         for j in range(nv)]
+    lof, hif = [F_(v) for v in lo], [F_(v) for v in hi]
+    for assign in itertools.product((0, 1, 2), repeat=nv):  # 0 lower, 1 upper, 2 free
+        x = [lof[j] if a == 0 else hif[j] for j, a in enumerate(assign)]
+        free = [j for j, a in enumerate(assign) if a == 2]
+        if free:
+            A = [[H[j][k] for k in free] for j in free]
+            b = [-(q[j] + sum(H[j][k] * x[k] for k in range(nv) if assign[k] != 2)) for j in free]
+            for j, v in zip(free, _solve_exact(A, b)):
+                x[j] = v
+        if any(x[j] < lof[j] or x[j] > hif[j] for j in free):
+            continue
+        grad = [q[j] + sum(H[j][k] * x[k] for k in range(nv)) for j in range(nv)]
+        if all(grad[j] >= 0 for j, a in enumerate(assign) if a == 0) and all(
+            grad[j] <= 0 for j, a in enumerate(assign) if a == 1
+        ):
+            return np.array([float(v) for v in x])
+    raise AssertionError("no KKT point found")  # pragma: no cover
+
+
+def _random_qp(rng, n, nv, w_scale, r_scale):
+    S = rng.normal(size=(n, nv)) * rng.uniform(0.1, 10.0, size=(n, 1))
+    r = rng.normal(size=n) * r_scale
+    w = np.full(n, w_scale) * rng.uniform(0.5, 2.0, size=n)
+    lo = -rng.uniform(0.1, 3.0, size=nv)
+    hi = rng.uniform(0.1, 3.0, size=nv)
+    return S, r, w, lo, hi
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("eps", [1e-8, 1e-3])
+def test_small_qps_match_exhaustive_kkt(seed, eps):
+    rng = np.random.default_rng(seed)
+    S, r, w, lo, hi = _random_qp(rng, n=2, nv=5, w_scale=1e4, r_scale=1e-2)
+    N = 5
+    ref = _enumerated_minimiser(S, r, w, N, eps, lo, hi)
+    scale = max(1.0, float(r @ (w * r)))
+    res = solve_box_qp(S, r, w, N, eps, lo, hi, scale=scale)
+    assert np.all(res.x >= lo) and np.all(res.x <= hi)
+    excess = _value(res.x, S, r, w, N, eps) - _value(ref, S, r, w, N, eps)
+    # the bound is honest (up to the rounding of the values themselves) ...
+    assert -1e-12 * scale <= excess <= res.bound + 1e-12 * scale
+    # ... and a certified x is within the tolerance. At eps = 1e-8 the bound can stop at
+    # the rounding of the gradient in the flat directions (1e-9 to 1e-8 here); such a
+    # QP goes to proxsuite.
+    if res.certified:
+        assert excess <= 1e-9 * scale
+    if eps == 1e-3:
+        assert res.certified
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("w_scale", [1e4, 1e7])
+def test_gauss_newton_steps_match_bvls_and_bounds_are_honest(seed, w_scale):
+    rng = np.random.default_rng(100 + seed)
+    n, nv, N, eps = 10, 101, 20, 1e-5
+    S, r, w, lo, hi = _random_qp(rng, n, nv, w_scale, r_scale=1e-1)
+    ref = bvls_gauss_newton_qp(S, r, w, N, eps, lo, hi)
+    scale = max(1.0, float(r @ (w * r)))
+    res = solve_box_qp(S, r, w, N, eps, lo, hi, scale=scale)
+    excess = _value(res.x, S, r, w, N, eps) - _value(ref, S, r, w, N, eps)
+    # the reference is itself only accurate to rounding: allow 1e-12 of the scale
+    assert excess <= res.bound + 1e-12 * scale
+    # the step the solver takes (interior point, or proxsuite where it is not certified)
+    qp = GaussNewtonQP(nv, n, GaussNewtonSettings(eps=eps))
+    d = qp.step(S, r, w, N, lo, hi, scale=scale)
+    assert qp.solved
+    assert abs(_value(d, S, r, w, N, eps) - _value(ref, S, r, w, N, eps)) <= 1e-8 * scale
+
+
+def test_the_mk2_gauss_newton_qps_are_certified():
+    """On the solver's own QPs the interior point needs no fallback, save near the end."""
+    problem = example_problem("mk2")
+    sol = tocopt.solve(problem)
+    assert sol.status == tocopt.Status.CONVERGED
+    counts = sol.qp_counts
+    assert counts["interior-point"] >= 3 * counts["proxsuite"]
+
+
+def test_fixed_variables_stay_at_their_value():
+    rng = np.random.default_rng(7)
+    S, r, w, lo, hi = _random_qp(rng, n=2, nv=5, w_scale=1e4, r_scale=1e-2)
+    lo[1] = hi[1] = 0.3  # pinned, as a bound the trust region reaches exactly
+    lo[-1] = hi[-1] = -0.2
+    ref = _enumerated_minimiser(S, r, w, 5, 1e-3, lo, hi)
+    res = solve_box_qp(S, r, w, 5, 1e-3, lo, hi, scale=1.0)
+    assert res.certified
+    assert res.x[1] == 0.3 and res.x[-1] == -0.2
+    assert _value(res.x, S, r, w, 5, 1e-3) == pytest.approx(_value(ref, S, r, w, 5, 1e-3), abs=1e-9)
+
+
+def test_all_fixed_returns_the_point():
+    S = np.ones((2, 3))
+    lo = hi = np.array([0.1, -0.2, 0.3])
+    res = solve_box_qp(S, np.zeros(2), np.ones(2), 3, 1e-3, lo, hi, scale=1.0)
+    assert res.certified and np.array_equal(res.x, lo)
+
+
+def test_gauss_newton_qp_uses_each_solver_as_asked():
+    rng = np.random.default_rng(3)
+    S, r, w, lo, hi = _random_qp(rng, n=4, nv=21, w_scale=1e4, r_scale=1e-2)
+    ipm = GaussNewtonQP(21, 4, GaussNewtonSettings(eps=1e-3))
+    prox = GaussNewtonQP(21, 4, GaussNewtonSettings(eps=1e-3, qp_solver="proxsuite"))
+    d1 = ipm.step(S, r, w, 4, lo, hi)
+    d2 = prox.step(S, r, w, 4, lo, hi)
+    assert ipm.counts == {"interior-point": 1, "proxsuite": 0} and ipm.solved
+    assert prox.counts == {"interior-point": 0, "proxsuite": 1} and prox.solved
+    scale = max(1.0, float(r @ (w * r)))
+    assert _value(d1, S, r, w, 4, 1e-3) == pytest.approx(_value(d2, S, r, w, 4, 1e-3), abs=1e-8 * scale)
+
+
+@pytest.mark.parametrize("example", ["2dof", "mk2"])
+def test_solution_does_not_depend_on_the_qp_solver(example):
+    problem = example_problem(example)
+    base = tocopt.SolverSettings()
+    prox = replace(base, gauss_newton=replace(base.gauss_newton, qp_solver="proxsuite"))
+    a = tocopt.solve(problem)
+    b = tocopt.solve(problem, prox)
+    assert a.status == b.status == tocopt.Status.CONVERGED
+    assert b.qp_counts["interior-point"] == 0
+    assert a.t_final == pytest.approx(b.t_final, rel=1e-6)
