@@ -93,10 +93,15 @@ def phases(repeat: int) -> None:
 
     aba = timed(aba_only, repeat)
     der = timed(deriv_only, repeat)
-    fx = np.zeros((20 * S, 4, 10, 10))
-    fu = np.zeros((20 * S, 4, 10, 5))
-    ks = np.zeros((20 * S, 4, 10))
-    chain = timed(lambda: integration._chain_stages(fx, fu, ks, 20, S, dt), repeat)
+    # the chain rule through the stages and substeps, on arrays of the forward pass's shapes
+    D = np.zeros((4, 20 * S, 5, 15))
+    ks = np.zeros((4, 20 * S, 10))
+
+    def chain_only():
+        G = integration._chain_robot_stages(D, ks, dyn.K, S, dt)
+        return integration._chain_substeps(G.reshape(20, S, 16, 16), 10)
+
+    chain = timed(chain_only, repeat)
     pert = timed(lambda: problem.final_state_jacobian(U, dt, method="perturbation"), max(1, repeat // 3))
     print(f"rollout                     {fmt(*ro[:3])}")
     print(f"  of which ABA calls        {fmt(*aba[:3])}  ({aba[0] / ro[0]:.0%})")

@@ -210,9 +210,22 @@ def _rollout_robot(dyn: RobotDynamics, x0, U, dt, S):
 
 
 def _linearize_robot(dyn: RobotDynamics, x0, U, dt, S):
-    """:func:`linearize` for a robot: the forward pass keeps Pinocchio's raw ABA
-    derivatives per stage; the stage Jacobians ``[[0, I], [da/dq, da/dv - Minv K]]`` and
-    ``[[0], [Minv]]`` are assembled for all stages at once afterwards."""
+    """:func:`linearize` for a robot.
+
+    The forward pass calls ``pin.computeABADerivatives(q_i, v_i, tau_i = u - K v_i)`` at
+    every RK4 stage ``i`` of every substep ``t`` and keeps its outputs raw:
+    ``D[i, t] = [Minv, ddq_dq, ddq_dv]`` (m, 3m), the derivatives of ``a`` with respect to
+    ``(tau, q, v)``, and ``W[i, t] = [tau_i, q_i, v_i, a_i]`` (4m,). The friction
+    (``d tau / dv = -K``) and the chain rule through the stages are applied to all
+    substeps at once afterwards (:func:`_chain_robot_stages`).
+
+    The loop is written for its Python overhead, which costs as much as the ABA
+    derivatives themselves at this size (3.3 us a call for a 5-joint arm; each numpy
+    call 0.1-0.5 us, times 2640 stages for the MK2 at N = 20): every array it touches is
+    bound to a name beforehand, so that it does no indexing and allocates nothing, and a
+    stage is one matrix-vector product for its input, the call, and four plain copies of
+    Pinocchio's results (which alias ``data`` and are overwritten by the next call).
+    """
     model, data, K, m = dyn.model, dyn.data, dyn.K, dyn.m
     deriv = pin.computeABADerivatives
     N = U.shape[0]
@@ -220,41 +233,185 @@ def _linearize_robot(dyn: RobotDynamics, x0, U, dt, S):
     T = N * S
     h = dt / S
     h2, h6 = 0.5 * h, h / 6.0
-    dq = np.empty((T, 4, m, m))
-    dv = np.empty((T, 4, m, m))
-    minv = np.empty((T, 4, m, m))
-    ks = np.empty((T, 4, n))  # stage derivatives [v_i, a_i]
+    rk4 = np.array([h6, 2.0 * h6, 2.0 * h6, h6])
+    W = np.empty((4, T, 4 * m))
+    D = np.empty((4, T, m, 3 * m))
     X = np.empty((N + 1, n))
     X[0] = x0
-    x = np.array(x0, dtype=float)
-    rk4 = np.array([h6, 2.0 * h6, 2.0 * h6, h6])
+    # One substep, copied into W[:, t] and D[:, t] with one call each. Stage i's row of Y
+    # is [tau_i, q_i, v_i, a_i], so that k_i = [v_i, a_i] = Y[i, 2m:] and the substep's
+    # state x = [q_0, v_0] are contiguous.
+    Y = np.empty((4, 4 * m))
+    M = np.empty((4, m, 3 * m))
+    x = Y[0, m : 3 * m]
+    x[:] = x0
+    k_all = Y[:, 2 * m :]
+    ddq, ddq_dq, ddq_dv, Minv = _aba_derivative_views(data)
+    tmp = np.empty(m)
+    mul, sub, add, dot = np.multiply, np.subtract, np.add, np.dot
+    # per stage: the arguments q_i, v_i, tau_i, and where a_i, Minv, ddq_dq, ddq_dv go
+    views = [
+        (Y[i, m : 2 * m], Y[i, 2 * m : 3 * m], Y[i, :m],
+         Y[i, 3 * m :], M[i, :, :m], M[i, :, m : 2 * m], M[i, :, 2 * m :])
+        for i in range(4)
+    ]
+    q0, v0, tau0, a0, mi0, dq0, dv0 = views[0]
+    # Stages 1-3: [tau_i, q_i, v_i] = [tau_0, q_0, v_0] + c_i [-K a_{i-1}, v_{i-1}, a_{i-1}]
+    # is linear in the substep's rows so far, Y[:i] (flattened): one product per stage
+    # instead of four ufuncs (x + c k, its slices, u - K v), 1.5 ms less on the MK2. Same
+    # arithmetic for q_i and v_i; tau_i = tau_0 - c_i K a_{i-1} rounds differently from
+    # u - K v_i, by an ulp.
+    Y_flat = Y.reshape(-1)
+    later = []
+    for i, c in ((1, h2), (2, h2), (3, h)):
+        E = np.zeros((3 * m, 4 * m * i))
+        E[:, : 3 * m] = np.eye(3 * m)
+        prev = 4 * m * (i - 1)
+        E[:m, prev + 3 * m : prev + 4 * m] += -c * np.diag(K)
+        E[m:, prev + 2 * m : prev + 4 * m] += c * np.eye(n)
+        later.append((E, Y_flat[: 4 * m * i], Y[i, : 3 * m], *views[i]))
     t = 0
-    # Python-level numpy calls cost about as much as the ABA derivatives themselves at
-    # this size: the loop keeps them few (one stage state, one weighted sum per substep).
     for k in range(N):
         u = U[k]
         for _ in range(S):
-            kt, dqt, dvt, mt = ks[t], dq[t], dv[t], minv[t]
-            xi = x
-            for i, c in ((0, h2), (1, h2), (2, h), (3, 0.0)):
-                vi = xi[m:]
-                # the returned arrays alias data: copy them before the next call
-                dqt[i], dvt[i], mt[i] = deriv(model, data, xi[:m], vi, u - K * vi)
-                kt[i, :m] = vi
-                kt[i, m:] = data.ddq
-                if c:
-                    xi = x + c * kt[i]
-            x = x + rk4 @ kt
+            mul(K, v0, tmp)
+            sub(u, tmp, tau0)
+            deriv(model, data, q0, v0, tau0)
+            a0[...] = ddq
+            mi0[...] = Minv
+            dq0[...] = ddq_dq
+            dv0[...] = ddq_dv
+            for E, rows, z, q, v, tau, a, mi, dq, dv in later:
+                dot(E, rows, z)
+                deriv(model, data, q, v, tau)
+                a[...] = ddq
+                mi[...] = Minv
+                dq[...] = ddq_dq
+                dv[...] = ddq_dv
+            W[:, t] = Y
+            D[:, t] = M
+            add(x, dot(rk4, k_all), x)
             t += 1
         X[k + 1] = x
-    fx = np.zeros((T, 4, n, n))
-    fx[:, :, :m, m:] = np.eye(m)
-    fx[:, :, m:, :m] = dq
-    fx[:, :, m:, m:] = dv - minv * K  # d/dv of ABA(q, v, u - K v)
-    fu = np.zeros((T, 4, n, m))
-    fu[:, :, m:] = minv
-    A, B, c = _chain_stages(fx, fu, ks, N, S, dt)
+    G = _chain_robot_stages(D, W[:, :, 2 * m :], K, S, dt)
+    A, B, c = _chain_substeps(G.reshape(N, S, *G.shape[1:]), n)
     return X, A, B, c
+
+
+def _aba_derivative_views(data):
+    """``data.ddq, data.ddq_dq, data.ddq_dv, data.Minv`` as arrays that alias ``data``.
+
+    Pinocchio's bindings return views of the Data members, which
+    ``computeABADerivatives`` overwrites in place: bound once, they show every call's
+    results without a new array object per access (0.2 us each).
+    """
+    views = (data.ddq, data.ddq_dq, data.ddq_dv, data.Minv)
+    again = (data.ddq, data.ddq_dq, data.ddq_dv, data.Minv)
+    if not all(np.shares_memory(a, b) for a, b in zip(views, again)):  # pragma: no cover
+        raise RuntimeError("pinocchio.Data members are not returned as views")
+    return views
+
+
+# Substeps per block in _chain_robot_stages: its working arrays (0.9 MB for the MK2) stay
+# in the L2 cache and are reused from block to block. Allocated for all substeps at once
+# (5 MB at N = 20) they cost 2.5 instead of 1.4 ms per call, mostly in first-touch page
+# faults; blocks of 64 or 256 substeps cost 1.6 and 1.5 ms.
+_STAGE_BLOCK = 128
+
+
+def _chain_robot_stages(D, ks, K, S, dt):
+    """Exact RK4 substep Jacobians of a robot from Pinocchio's raw ABA derivatives.
+
+    Parameters
+    ----------
+    D : ndarray, shape (4, T, m, 3m)
+        Per stage and substep ``[Minv, ddq_dq, ddq_dv]``: ``d a / d(tau, q, v)``.
+    ks : ndarray, shape (4, T, n)
+        Stage derivatives ``[v_i, a_i]``.
+    K : ndarray, shape (m,)
+        Viscous friction, ``tau = u - K v``.
+    S : int
+        Substeps per interval.
+    dt : float
+
+    Returns
+    -------
+    ndarray, shape (T, nz, nz)
+        ``d x+ / d z`` of each substep in rows ``:n`` and ``[0, I]`` below (the map
+        ``z -> (x+, u, dt)``, so that substeps chain by plain products); ``z = (q, v, u,
+        dt)``, ``nz = n + m + 1``.
+
+    The same recursion as :func:`_chain_stages`, written on the derivatives of ABA's
+    inputs: with ``dz_i = [dtau_i; dq_i; dv_i]`` of stage i (3m, nz),
+        ``[dq_i; dv_i] = [I, 0, 0] + a_i h dk_{i-1} + a_i w k_{i-1} e_dt``,
+        ``dtau_i = [0, 0, I, 0] - K dv_i``,  ``dk_i = [dv_i; D_i dz_i]``,
+    one product per stage and no assembly of ``[[0, I], [da/dq, da/dv - Minv K]]``.
+    The working arrays are row-major, ``Z[row, t, column]``, so that the elementwise
+    operations on blocks of rows run over contiguous memory (1.7 -> 1.2 ms on the MK2;
+    the products take the transposed views as they are).
+    """
+    _, T, m, _ = D.shape
+    n = 2 * m
+    nz = n + m + 1
+    w = 1.0 / S
+    h = dt * w
+    u_cols = slice(n, n + m)
+    G = np.empty((T, nz, nz))
+    G[:, n:] = np.eye(m + 1, nz, n)
+    dz0 = np.zeros((3 * m, nz))  # stage 0, the same for all substeps
+    dz0[:m, u_cols] = np.eye(m)
+    dz0[:m, m:n] = -np.diag(K)
+    dz0[m:, :n] = np.eye(n)
+    k_dt = {i: (a * w) * ks[i - 1] for i, a in ((1, 0.5), (2, 0.5), (3, 1.0))}
+    blocks = -(-T // _STAGE_BLOCK)
+    b = -(-T // blocks)
+    # stage i in rows [dtau_i; dq_i; dv_i; da_i]; dk_i = [dv_i; da_i] = Z[2m:]
+    buffers = [np.empty((4 * m, b, nz)) for _ in range(2)]
+    acc_buffer = np.empty((n, b, nz))  # dk_0 + 2 dk_1 + 2 dk_2 + dk_3
+    pair = np.empty((n, b, nz))
+    # -K for the rows of dtau, in full: a broadcast operand would cut numpy's inner loop
+    # to the 16 columns
+    minus_K = np.broadcast_to(-K[:, None, None], (m, b, nz)).copy()
+
+    def stage(i, a, dk_prev, Z, block):
+        """dk_i, a view of Z (4m, nb, nz), from dk_{i-1} (n, nb, nz)."""
+        Zt = Z.transpose(1, 0, 2)  # (nb, 4m, nz)
+        y = Z[m : 3 * m]  # [dq_i; dv_i]
+        np.multiply(dk_prev, a * h, out=y)
+        diag = _diagonal(Zt[:, m : 3 * m, :n])
+        np.add(diag, 1.0, out=diag)
+        y_dt = Zt[:, m : 3 * m, -1]
+        np.add(y_dt, k_dt[i][block], out=y_dt)
+        np.multiply(Z[2 * m : 3 * m], minus_K[:, : Z.shape[1]], out=Z[:m])  # dtau_i
+        diag = _diagonal(Zt[:, :m, u_cols])
+        np.add(diag, 1.0, out=diag)
+        np.matmul(D[i, block], Zt[:, : 3 * m], out=Zt[:, 3 * m :])  # da_i
+        return Z[2 * m :]
+
+    for t0 in range(0, T, b):
+        block = slice(t0, min(t0 + b, T))
+        nb = block.stop - t0
+        Z1, Z2 = buffers[0][:, :nb], buffers[1][:, :nb]
+        acc = acc_buffer[:, :nb]
+        acc[:m] = np.eye(m, nz, m)[:, None, :]  # dk_0 = [dv_0; da_0] = [[0, I, 0, 0]; D_0 dz_0]
+        np.matmul(D[0, block], dz0, out=acc[m:].transpose(1, 0, 2))
+        dk1 = stage(1, 0.5, acc, Z1, block)
+        dk2 = stage(2, 0.5, dk1, Z2, block)
+        both = pair[:, :nb]
+        np.add(dk1, dk2, out=both)
+        acc += both
+        acc += both
+        acc += stage(3, 1.0, dk2, Z1, block)  # overwrites dk1
+        np.multiply(acc.transpose(1, 0, 2), h / 6.0, out=G[block, :n])
+    diag = _diagonal(G[:, :n, :n])
+    np.add(diag, 1.0, out=diag)
+    G[:, :n, -1] += (w / 6.0) * (ks[0] + 2.0 * (ks[1] + ks[2]) + ks[3])
+    return G
+
+
+def _diagonal(a):
+    """A writeable view of the diagonals of a stack of square matrices, shape a.shape[:-1]."""
+    return np.einsum("...ii->...i", a)
 
 
 def _chain_stages(fx, fu, ks, N, S, dt):
@@ -265,6 +422,7 @@ def _chain_stages(fx, fu, ks, N, S, dt):
         dy_i = [I, 0, 0] + a_i h dk_{i-1} + a_i w k_{i-1} e_dt   (a = 1/2, 1/2, 1)
         dk_i = Fx_i dy_i + [0, Fu_i, 0]
         dx+ = [I, 0, 0] + h/6 (dk1 + 2 dk2 + 2 dk3 + dk4) + w/6 (k1 + 2k2 + 2k3 + k4) e_dt
+    Shapes: fx (T, 4, n, n), fu (T, 4, n, m), ks (T, 4, n), T = N S.
     """
     T, _, n, m = fu.shape
     w = 1.0 / S
@@ -284,19 +442,27 @@ def _chain_stages(fx, fu, ks, N, S, dt):
         dk = np.matmul(fx[:, i], dy)
         dk[:, :, n : n + m] += fu[:, i]
         acc += weight * dk
-    G = (h / 6.0) * acc
-    G += eye_aug
-    G[:, :, -1] += (w / 6.0) * (ks[:, 0] + 2.0 * (ks[:, 1] + ks[:, 2]) + ks[:, 3])
+    G = np.empty((T, nz, nz))
+    G[:, n:] = np.eye(m + 1, nz, n)
+    np.multiply(acc, h / 6.0, out=G[:, :n])
+    G[:, :n] += eye_aug
+    G[:, :n, -1] += (w / 6.0) * (ks[:, 0] + 2.0 * (ks[:, 1] + ks[:, 2]) + ks[:, 3])
+    return _chain_substeps(G.reshape(N, S, nz, nz), n)
 
-    # chain the substeps within each interval, all intervals at once
-    G = G.reshape(N, S, n, nz)
-    P = G[:, 0].copy()
-    for j in range(1, S):
-        Gj = G[:, j]
-        P_new = np.matmul(Gj[:, :, :n], P)
-        P_new[:, :, n:] += Gj[:, :, n:]
-        P = P_new
-    return P[:, :, :n].copy(), P[:, :, n : n + m].copy(), P[:, :, -1].copy()
+
+def _chain_substeps(G, n):
+    """Chain the substep Jacobians within each interval, all intervals at once.
+
+    ``G`` (N, S, nz, nz) holds each substep's map ``z -> (x+, u, dt)`` with the rows of
+    ``u`` and ``dt`` ``[0, I]``, so that the interval's Jacobian is the plain product
+    ``G_{S-1} ... G_0``: one batched product per substep (0.33 ms for the MK2 at N = 20,
+    against 0.55 ms for a product and a separate sum of the u and dt columns).
+    Returns A (N, n, n), B (N, n, m), c (N, n).
+    """
+    P = G[:, 0]
+    for j in range(1, G.shape[1]):
+        P = np.matmul(G[:, j], P)
+    return P[:, :n, :n].copy(), P[:, :n, n:-1].copy(), P[:, :n, -1].copy()
 
 
 def final_state_jacobian(A: np.ndarray, B: np.ndarray, c: np.ndarray) -> np.ndarray:
