@@ -93,12 +93,18 @@ def phases(repeat: int) -> None:
 
     aba = timed(aba_only, repeat)
     der = timed(deriv_only, repeat)
-    # the chain rule through the stages and substeps, on arrays of the forward pass's shapes
-    D = np.zeros((4, 20 * S, 5, 15))
-    ks = np.zeros((4, 20 * S, 10))
+    # the chain rule through the stages (block by block, as the linearisation does) and
+    # the substeps, on arrays of the forward pass's shapes
+    per_block = max(1, min(20, integration._STAGE_BLOCK // S))
+    D = np.zeros((4, per_block * S, 5, 15))
+    ks = np.zeros((4, per_block * S, 10))
 
     def chain_only():
-        G = integration._chain_robot_stages(D, ks, dyn.K, S, dt)
+        G = np.empty((20 * S, 16, 16))
+        chain = integration._robot_stage_chain(dyn.K, S, dt, per_block * S)
+        for k0 in range(0, 20, per_block):
+            nb = (min(k0 + per_block, 20) - k0) * S
+            chain(D[:, :nb], ks[:, :nb], G[k0 * S : k0 * S + nb])
         return integration._chain_substeps(G.reshape(20, S, 16, 16), 10)
 
     chain = timed(chain_only, repeat)

@@ -216,8 +216,11 @@ def _linearize_robot(dyn: RobotDynamics, x0, U, dt, S):
     every RK4 stage ``i`` of every substep ``t`` and keeps its outputs raw:
     ``D[i, t] = [Minv, ddq_dq, ddq_dv]`` (m, 3m), the derivatives of ``a`` with respect to
     ``(tau, q, v)``, and ``W[i, t] = [tau_i, q_i, v_i, a_i]`` (4m,). The friction
-    (``d tau / dv = -K``) and the chain rule through the stages are applied to all
-    substeps at once afterwards (:func:`_chain_robot_stages`).
+    (``d tau / dv = -K``) and the chain rule through the stages are then applied to all
+    substeps of a block at once (:func:`_robot_stage_chain`). A block is about
+    ``_STAGE_BLOCK`` substeps (whole intervals), so that ``D`` and ``W`` are reused
+    while in the L2 cache: for all substeps at once they would be 2 MB of fresh memory
+    per call on the MK2 at N = 20, whose first-touch page faults alone cost 0.5 ms.
 
     The loop is written for its Python overhead, which costs as much as the ABA
     derivatives themselves at this size (3.3 us a call for a 5-joint arm; each numpy
@@ -234,8 +237,12 @@ def _linearize_robot(dyn: RobotDynamics, x0, U, dt, S):
     h = dt / S
     h2, h6 = 0.5 * h, h / 6.0
     rk4 = np.array([h6, 2.0 * h6, 2.0 * h6, h6])
-    W = np.empty((4, T, 4 * m))
-    D = np.empty((4, T, m, 3 * m))
+    per_block = max(1, min(N, _STAGE_BLOCK // S))  # intervals per block
+    W = np.empty((4, per_block * S, 4 * m))
+    D = np.empty((4, per_block * S, m, 3 * m))
+    nz = n + m + 1
+    G = np.empty((T, nz, nz))
+    chain = _robot_stage_chain(K, S, dt, per_block * S)
     X = np.empty((N + 1, n))
     X[0] = x0
     # One substep, copied into W[:, t] and D[:, t] with one call each. Stage i's row of Y
@@ -250,51 +257,70 @@ def _linearize_robot(dyn: RobotDynamics, x0, U, dt, S):
     tmp = np.empty(m)
     mul, sub, add, dot = np.multiply, np.subtract, np.add, np.dot
     # per stage: the arguments q_i, v_i, tau_i, and where a_i, Minv, ddq_dq, ddq_dv go
-    views = [
+    (
+        (q0, v0, tau0, a0, mi0, dq0, dv0),
+        (q1, v1, tau1, a1, mi1, dq1, dv1),
+        (q2, v2, tau2, a2, mi2, dq2, dv2),
+        (q3, v3, tau3, a3, mi3, dq3, dv3),
+    ) = [
         (Y[i, m : 2 * m], Y[i, 2 * m : 3 * m], Y[i, :m],
          Y[i, 3 * m :], M[i, :, :m], M[i, :, m : 2 * m], M[i, :, 2 * m :])
         for i in range(4)
     ]
-    q0, v0, tau0, a0, mi0, dq0, dv0 = views[0]
     # Stages 1-3: [tau_i, q_i, v_i] = [tau_0, q_0, v_0] + c_i [-K a_{i-1}, v_{i-1}, a_{i-1}]
-    # is linear in the substep's rows so far, Y[:i] (flattened): one product per stage
-    # instead of four ufuncs (x + c k, its slices, u - K v), 1.5 ms less on the MK2. Same
-    # arithmetic for q_i and v_i; tau_i = tau_0 - c_i K a_{i-1} rounds differently from
-    # u - K v_i, by an ulp.
-    Y_flat = Y.reshape(-1)
-    later = []
+    # is linear in the substep's rows so far, Y[:i] (flattened): z_i = E_i rows_i, one
+    # product per stage instead of four ufuncs (x + c k, its slices, u - K v), 1.5 ms less
+    # on the MK2. Same arithmetic for q_i and v_i; tau_i = tau_0 - c_i K a_{i-1} rounds
+    # differently from u - K v_i, by an ulp.
+    products = []
     for i, c in ((1, h2), (2, h2), (3, h)):
         E = np.zeros((3 * m, 4 * m * i))
         E[:, : 3 * m] = np.eye(3 * m)
         prev = 4 * m * (i - 1)
         E[:m, prev + 3 * m : prev + 4 * m] += -c * np.diag(K)
         E[m:, prev + 2 * m : prev + 4 * m] += c * np.eye(n)
-        later.append((E, Y_flat[: 4 * m * i], Y[i, : 3 * m], *views[i]))
-    t = 0
-    for k in range(N):
-        u = U[k]
-        for _ in range(S):
-            mul(K, v0, tmp)
-            sub(u, tmp, tau0)
-            deriv(model, data, q0, v0, tau0)
-            a0[...] = ddq
-            mi0[...] = Minv
-            dq0[...] = ddq_dq
-            dv0[...] = ddq_dv
-            for E, rows, z, q, v, tau, a, mi, dq, dv in later:
-                dot(E, rows, z)
-                deriv(model, data, q, v, tau)
-                a[...] = ddq
-                mi[...] = Minv
-                dq[...] = ddq_dq
-                dv[...] = ddq_dv
-            W[:, t] = Y
-            D[:, t] = M
-            add(x, dot(rk4, k_all), x)
-            t += 1
-        X[k + 1] = x
-    G = _chain_robot_stages(D, W[:, :, 2 * m :], K, S, dt)
-    A, B, c = _chain_substeps(G.reshape(N, S, *G.shape[1:]), n)
+        products.append((E, Y.reshape(-1)[: 4 * m * i], Y[i, : 3 * m]))
+    (E1, rows1, z1), (E2, rows2, z2), (E3, rows3, z3) = products
+    # The four stages are written out: a loop over them costs 0.6 ms more on the MK2,
+    # mostly in unpacking its tuples of views.
+    for k0 in range(0, N, per_block):
+        k1 = min(k0 + per_block, N)
+        t = 0  # substep within the block
+        for k in range(k0, k1):
+            u = U[k]
+            for _ in range(S):
+                mul(K, v0, tmp)
+                sub(u, tmp, tau0)
+                deriv(model, data, q0, v0, tau0)
+                a0[...] = ddq
+                mi0[...] = Minv
+                dq0[...] = ddq_dq
+                dv0[...] = ddq_dv
+                dot(E1, rows1, z1)
+                deriv(model, data, q1, v1, tau1)
+                a1[...] = ddq
+                mi1[...] = Minv
+                dq1[...] = ddq_dq
+                dv1[...] = ddq_dv
+                dot(E2, rows2, z2)
+                deriv(model, data, q2, v2, tau2)
+                a2[...] = ddq
+                mi2[...] = Minv
+                dq2[...] = ddq_dq
+                dv2[...] = ddq_dv
+                dot(E3, rows3, z3)
+                deriv(model, data, q3, v3, tau3)
+                a3[...] = ddq
+                mi3[...] = Minv
+                dq3[...] = ddq_dq
+                dv3[...] = ddq_dv
+                W[:, t] = Y
+                D[:, t] = M
+                add(x, dot(rk4, k_all), x)
+                t += 1
+            X[k + 1] = x
+        chain(D[:, :t], W[:, :t, 2 * m :], G[k0 * S : k1 * S])
+    A, B, c = _chain_substeps(G.reshape(N, S, nz, nz), n)
     return X, A, B, c
 
 
@@ -312,37 +338,32 @@ def _aba_derivative_views(data):
     return views
 
 
-# Substeps per block in _chain_robot_stages: its working arrays (0.9 MB for the MK2) stay
-# in the L2 cache and are reused from block to block. Allocated for all substeps at once
-# (5 MB at N = 20) they cost 2.5 instead of 1.4 ms per call, mostly in first-touch page
-# faults; blocks of 64 or 256 substeps cost 1.6 and 1.5 ms.
-_STAGE_BLOCK = 128
+# Substeps per block of _linearize_robot: the working arrays of its forward pass and of
+# the stage chain (1.4 MB for the MK2) stay in the L2 cache and are reused from block to
+# block. For all substeps at once (7 MB at N = 20) the stage chain alone costs 2.5
+# instead of 1.4 ms per call, mostly in first-touch page faults; blocks of 64 or 256
+# substeps cost 1.6 and 1.5 ms.
+_STAGE_BLOCK = 150
 
 
-def _chain_robot_stages(D, ks, K, S, dt):
-    """Exact RK4 substep Jacobians of a robot from Pinocchio's raw ABA derivatives.
+def _robot_stage_chain(K, S, dt, b):
+    """The exact RK4 substep Jacobians of a robot from Pinocchio's raw ABA derivatives.
 
-    Parameters
-    ----------
-    D : ndarray, shape (4, T, m, 3m)
+    Returns ``chain(D, ks, G)`` for blocks of up to ``b`` substeps, its working arrays
+    allocated once:
+
+    D : ndarray, shape (4, nb, m, 3m)
         Per stage and substep ``[Minv, ddq_dq, ddq_dv]``: ``d a / d(tau, q, v)``.
-    ks : ndarray, shape (4, T, n)
+    ks : ndarray, shape (4, nb, n)
         Stage derivatives ``[v_i, a_i]``.
-    K : ndarray, shape (m,)
-        Viscous friction, ``tau = u - K v``.
-    S : int
-        Substeps per interval.
-    dt : float
-
-    Returns
-    -------
-    ndarray, shape (T, nz, nz)
+    G : ndarray, shape (nb, nz, nz), written
         ``d x+ / d z`` of each substep in rows ``:n`` and ``[0, I]`` below (the map
         ``z -> (x+, u, dt)``, so that substeps chain by plain products); ``z = (q, v, u,
         dt)``, ``nz = n + m + 1``.
 
-    The same recursion as :func:`_chain_stages`, written on the derivatives of ABA's
-    inputs: with ``dz_i = [dtau_i; dq_i; dv_i]`` of stage i (3m, nz),
+    ``K`` (m,) is the viscous friction, ``tau = u - K v``; ``S`` the substeps per interval
+    of width ``dt``. The same recursion as :func:`_chain_stages`, written on the
+    derivatives of ABA's inputs: with ``dz_i = [dtau_i; dq_i; dv_i]`` of stage i (3m, nz),
         ``[dq_i; dv_i] = [I, 0, 0] + a_i h dk_{i-1} + a_i w k_{i-1} e_dt``,
         ``dtau_i = [0, 0, I, 0] - K dv_i``,  ``dk_i = [dv_i; D_i dz_i]``,
     one product per stage and no assembly of ``[[0, I], [da/dq, da/dv - Minv K]]``.
@@ -350,63 +371,59 @@ def _chain_robot_stages(D, ks, K, S, dt):
     operations on blocks of rows run over contiguous memory (1.7 -> 1.2 ms on the MK2;
     the products take the transposed views as they are).
     """
-    _, T, m, _ = D.shape
+    m = K.shape[0]
     n = 2 * m
     nz = n + m + 1
     w = 1.0 / S
     h = dt * w
     u_cols = slice(n, n + m)
-    G = np.empty((T, nz, nz))
-    G[:, n:] = np.eye(m + 1, nz, n)
     dz0 = np.zeros((3 * m, nz))  # stage 0, the same for all substeps
     dz0[:m, u_cols] = np.eye(m)
     dz0[:m, m:n] = -np.diag(K)
     dz0[m:, :n] = np.eye(n)
-    k_dt = {i: (a * w) * ks[i - 1] for i, a in ((1, 0.5), (2, 0.5), (3, 1.0))}
-    blocks = -(-T // _STAGE_BLOCK)
-    b = -(-T // blocks)
+    dv0 = np.eye(m, nz, m)[:, None, :]
     # stage i in rows [dtau_i; dq_i; dv_i; da_i]; dk_i = [dv_i; da_i] = Z[2m:]
-    buffers = [np.empty((4 * m, b, nz)) for _ in range(2)]
+    Z1, Z2 = np.empty((4 * m, b, nz)), np.empty((4 * m, b, nz))
     acc_buffer = np.empty((n, b, nz))  # dk_0 + 2 dk_1 + 2 dk_2 + dk_3
     pair = np.empty((n, b, nz))
     # -K for the rows of dtau, in full: a broadcast operand would cut numpy's inner loop
     # to the 16 columns
     minus_K = np.broadcast_to(-K[:, None, None], (m, b, nz)).copy()
 
-    def stage(i, a, dk_prev, Z, block):
-        """dk_i, a view of Z (4m, nb, nz), from dk_{i-1} (n, nb, nz)."""
+    def stage(D, k_prev, a, dk_prev, Z):
+        """dk_i, a view of Z (4m, nb, nz), from dk_{i-1} (n, nb, nz); D = D_i."""
         Zt = Z.transpose(1, 0, 2)  # (nb, 4m, nz)
         y = Z[m : 3 * m]  # [dq_i; dv_i]
         np.multiply(dk_prev, a * h, out=y)
         diag = _diagonal(Zt[:, m : 3 * m, :n])
         np.add(diag, 1.0, out=diag)
         y_dt = Zt[:, m : 3 * m, -1]
-        np.add(y_dt, k_dt[i][block], out=y_dt)
+        y_dt += (a * w) * k_prev
         np.multiply(Z[2 * m : 3 * m], minus_K[:, : Z.shape[1]], out=Z[:m])  # dtau_i
         diag = _diagonal(Zt[:, :m, u_cols])
         np.add(diag, 1.0, out=diag)
-        np.matmul(D[i, block], Zt[:, : 3 * m], out=Zt[:, 3 * m :])  # da_i
+        np.matmul(D, Zt[:, : 3 * m], out=Zt[:, 3 * m :])  # da_i
         return Z[2 * m :]
 
-    for t0 in range(0, T, b):
-        block = slice(t0, min(t0 + b, T))
-        nb = block.stop - t0
-        Z1, Z2 = buffers[0][:, :nb], buffers[1][:, :nb]
+    def chain(D, ks, G):
+        nb = D.shape[1]
         acc = acc_buffer[:, :nb]
-        acc[:m] = np.eye(m, nz, m)[:, None, :]  # dk_0 = [dv_0; da_0] = [[0, I, 0, 0]; D_0 dz_0]
-        np.matmul(D[0, block], dz0, out=acc[m:].transpose(1, 0, 2))
-        dk1 = stage(1, 0.5, acc, Z1, block)
-        dk2 = stage(2, 0.5, dk1, Z2, block)
+        acc[:m] = dv0  # dk_0 = [dv_0; da_0]
+        np.matmul(D[0], dz0, out=acc[m:].transpose(1, 0, 2))
+        dk1 = stage(D[1], ks[0], 0.5, acc, Z1[:, :nb])
+        dk2 = stage(D[2], ks[1], 0.5, dk1, Z2[:, :nb])
         both = pair[:, :nb]
         np.add(dk1, dk2, out=both)
         acc += both
         acc += both
-        acc += stage(3, 1.0, dk2, Z1, block)  # overwrites dk1
-        np.multiply(acc.transpose(1, 0, 2), h / 6.0, out=G[block, :n])
-    diag = _diagonal(G[:, :n, :n])
-    np.add(diag, 1.0, out=diag)
-    G[:, :n, -1] += (w / 6.0) * (ks[0] + 2.0 * (ks[1] + ks[2]) + ks[3])
-    return G
+        acc += stage(D[3], ks[2], 1.0, dk2, Z1[:, :nb])  # overwrites dk1
+        G[:, n:] = np.eye(m + 1, nz, n)
+        np.multiply(acc.transpose(1, 0, 2), h / 6.0, out=G[:, :n])
+        diag = _diagonal(G[:, :n, :n])
+        np.add(diag, 1.0, out=diag)
+        G[:, :n, -1] += (w / 6.0) * (ks[0] + 2.0 * (ks[1] + ks[2]) + ks[3])
+
+    return chain
 
 
 def _diagonal(a):
