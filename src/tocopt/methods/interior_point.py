@@ -163,5 +163,36 @@ def solve_box_qp(
         z2 = z2 + a * dz2
         grad = gradient(x)
     bound, x, it = best
+    if bound > tol * scale and np.isfinite(bound):
+        # Polish: fix the variables the interior point has pushed onto a bound and solve
+        # for the rest exactly; keep the result if its bound is better.
+        xp = _polish(S, r, two_w, g, eps, lo, hi, x, s1, s2, z1, z2)
+        gp = gradient(xp)
+        bp = float((xp - lo) @ np.maximum(gp, 0.0) + (hi - xp) @ np.maximum(-gp, 0.0))
+        if bp < bound:
+            bound, x = bp, xp
     x_full[free] = np.clip(x, lo, hi)
     return BoxQPResult(x_full, bool(bound <= tol * scale), it, float(bound))
+
+
+def _polish(S, r, two_w, g, eps, lo, hi, x, s1, s2, z1, z2):
+    """The minimiser with the active set the interior point suggests (clipped to the box).
+
+    A variable counts as at its bound where the barrier there outweighs its curvature
+    (``z / s`` above the Hessian diagonal); the free ones solve
+    ``(2 eps I + S_F^T 2W S_F) x_F = -(g_F + S_F^T 2W (r + S_A x_A))`` through the same
+    SVD as the Newton steps.
+    """
+    hdiag = 2.0 * eps + two_w @ (S * S)
+    at_lo = z1 > hdiag * s1
+    at_hi = (z2 > hdiag * s2) & ~at_lo
+    xp = np.where(at_lo, lo, np.where(at_hi, hi, 0.0))
+    F = ~(at_lo | at_hi)
+    if F.any():
+        SF = S[:, F]
+        rhs = -(g[F] + SF.T @ (two_w * (r + S @ xp)))
+        c = 1.0 / np.sqrt(2.0 * eps)
+        _, sig, Vt = np.linalg.svd(np.sqrt(two_w)[:, None] * SF * c, full_matrices=False)
+        u = c * rhs
+        xp[F] = c * (u - Vt.T @ ((sig * sig / (1.0 + sig * sig)) * (Vt @ u)))
+    return np.clip(xp, lo, hi)
