@@ -2,8 +2,8 @@
 
     python benchmarks/run_all.py            # about 5 minutes on 2 cores
     python benchmarks/run_all.py --full     # the long versions (paper preset to 300
-                                            # iterations, N up to 160) and the CasADi +
-                                            # IPOPT baseline: about 45 minutes
+                                            # iterations, proxsuite's QP at N = 160) and
+                                            # the CasADi + IPOPT baseline: about 45 minutes
 
 Each script prints its own tables and describes the machine; this one only runs them
 in turn (in separate processes, so that one's memory does not weigh on the next) and
@@ -30,6 +30,7 @@ def main() -> int:
     runs = [
         ["jacobians.py"],
         ["speed.py"] + ([] if args.full else ["--quick"]),
+        ["qp.py"] + ([] if args.full else ["--quick"]),
         ["paper.py"] + ([] if args.full else ["--paper-iterations", "60"]),
     ] + ([["ipopt_baseline.py"]] if args.full else [])
     failed = 0

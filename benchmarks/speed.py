@@ -15,6 +15,7 @@ import platform
 import pstats
 import resource
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from _machine import cpu_model  # benchmarks/ is sys.path[0] when run as a script
@@ -125,10 +126,29 @@ def phases(repeat: int) -> None:
 def solve_mk2(repeat: int, paper_iterations: int) -> None:
     problem = mk2_problem()
     print("\n## MK2, section 4 of the paper (N = 20, dt in [0.005, 0.25], u = 0, dt = dt_min)")
-    med, lo, hi, sol = timed(lambda: tocopt.solve(problem), repeat)
+    # the default against the same settings with proxsuite alone behind the Gauss-Newton
+    # step (the QP solver before the interior point), alternated run by run
+    base = tocopt.SolverSettings()
+    prox = replace(base, gauss_newton=replace(base.gauss_newton, qp_solver="proxsuite"))
+    t_def, t_prox = [], []
+    for _ in range(repeat):
+        for settings, acc in ((base, t_def), (prox, t_prox)):
+            t = time.perf_counter()
+            out = tocopt.solve(problem, settings)
+            acc.append(time.perf_counter() - t)
+            if settings is base:
+                sol = out
+            else:
+                sol_prox = out
+    med, lo, hi = float(np.median(t_def)), min(t_def), max(t_def)
     print(f"default: {fmt(med, lo, hi, 1, 's')} over {repeat} runs; t_f = {sol.t_final:.6f} s, "
           f"{sol.iterations} iterations, {sol.linearizations} linearisations, {sol.rollouts} "
-          f"rollouts, status {sol.status.value}, error {sol.final_state_error.max:.1e}")
+          f"rollouts, status {sol.status.value}, error {sol.final_state_error.max:.1e}, "
+          f"QPs {sol.qp_counts}")
+    mp = float(np.median(t_prox))
+    print(f"default with qp_solver='proxsuite': {fmt(mp, min(t_prox), max(t_prox), 1, 's')}; "
+          f"t_f = {sol_prox.t_final:.6f} s, {sol_prox.iterations} iterations "
+          f"(interior point / proxsuite-only = {med / mp:.2f})")
     t = time.perf_counter()
     paper = tocopt.solve(problem, tocopt.SolverSettings.paper(max_iterations=paper_iterations))
     tp = time.perf_counter() - t
@@ -151,7 +171,7 @@ def solve_mk2(repeat: int, paper_iterations: int) -> None:
         elif func == "rollout" and fname.endswith("integration.py"):
             key = "rollouts (line search)"
         elif func == "step" and fname.endswith("gauss_newton.py"):
-            key = "Gauss-Newton QP (proxsuite)"
+            key = "Gauss-Newton QP"
         elif func == "resimulate" and fname.endswith("integration.py"):
             key = "DOP853 re-simulation (check)"
         elif func == "final_state_jacobian" and fname.endswith("integration.py"):
@@ -179,7 +199,10 @@ def scaling(repeat: int, Ns: list[int]) -> None:
         print(f"{N:5d} {sol.t_final:10.6f} {sol.iterations:6d} {sol.linearizations:5d} "
               f"{fmt(med, lo, hi, 1, 's'):>24} {lt * 1e3:10.1f} "
               f"{qp_time[0] / max(qp_time[1], 1) * 1e3:9.1f} {problem.num_variables:8d}  "
-              f"{sol.status.value}")
+              f"{sol.status.value}, QPs {sol.qp_counts}")
+        if N == Ns[-1]:
+            peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+            print(f"peak resident memory after N = {N}: {peak:.0f} MiB")
 
     print("\n## Scaling with joints (N = 40)")
     cases = []
@@ -215,10 +238,10 @@ def _solve_counting_qp(problem, acc):
 
     original = gauss_newton.GaussNewtonQP.step
 
-    def step(self, *args):
+    def step(self, *args, **kwargs):
         t = time.perf_counter()
         try:
-            return original(self, *args)
+            return original(self, *args, **kwargs)
         finally:
             acc[0] += time.perf_counter() - t
             acc[1] += 1
@@ -232,14 +255,14 @@ def _solve_counting_qp(problem, acc):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer repeats and a shorter N sweep")
+    ap.add_argument("--quick", action="store_true", help="fewer repeats in the phase timings and the scaling tables")
     ap.add_argument("--paper-iterations", type=int, default=40)
     args = ap.parse_args()
     rep = 3 if args.quick else 5
     print("machine:", machine())
     phases(rep)
-    solve_mk2(rep, args.paper_iterations)
-    scaling(1 if args.quick else 3, [20, 40, 80] if args.quick else [20, 40, 80, 160])
+    solve_mk2(5, args.paper_iterations)  # the headline figure: a median of 5 either way
+    scaling(1 if args.quick else 5, [20, 40, 80, 160])
 
 
 if __name__ == "__main__":
