@@ -218,9 +218,8 @@ def _linearize_robot(dyn: RobotDynamics, x0, U, dt, S):
     ``(tau, q, v)``, and ``W[i, t] = [tau_i, q_i, v_i, a_i]`` (4m,). The friction
     (``d tau / dv = -K``) and the chain rule through the stages are then applied to all
     substeps of a block at once (:func:`_robot_stage_chain`). A block is about
-    ``_STAGE_BLOCK`` substeps (whole intervals), so that ``D`` and ``W`` are reused
-    while in the L2 cache: for all substeps at once they would be 2 MB of fresh memory
-    per call on the MK2 at N = 20, whose first-touch page faults alone cost 0.5 ms.
+    ``_STAGE_BLOCK`` substeps (whole intervals), so that ``D``, ``W`` and the chain's
+    working arrays are reused while in the L2 cache.
 
     The loop is written for its Python overhead, which costs as much as the ABA
     derivatives themselves at this size (3.3 us a call for a 5-joint arm; each numpy
@@ -339,10 +338,11 @@ def _aba_derivative_views(data):
 
 
 # Substeps per block of _linearize_robot: the working arrays of its forward pass and of
-# the stage chain (1.4 MB for the MK2) stay in the L2 cache and are reused from block to
-# block. For all substeps at once (7 MB at N = 20) the stage chain alone costs 2.5
-# instead of 1.4 ms per call, mostly in first-touch page faults; blocks of 64 or 256
-# substeps cost 1.6 and 1.5 ms.
+# the stage chain (1.5 MB for the MK2) stay in the L2 cache and are reused from block to
+# block, instead of 7 MB of fresh memory per call for all substeps at once (N = 20),
+# with its first-touch page faults. Linearisation of the MK2 at N = 20 (33 substeps per
+# interval) with blocks of 66, 132, 198, 330 and all 660 substeps: 17.1, 16.5, 17.2,
+# 18.4 and 19.9 ms; the UR5 and the Panda (13 substeps) hardly depend on it.
 _STAGE_BLOCK = 150
 
 
