@@ -114,11 +114,11 @@ def solve_box_qp(
     z0 = max(1.0, float(np.abs(grad).max()))
     z1 = np.maximum(grad, 0.0) + z0
     z2 = np.maximum(-grad, 0.0) + z0
-    best = (np.inf, x, 0)
+    best = (np.inf, x, 0, s1, s2, z1, z2)
     for iterations in range(max_iter + 1):
         bound = float(s1 @ np.maximum(grad, 0.0) + s2 @ np.maximum(-grad, 0.0))
         if bound < best[0]:
-            best = (bound, x, iterations)
+            best = (bound, x, iterations, s1, s2, z1, z2)
         # stop when certified, at the iteration limit, or when rounding has taken over
         # (the bound has not improved for three iterations)
         if (
@@ -133,11 +133,10 @@ def solve_box_qp(
         D = 2.0 * eps + z1 / s1 + z2 / s2
         Dh = 1.0 / np.sqrt(D)
         _, sig, Vt = np.linalg.svd(B0 * Dh, full_matrices=False)
-        shrink = sig * sig / (1.0 + sig * sig)
+        keep = 1.0 / (1.0 + sig * sig)
 
         def newton_solve(b):
-            u = Dh * b
-            return Dh * (u - Vt.T @ (shrink * (Vt @ u)))
+            return Dh * _inverse_apply(Vt, keep, Dh * b)
 
         def direction(t1, t2):
             rhs = t1 / s1 - t2 / s2 - grad
@@ -162,30 +161,31 @@ def solve_box_qp(
         z1 = z1 + a * dz1
         z2 = z2 + a * dz2
         grad = gradient(x)
-    bound, x, it = best
+    bound, x, it, s1, s2, z1, z2 = best
     if bound > tol * scale and np.isfinite(bound):
-        # Polish: fix the variables the interior point has pushed onto a bound and solve
-        # for the rest exactly; keep the result if its bound is better.
-        xp = _polish(S, r, two_w, g, eps, lo, hi, x, s1, s2, z1, z2)
-        gp = gradient(xp)
-        bp = float((xp - lo) @ np.maximum(gp, 0.0) + (hi - xp) @ np.maximum(-gp, 0.0))
-        if bp < bound:
-            bound, x = bp, xp
+        # Polish: put the variables the interior point has brought near a bound onto it
+        # and solve for the rest exactly; keep the best result by its bound. Which slacks
+        # count as "near" is not sharp at a degenerate optimum, so three cuts are tried.
+        for cut in (1e-2, 1e-3, 1e-4):
+            xp = _polish(S, r, two_w, g, eps, lo, hi, s1, s2, cut)
+            gp = gradient(xp)
+            bp = float((xp - lo) @ np.maximum(gp, 0.0) + (hi - xp) @ np.maximum(-gp, 0.0))
+            if bp < bound:
+                bound, x = bp, xp
     x_full[free] = np.clip(x, lo, hi)
     return BoxQPResult(x_full, bool(bound <= tol * scale), it, float(bound))
 
 
-def _polish(S, r, two_w, g, eps, lo, hi, x, s1, s2, z1, z2):
-    """The minimiser with the active set the interior point suggests (clipped to the box).
+def _polish(S, r, two_w, g, eps, lo, hi, s1, s2, cut):
+    """The minimiser with the variables whose slack is below ``cut`` of their box width
+    fixed at that bound (clipped to the box).
 
-    A variable counts as at its bound where the barrier there outweighs its curvature
-    (``z / s`` above the Hessian diagonal); the free ones solve
-    ``(2 eps I + S_F^T 2W S_F) x_F = -(g_F + S_F^T 2W (r + S_A x_A))`` through the same
-    SVD as the Newton steps.
+    The free ones solve ``(2 eps I + S_F^T 2W S_F) x_F = -(g_F + S_F^T 2W (r + S_A x_A))``
+    through the same SVD as the Newton steps.
     """
-    hdiag = 2.0 * eps + two_w @ (S * S)
-    at_lo = z1 > hdiag * s1
-    at_hi = (z2 > hdiag * s2) & ~at_lo
+    width = hi - lo
+    at_lo = (s1 <= s2) & (s1 < cut * width)
+    at_hi = (s2 < s1) & (s2 < cut * width)
     xp = np.where(at_lo, lo, np.where(at_hi, hi, 0.0))
     F = ~(at_lo | at_hi)
     if F.any():
@@ -193,6 +193,20 @@ def _polish(S, r, two_w, g, eps, lo, hi, x, s1, s2, z1, z2):
         rhs = -(g[F] + SF.T @ (two_w * (r + S @ xp)))
         c = 1.0 / np.sqrt(2.0 * eps)
         _, sig, Vt = np.linalg.svd(np.sqrt(two_w)[:, None] * SF * c, full_matrices=False)
-        u = c * rhs
-        xp[F] = c * (u - Vt.T @ ((sig * sig / (1.0 + sig * sig)) * (Vt @ u)))
+        xp[F] = c * _inverse_apply(Vt, 1.0 / (1.0 + sig * sig), c * rhs)
     return np.clip(xp, lo, hi)
+
+
+def _inverse_apply(Vt, keep, u):
+    """``(I + B^T B)^-1 u`` from the thin SVD ``B = U diag(s) Vt``, ``keep = 1 / (1 + s^2)``.
+
+    Written as ``u_perp + V (keep * V^T u)`` rather than ``u - V ((1 - keep) V^T u)``: the
+    latter cancels catastrophically where s is large (1e9 on the MK2), leaving an error of
+    1e-16 |u| where the answer is 1e-18 |u|. The null-space part ``u - V V^T u`` is exactly
+    zero when V is square and is then not formed.
+    """
+    c = Vt @ u
+    out = Vt.T @ (keep * c)
+    if Vt.shape[0] < Vt.shape[1]:
+        out += u - Vt.T @ c
+    return out
