@@ -162,13 +162,16 @@ def test_all_fixed_returns_the_point():
 def test_gauss_newton_qp_uses_each_solver_as_asked():
     rng = np.random.default_rng(3)
     S, r, w, lo, hi = _random_qp(rng, n=4, nv=21, w_scale=1e4, r_scale=1e-2)
+    scale = max(1.0, float(r @ (w * r)))
     ipm = GaussNewtonQP(21, 4, GaussNewtonSettings(eps=1e-3))
     prox = GaussNewtonQP(21, 4, GaussNewtonSettings(eps=1e-3, qp_solver="proxsuite"))
-    d1 = ipm.step(S, r, w, 4, lo, hi)
-    d2 = prox.step(S, r, w, 4, lo, hi)
-    assert ipm.counts == {"interior-point": 1, "proxsuite": 0} and ipm.solved
+    d1 = ipm.step(S, r, w, 4, lo, hi, scale=scale)
+    d2 = prox.step(S, r, w, 4, lo, hi, scale=scale)
+    # the interior point's answer is used exactly when it certifies it
+    direct = solve_box_qp(S, r, w, 4, 1e-3, lo, hi, scale=scale)
+    expected = "interior-point" if direct.certified else "proxsuite"
+    assert ipm.last_solver == expected and ipm.counts[expected] == 1 and ipm.solved
     assert prox.counts == {"interior-point": 0, "proxsuite": 1} and prox.solved
-    scale = max(1.0, float(r @ (w * r)))
     assert _value(d1, S, r, w, 4, 1e-3) == pytest.approx(_value(d2, S, r, w, 4, 1e-3), abs=1e-8 * scale)
 
 

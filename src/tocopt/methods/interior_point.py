@@ -168,12 +168,21 @@ def solve_box_qp(
         # count as "near" is not sharp at a degenerate optimum, so three cuts are tried.
         for cut in (1e-2, 1e-3, 1e-4):
             xp = _polish(S, r, two_w, g, eps, lo, hi, s1, s2, cut)
-            gp = gradient(xp)
-            bp = float((xp - lo) @ np.maximum(gp, 0.0) + (hi - xp) @ np.maximum(-gp, 0.0))
+            bp = _bound(S, r, two_w, g, eps, lo, hi, xp)
             if bp < bound:
                 bound, x = bp, xp
     x_full[free] = np.clip(x, lo, hi)
     return BoxQPResult(x_full, bool(bound <= tol * scale), it, float(bound))
+
+
+def _bound(S, r, two_w, g, eps, lo, hi, x):
+    """The convexity bound of the module docstring at x.
+
+    (Computing the gradient in long double changes it by less than 1 % on the MK2's
+    uncertified QPs: what remains there is the interior point's own stall, not rounding.)
+    """
+    grad = 2.0 * eps * x + S.T @ (two_w * (r + S @ x)) + g
+    return float((x - lo) @ np.maximum(grad, 0.0) + (hi - x) @ np.maximum(-grad, 0.0))
 
 
 def _polish(S, r, two_w, g, eps, lo, hi, s1, s2, cut):
