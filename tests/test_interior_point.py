@@ -185,3 +185,15 @@ def test_solution_does_not_depend_on_the_qp_solver(example):
     assert a.status == b.status == tocopt.Status.CONVERGED
     assert b.qp_counts["interior-point"] == 0
     assert a.t_final == pytest.approx(b.t_final, rel=1e-6)
+
+
+@pytest.mark.parametrize("example", ["2dof", "mk2"])
+def test_default_solve_is_bitwise_repeatable(example):
+    """Without proxsuite (not bitwise repeatable, see methods/gauss_newton.py) the whole
+    default solve is: the interior point certifies every QP of these two examples."""
+    problem = example_problem(example)
+    a = tocopt.solve(problem)
+    b = tocopt.solve(problem)
+    assert a.qp_counts["proxsuite"] == 0 and b.qp_counts["proxsuite"] == 0
+    assert a.iterations == b.iterations and a.dt == b.dt
+    assert np.array_equal(a.controls, b.controls)

@@ -12,8 +12,10 @@ Pinocchio directly) with a comfortable margin, so every draw is holdable. For ev
   tolerance; STALLED / UNREACHABLE, i.e. the switching rule done at the largest weight
   => not within tolerance);
 - the same input gives the same output, bit for bit (checked with conjugate gradients
-  only: proxsuite's dense QP, behind the Gauss-Newton step, is not bitwise repeatable for
-  identical inputs, see ``methods/gauss_newton.py``).
+  only: the Gauss-Newton step falls back to proxsuite for QPs the interior point does
+  not certify, and proxsuite's dense QP is not bitwise repeatable for identical inputs,
+  see ``methods/gauss_newton.py``; the full default solve is checked on the examples,
+  whose QPs the interior point all certifies, in ``test_interior_point.py``).
 """
 
 from __future__ import annotations
