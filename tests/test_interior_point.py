@@ -197,3 +197,38 @@ def test_default_solve_is_bitwise_repeatable(example):
     assert a.qp_counts["proxsuite"] == 0 and b.qp_counts["proxsuite"] == 0
     assert a.iterations == b.iterations and a.dt == b.dt
     assert np.array_equal(a.controls, b.controls)
+
+
+def test_bad_boxes_and_non_finite_input_are_refused():
+    S, r, w = np.ones((2, 3)), np.zeros(2), np.ones(2)
+    with pytest.raises(ValueError, match="lower > upper"):
+        solve_box_qp(S, r, w, 3, 1e-3, np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.5, 1.0]), scale=1.0)
+    with pytest.raises(ValueError, match="non-finite"):
+        solve_box_qp(S, np.array([np.nan, 0.0]), w, 3, 1e-3, -np.ones(3), np.ones(3), scale=1.0)
+    qp = GaussNewtonQP(3, 2, GaussNewtonSettings())
+    d = qp.step(np.full((2, 3), np.inf), r, w, 3, -np.ones(3), np.ones(3))
+    assert not qp.solved and np.array_equal(d, np.zeros(3))
+
+
+def test_bound_holds_at_the_returned_point_near_a_large_gradient_and_for_nearly_fixed_boxes():
+    """Two cases where the bound used to be taken at the wrong point: slacks a few ulps
+    off x - lo where the gradient is large, and a box of width 1e-14 left out."""
+    S = np.array([[-31.38098081992189, -37.43344149949402, -2.366117224149375, -45.39005461328935],
+                  [-0.25294739616051215, -0.17177639979466852, -0.2723896121054328, 0.05741845021993473]])
+    r = np.array([-0.002368917750122394, -0.0017533420692961677])
+    w = np.array([9507.755404564909, 18655.396347399852])
+    lo = np.array([-0.0004416791356790774, -3.1611126611373224, -0.420221300692676, -5.835165510475018e-07])
+    hi = np.array([0.001439720807092797, -2.7499946739094923, 0.8509546536779891, 3.5591367877137143e-07])
+    for S_, r_, w_, lo_, hi_, N, eps in (
+        (S, r, w, lo, hi, 5, 1e-5),
+        (np.array([[1e3, 1.0, 0.0], [0.0, 1.0, 1.0]]), np.array([-10.0, 0.0]), np.array([1e6, 1.0]),
+         np.array([0.0, -1.0, -1.0]), np.array([1e-14, 1.0, 1.0]), 1, 1e-8),
+    ):
+        ref = _enumerated_minimiser(S_, r_, w_, N, eps, lo_, hi_)
+        res = solve_box_qp(S_, r_, w_, N, eps, lo_, hi_, scale=1.0)
+        f_ref = _value(ref, S_, r_, w_, N, eps)
+        excess = _value(res.x, S_, r_, w_, N, eps) - f_ref
+        # up to the rounding of the values themselves (|f| ~ 1e8 in the second case)
+        assert excess <= res.bound + 1e-12 + 1e-15 * abs(f_ref)
+        if res.certified:
+            assert excess <= 1e-9

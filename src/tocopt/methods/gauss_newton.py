@@ -49,7 +49,13 @@ def _aligned(shape: tuple[int, ...], align: int = 64) -> np.ndarray:
 
 
 class GaussNewtonQP:
-    """One proxsuite dense QP with box constraints, reused across iterations.
+    """The Gauss-Newton QP of one solve: the interior point first (by default), then one
+    proxsuite dense QP with box constraints, reused across iterations, for the QPs the
+    interior point does not certify.
+
+    ``last_solver`` names the solver of the last step, ``last_iterations`` its
+    iterations (the interior point's best iterate, or proxsuite's count), ``counts`` the
+    QPs each solver has answered.
 
     Parameters
     ----------
@@ -119,6 +125,11 @@ class GaussNewtonQP:
         if np.any(lower > upper):
             # proxsuite reports such a box as solved: refuse it here
             raise ValueError("Gauss-Newton box has lower > upper")
+        if not (np.all(np.isfinite(S)) and np.all(np.isfinite(residual))):
+            # a linearisation that overflowed: no step (zero is inside the box), and
+            # ``solved`` says so
+            self.last_status, self.last_solver, self.last_iterations = "non-finite input", None, 0
+            return np.zeros(self.nvar)
         if self.settings.qp_solver == "interior-point":
             if scale is None:
                 scale = max(1.0, float(residual @ (weights * residual)))
@@ -148,8 +159,9 @@ class GaussNewtonQP:
         guess = proxsuite.proxqp.InitialGuess
         if start is not None:
             # Started from the interior point's uncertified x (and the multipliers of the
-            # coupling rows it implies, 2 Q (r + S x)), proxsuite needs tens of iterations
-            # instead of hundreds: 0.03-0.2 s instead of ~1.8 s per QP at N = 80.
+            # coupling rows it implies, 2 Q (r + S x); the speed-up comes from x), proxsuite
+            # needs fewer iterations: 71 instead of 766 (0.06 s instead of 1.9 s) on an MK2
+            # QP at N = 80, 117-490 instead of 216-506 on random ones.
             self.qp.settings.initial_guess = guess.WARM_START
         elif self._initialised:
             self.qp.settings.initial_guess = guess.WARM_START_WITH_PREVIOUS_RESULT
@@ -161,7 +173,12 @@ class GaussNewtonQP:
             self.qp.init(H, g, A, self._b, None, None, None, self._lb, self._ub)
             self._initialised = True
         else:
-            self.qp.update(H=H, g=g, A=A, b=self._b, l_box=self._lb, u_box=self._ub)
+            # A fallback can come after the penalty weights have grown by orders of
+            # magnitude: re-equilibrate then (a stale scaling doubled proxsuite's
+            # iterations on such sequences, or hit its limit). For the warm-started
+            # proxsuite-only path the old scaling is kept (10 % fewer iterations there).
+            self.qp.update(H=H, g=g, A=A, b=self._b, l_box=self._lb, u_box=self._ub,
+                           update_preconditioner=start is not None)
         if start is not None:
             y = S @ start
             self.qp.solve(np.concatenate((start, y)), 2.0 * weights * (residual + y), None)
@@ -174,13 +191,22 @@ class GaussNewtonQP:
         )
         self.last_iterations = int(self.qp.results.info.iter)
         # proxsuite may overshoot the box by about eps_abs
-        return np.clip(self.qp.results.x[:nv], lower, upper)
+        d = np.clip(self.qp.results.x[:nv], lower, upper)
+        if start is not None and not self.solved:
+            # neither certified nor solved: keep the better of the two
+            if self._value(S, residual, weights, N, start) < self._value(S, residual, weights, N, d):
+                d = start
+        return d
 
     @property
     def solved(self) -> bool:
         """Whether the last QP was certified by the interior point or reached
         proxsuite's tolerance."""
         return self.last_status == "solved"
+
+    def _value(self, S, residual, weights, N, d) -> float:
+        r1 = residual + S @ d
+        return float(N * d[-1] + r1 @ (weights * r1) + self.settings.eps * d @ d)
 
     @staticmethod
     def predicted_decrease(S, residual, weights, N, d) -> float:

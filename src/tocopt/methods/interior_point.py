@@ -22,9 +22,10 @@ The result carries a certificate that depends on x alone: by convexity,
     bound(x) = sum_j (x_j - lo_j) max(grad_j, 0) + (hi_j - x_j) max(-grad_j, 0).
 
 The solve reports success only when that bound is below ``tol * scale``; callers fall
-back to proxsuite otherwise. In double precision the bound stops falling at about
-``1e-16 |2 S^T W S| / (2 eps)`` relative, 1e-11 to 1e-9 of J on the MK2 near its optimum. (The interior point's own duality gap is no certificate
-here: its multipliers lose their digits once the slacks fall below ~1e-10.)
+back to proxsuite otherwise. Near the MK2's optimum the interior point stalls 1e-9 to
+1e-7 of J short of the optimum on some QPs (more of them as N grows), and those go to
+proxsuite. (The interior point's own duality gap is no certificate here: its
+multipliers lose their digits once the slacks fall below ~1e-10.)
 """
 
 from __future__ import annotations
@@ -38,8 +39,11 @@ __all__ = ["BoxQPResult", "solve_box_qp"]
 
 @dataclass(frozen=True)
 class BoxQPResult:
-    """x (N m + 1,), whether ``bound <= tol * scale``, Newton iterations, and the bound
-    on ``value(x) - optimal value`` (same units as J; see the module docstring)."""
+    """x (N m + 1,), whether ``bound <= tol * scale``, the interior-point iteration that
+    gave x (before any polish), and the bound on ``value(x) - optimal value`` at the
+    returned x (same units as J; see the module docstring). The bound is itself
+    evaluated in floating point: the exact one can exceed it by ~1e-16 of
+    ``sum_j width_j (|S|^T 2W |r + S x|)_j``, about 4e-10 of J at worst on random QPs."""
 
     x: np.ndarray
     certified: bool
@@ -80,7 +84,15 @@ def solve_box_qp(
         Relative bound required for ``certified``.
     max_iter : int
     """
+    if np.any(lower > upper):
+        raise ValueError("box QP: lower > upper")
+    if not (
+        np.all(np.isfinite(S)) and np.all(np.isfinite(residual)) and np.all(np.isfinite(weights))
+        and np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.isfinite(eps)
+    ):
+        raise ValueError("box QP: non-finite input")
     nv = S.shape[1]
+    S_all = S
     g_full = np.zeros(nv)
     g_full[-1] = N
     # Fixed variables (a zero-width box: a bound the trust region pins) are eliminated:
@@ -88,7 +100,8 @@ def solve_box_qp(
     fixed = upper - lower <= 1e-14 * np.maximum(1.0, np.abs(lower))
     x_full = np.array(lower, dtype=float)
     if fixed.all():
-        return BoxQPResult(x_full, True, 0, 0.0)
+        b = _bound(S, residual, 2.0 * weights, g_full, eps, lower, upper, x_full)
+        return BoxQPResult(x_full, bool(b <= tol * scale), 0, b)
     free = ~fixed
     if fixed.any():
         r = residual + S[:, fixed] @ lower[fixed]
@@ -114,11 +127,11 @@ def solve_box_qp(
     z0 = max(1.0, float(np.abs(grad).max()))
     z1 = np.maximum(grad, 0.0) + z0
     z2 = np.maximum(-grad, 0.0) + z0
-    best = (np.inf, x, 0, s1, s2, z1, z2)
+    best = (np.inf, x, 0, s1, s2)
     for iterations in range(max_iter + 1):
         bound = float(s1 @ np.maximum(grad, 0.0) + s2 @ np.maximum(-grad, 0.0))
         if bound < best[0]:
-            best = (bound, x, iterations, s1, s2, z1, z2)
+            best = (bound, x, iterations, s1, s2)
         # stop when certified, at the iteration limit, or when rounding has taken over
         # (the bound has not improved for three iterations)
         if (
@@ -161,7 +174,12 @@ def solve_box_qp(
         z1 = z1 + a * dz1
         z2 = z2 + a * dz2
         grad = gradient(x)
-    bound, x, it, s1, s2, z1, z2 = best
+    # The loop's bound is measured with the slacks, which drift from x - lo, hi - x by
+    # rounding; where the gradient is large a few ulps there exceed the tolerance. The
+    # certificate is therefore recomputed at the returned point.
+    _, x, it, s1, s2 = best
+    x = np.clip(x, lo, hi)
+    bound = _bound(S, r, two_w, g, eps, lo, hi, x)
     if bound > tol * scale and np.isfinite(bound):
         # Polish: put the variables the interior point has brought near a bound onto it
         # and solve for the rest exactly; keep the best result by its bound. Which slacks
@@ -171,8 +189,10 @@ def solve_box_qp(
             bp = _bound(S, r, two_w, g, eps, lo, hi, xp)
             if bp < bound:
                 bound, x = bp, xp
-    x_full[free] = np.clip(x, lo, hi)
-    return BoxQPResult(x_full, bool(bound <= tol * scale), it, float(bound))
+    x_full[free] = x
+    # over all variables: a nearly fixed one (width <= 1e-14 |lo|) still contributes
+    bound = _bound(S_all, residual, two_w, g_full, eps, lower, upper, x_full)
+    return BoxQPResult(x_full, bool(bound <= tol * scale), it, bound)
 
 
 def _bound(S, r, two_w, g, eps, lo, hi, x):
@@ -209,10 +229,12 @@ def _polish(S, r, two_w, g, eps, lo, hi, s1, s2, cut):
 def _inverse_apply(Vt, keep, u):
     """``(I + B^T B)^-1 u`` from the thin SVD ``B = U diag(s) Vt``, ``keep = 1 / (1 + s^2)``.
 
-    Written as ``u_perp + V (keep * V^T u)`` rather than ``u - V ((1 - keep) V^T u)``: the
-    latter cancels catastrophically where s is large (1e9 on the MK2), leaving an error of
-    1e-16 |u| where the answer is 1e-18 |u|. The null-space part ``u - V V^T u`` is exactly
-    zero when V is square and is then not formed.
+    Written as ``u_perp + V (keep * V^T u)`` rather than ``u - V ((1 - keep) V^T u)``: when
+    V is square (as many free variables as rows, as in :func:`_polish` near an optimum)
+    the null-space part ``u - V V^T u`` is exactly zero and is not formed, and the range
+    part keeps its digits where the other form cancels catastrophically (s ~ 1e9 on the
+    MK2: relative error 2e-16 instead of 40). With more columns than rows the null-space
+    part still cancels; the Newton steps refine against the full operator for that.
     """
     c = Vt @ u
     out = Vt.T @ (keep * c)
