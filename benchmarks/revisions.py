@@ -1,0 +1,81 @@
+"""The default MK2 solve at several git revisions of tocopt, alternated in one run.
+
+Each revision is checked out into a temporary git worktree and timed in its own Python
+process (``PYTHONPATH=<worktree>/src``), the revisions taking turns round after round so
+that machine load falls on all of them alike. This is how a change's effect on the
+headline figure is measured before and after.
+
+Run: ``python benchmarks/revisions.py REV [REV ...] [--rounds 5]``, e.g.
+``python benchmarks/revisions.py f709c69 4d90446 19e6cb3 HEAD`` (about a minute).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# one solve in a fresh process; the URDF is the checkout's own
+CHILD = r"""
+import json, sys, time
+import numpy as np
+import tocopt
+robot = tocopt.Robot.from_urdf(sys.argv[1])
+problem = tocopt.TimeOptimalProblem(robot, np.zeros(5), np.radians([90, -90, 90, 0, 0]), N=20)
+tocopt.solve(problem)  # warm-up: imports, first allocations
+t = time.perf_counter()
+sol = tocopt.solve(problem)
+print(json.dumps({"wall": time.perf_counter() - t, "t_f": sol.t_final,
+                  "iterations": sol.iterations, "status": sol.status.value}))
+"""
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("revisions", nargs="+", help="git revisions (hashes, tags, HEAD)")
+    ap.add_argument("--rounds", type=int, default=5, help="timed solves per revision")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory(prefix="tocopt-revisions-") as tmp:
+        trees = {}
+        for rev in args.revisions:
+            path = Path(tmp) / rev.replace("/", "_")
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-f",
+                            str(path), rev], check=True, capture_output=True)
+            trees[rev] = path
+        try:
+            results = {rev: [] for rev in args.revisions}
+            for _ in range(args.rounds):
+                for rev, path in trees.items():
+                    env = dict(os.environ, PYTHONPATH=str(path / "src"))
+                    out = subprocess.run(
+                        [sys.executable, "-c", CHILD, str(path / "robots" / "mk2.urdf")],
+                        env=env, check=True, capture_output=True, text=True,
+                    )
+                    results[rev].append(json.loads(out.stdout.strip().splitlines()[-1]))
+        finally:
+            for path in trees.values():
+                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
+                                str(path)], capture_output=True)
+    print(f"## MK2 default solve (N = 20) by revision, {args.rounds} alternated rounds")
+    print(f"{'revision':12s} {'wall [s]':>22s} {'t_f [s]':>10s} {'iters':>6s}  status")
+    first = None
+    for rev, runs in results.items():
+        walls = [r["wall"] for r in runs]
+        med = float(np.median(walls))
+        first = first or med
+        print(f"{rev:12s} {med:8.3f} [{min(walls):.3f}-{max(walls):.3f}] "
+              f"{runs[-1]['t_f']:10.6f} {runs[-1]['iterations']:6d}  {runs[-1]['status']}"
+              f"   ({med / first:.2f} of the first)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
