@@ -27,7 +27,7 @@ import pytest
 import tocopt
 from tocopt.examples import example_problem
 from tocopt.methods import GaussNewtonQP
-from tocopt.methods.interior_point import solve_box_qp
+from tocopt.methods.interior_point import certificate, solve_box_qp
 from tocopt.settings import GaussNewtonSettings
 
 from _reference import bvls_gauss_newton_qp
@@ -167,10 +167,13 @@ def test_gauss_newton_qp_uses_each_solver_as_asked():
     prox = GaussNewtonQP(21, 4, GaussNewtonSettings(eps=1e-3, qp_solver="proxsuite"))
     d1 = ipm.step(S, r, w, 4, lo, hi, scale=scale)
     d2 = prox.step(S, r, w, 4, lo, hi, scale=scale)
-    # the interior point's answer is used exactly when it certifies it
+    # the interior point's answer is used when it certifies it; otherwise the answer is
+    # the best by the same certificate, never worse than the interior point's
     direct = solve_box_qp(S, r, w, 4, 1e-3, lo, hi, scale=scale)
-    expected = "interior-point" if direct.certified else "proxsuite"
-    assert ipm.last_solver == expected and ipm.counts[expected] == 1 and ipm.solved
+    if direct.certified:
+        assert ipm.last_solver == "interior-point" and np.array_equal(d1, direct.x)
+    assert certificate(S, r, w, 4, 1e-3, lo, hi, d1) <= direct.bound
+    assert sum(ipm.counts.values()) == 1 and ipm.solved
     assert prox.counts == {"interior-point": 0, "proxsuite": 1} and prox.solved
     assert _value(d1, S, r, w, 4, 1e-3) == pytest.approx(_value(d2, S, r, w, 4, 1e-3), abs=1e-8 * scale)
 
@@ -232,3 +235,22 @@ def test_bound_holds_at_the_returned_point_near_a_large_gradient_and_for_nearly_
         assert excess <= res.bound + 1e-12 + 1e-15 * abs(f_ref)
         if res.certified:
             assert excess <= 1e-9
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_reduced_proxsuite_step_recovers_the_minimiser_from_its_active_set(seed):
+    """Given a point whose clear bounds are those of the optimum, proxsuite on the
+    remaining variables (dt always among them) gives the optimum of the whole QP."""
+    rng = np.random.default_rng(50 + seed)
+    # a residual the box cannot cancel, as far from the goal: most variables end on a bound
+    S, r, w, lo, hi = _random_qp(rng, n=2, nv=7, w_scale=1e4, r_scale=1e2)
+    N, eps = 5, 1e-8
+    ref = _enumerated_minimiser(S, r, w, N, eps, lo, hi)
+    qp = GaussNewtonQP(7, 2, GaussNewtonSettings(eps=eps))
+    out = qp._reduced_step(S, r, w, N, lo, hi, ref)
+    assert out is not None
+    d, _ = out
+    assert np.all(d >= lo) and np.all(d <= hi)
+    f_ref = _value(ref, S, r, w, N, eps)
+    assert _value(d, S, r, w, N, eps) == pytest.approx(f_ref, rel=1e-9)
+    assert certificate(S, r, w, N, eps, lo, hi, d) <= 1e-9 * f_ref

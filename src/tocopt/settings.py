@@ -103,9 +103,12 @@ class GaussNewtonSettings:
     :func:`tocopt.methods.interior_point.solve_box_qp` first, which uses the rank-n
     structure of the Hessian (15-25 iterations of O(N m n^2)) and certifies its value
     to 1e-9 |J|, a tenth of the smallest predicted decrease the solver acts on
-    (``SwitchingSettings.ftol``); QPs it cannot certify (rounding in the flat directions
-    of a small eps, near convergence) go to proxsuite. ``"proxsuite"`` uses proxsuite
-    only. ``qp_eps_abs`` and ``qp_max_iter`` are proxsuite's.
+    (``SwitchingSettings.ftol``). Where it stalls short of that (near convergence, in the
+    flat directions of a small eps), proxsuite solves the QP with the interior point's
+    clear bounds fixed, then if need be the whole QP, and the answer with the best
+    certificate is taken (accepted without the whole QP within 1e-8 |J|).
+    ``"proxsuite"`` uses proxsuite only. ``qp_eps_abs`` and ``qp_max_iter`` are
+    proxsuite's.
     """
 
     eps: float = 1e-8

@@ -18,18 +18,27 @@ whole solve and warm-started from the previous step.
 
 By default (``GaussNewtonSettings.qp_solver = "interior-point"``) the step is first tried
 with :mod:`tocopt.methods.interior_point`, which exploits the rank-n structure and
-certifies its result; proxsuite solves only the QPs that certificate does not cover.
+certifies its result. Where it does not reach 1e-9 |J|, proxsuite solves the QP with the
+interior point's clear bounds fixed (a few dozen variables), then if that is not within
+1e-8 |J| the whole QP warm-started from the interior point; every answer is judged by
+the same certificate and the best is kept.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import proxsuite
 
 from ..settings import GaussNewtonSettings
-from .interior_point import solve_box_qp
+from .interior_point import certificate, solve_box_qp
 
 _FREE = 1e20  # proxsuite's "no bound" for the lifted variables y
+#: A QP answer whose certificate is within this fraction of J is taken without asking
+#: proxsuite for the whole QP: the solver's smallest decision threshold
+#: (``SwitchingSettings.ftol``, a predicted decrease of 1e-8 |J|).
+_ACCEPT = 1e-8
 
 
 def _aligned(shape: tuple[int, ...], align: int = 64) -> np.ndarray:
@@ -49,9 +58,10 @@ def _aligned(shape: tuple[int, ...], align: int = 64) -> np.ndarray:
 
 
 class GaussNewtonQP:
-    """The Gauss-Newton QP of one solve: the interior point first (by default), then one
-    proxsuite dense QP with box constraints, reused across iterations, for the QPs the
-    interior point does not certify.
+    """The Gauss-Newton QP of one solve: the interior point first (by default), then
+    proxsuite dense QPs with box constraints (one for the whole QP, reused across
+    iterations, and one for the reduced QP) for the QPs the interior point does not
+    certify.
 
     ``last_solver`` names the solver of the last step, ``last_iterations`` its
     iterations (the interior point's best iterate, or proxsuite's count), ``counts`` the
@@ -79,6 +89,7 @@ class GaussNewtonQP:
         self.last_status = None
         self.last_iterations = 0
         self.last_solver = None
+        self._reduced: GaussNewtonQP | None = None  # see _reduced_step
         #: QPs solved by each solver in this object's life
         self.counts = {"interior-point": 0, "proxsuite": 0}
         nz = nvar + nx
@@ -130,23 +141,46 @@ class GaussNewtonQP:
             # ``solved`` says so
             self.last_status, self.last_solver, self.last_iterations = "non-finite input", None, 0
             return np.zeros(self.nvar)
-        if self.settings.qp_solver == "interior-point":
-            if scale is None:
-                scale = max(1.0, float(residual @ (weights * residual)))
-            res = solve_box_qp(
-                S, residual, weights, N, self.settings.eps, lower, upper, scale=scale
-            )
-            if res.certified:
-                self.last_status = "solved"
-                self.last_iterations = res.iterations
-                self.last_solver = "interior-point"
-                self.counts["interior-point"] += 1
-                return res.x
-            start = res.x
-        else:
-            start = None
-        self.last_solver = "proxsuite"
-        self.counts["proxsuite"] += 1
+        if self.settings.qp_solver == "proxsuite":
+            return self._proxsuite_step(S, residual, weights, N, lower, upper, None)
+        if scale is None:
+            scale = max(1.0, float(residual @ (weights * residual)))
+        eps = self.settings.eps
+        res = solve_box_qp(S, residual, weights, N, eps, lower, upper, scale=scale)
+        if res.certified:
+            return self._answer(res.x, "interior-point", res.iterations)
+        # Every candidate is judged by the same certificate, and the best one is kept:
+        # proxsuite's "solved" is no guarantee here (on the MK2's QPs at N = 160 its
+        # answers lie 8e-10 to 3e-3 of J above the optimum, the interior point's stalls
+        # 1e-9 to 2e-7).
+        cands = [(res.bound, res.x, "interior-point", res.iterations)]
+        red = self._reduced_step(S, residual, weights, N, lower, upper, res.x)
+        if red is not None:
+            cands.append((certificate(S, residual, weights, N, eps, lower, upper, red[0]),
+                          red[0], "proxsuite", red[1]))
+        bound, d, solver, its = min(cands, key=lambda c: c[0])
+        if bound <= _ACCEPT * scale:
+            return self._answer(d, solver, its)
+        full = self._proxsuite_step(S, residual, weights, N, lower, upper, d)
+        proxsuite_solved = self.solved
+        b_full = certificate(S, residual, weights, N, eps, lower, upper, full)
+        if b_full < bound:
+            bound, d, solver, its = b_full, full, "proxsuite", self.last_iterations
+        out = self._answer(d, solver, its)
+        if not (proxsuite_solved or bound <= _ACCEPT * scale):
+            self.last_status = "not certified"
+        return out
+
+    def _answer(self, d, solver, iterations):
+        self.last_status = "solved"
+        self.last_solver = solver
+        self.last_iterations = iterations
+        self.counts[solver] += 1
+        return d
+
+    def _proxsuite_step(self, S, residual, weights, N, lower, upper, start):
+        """proxsuite's answer on the whole QP, warm-started from ``start`` if given (else
+        from the previous result). Sets ``last_status`` from proxsuite's status."""
         nv, nx = self.nvar, self.nx
         H, g, A = self._H, self._g, self._A
         H[np.arange(nv, nv + nx), np.arange(nv, nv + nx)] = 2.0 * weights
@@ -158,10 +192,10 @@ class GaussNewtonQP:
         self._ub[:nv] = upper
         guess = proxsuite.proxqp.InitialGuess
         if start is not None:
-            # Started from the interior point's uncertified x (and the multipliers of the
-            # coupling rows it implies, 2 Q (r + S x); the speed-up comes from x), proxsuite
-            # needs fewer iterations: 71 instead of 766 (0.06 s instead of 1.9 s) on an MK2
-            # QP at N = 80, 117-490 instead of 216-506 on random ones.
+            # Started from the interior point's x (and the multipliers of the coupling rows
+            # it implies, 2 Q (r + S x); the speed-up comes from x), proxsuite needs fewer
+            # iterations: 71 instead of 766 (0.06 s instead of 1.9 s) on an MK2 QP at
+            # N = 80, 117-490 instead of 216-506 on random ones.
             self.qp.settings.initial_guess = guess.WARM_START
         elif self._initialised:
             self.qp.settings.initial_guess = guess.WARM_START_WITH_PREVIOUS_RESULT
@@ -189,14 +223,12 @@ class GaussNewtonQP:
             if self.qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
             else str(self.qp.results.info.status)
         )
+        self.last_solver = "proxsuite"
         self.last_iterations = int(self.qp.results.info.iter)
+        if start is None:
+            self.counts["proxsuite"] += 1
         # proxsuite may overshoot the box by about eps_abs
-        d = np.clip(self.qp.results.x[:nv], lower, upper)
-        if start is not None and not self.solved:
-            # neither certified nor solved: keep the better of the two
-            if self._value(S, residual, weights, N, start) < self._value(S, residual, weights, N, d):
-                d = start
-        return d
+        return np.clip(self.qp.results.x[:nv], lower, upper)
 
     @property
     def solved(self) -> bool:
@@ -204,9 +236,30 @@ class GaussNewtonQP:
         proxsuite's tolerance."""
         return self.last_status == "solved"
 
-    def _value(self, S, residual, weights, N, d) -> float:
-        r1 = residual + S @ d
-        return float(N * d[-1] + r1 @ (weights * r1) + self.settings.eps * d @ d)
+    def _reduced_step(self, S, residual, weights, N, lower, upper, x):
+        """proxsuite on the variables the interior point leaves undecided: (dp, its) or None.
+
+        Where the interior point stalls, nearly all variables already sit within 1e-3 of
+        their box width of a bound (all but 11-20 of 401-801 on the MK2 at N = 80-160).
+        Fixing those there leaves a dense QP that proxsuite solves in 1-3 ms instead of
+        0.3-0.5 s for the whole one; the caller judges the answer by the whole QP's
+        certificate. dt stays free (it carries the objective's linear term).
+        """
+        width = upper - lower
+        at_lo = x - lower <= 1e-3 * width
+        at_hi = (upper - x <= 1e-3 * width) & ~at_lo
+        free = ~(at_lo | at_hi)
+        free[-1] = True
+        nfree = int(free.sum())
+        if nfree > 0.5 * free.size:
+            return None  # no real reduction
+        d = np.where(at_lo, lower, np.where(at_hi, upper, x))
+        if self._reduced is None or self._reduced.nvar != nfree:
+            self._reduced = GaussNewtonQP(nfree, self.nx, replace(self.settings, qp_solver="proxsuite"))
+        sub = self._reduced
+        d[free] = sub.step(S[:, free], residual + S[:, ~free] @ d[~free], weights, N,
+                           lower[free], upper[free])
+        return (d, sub.last_iterations) if sub.solved else None
 
     @staticmethod
     def predicted_decrease(S, residual, weights, N, d) -> float:

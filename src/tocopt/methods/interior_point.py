@@ -21,8 +21,9 @@ The result carries a certificate that depends on x alone: by convexity,
 
     bound(x) = sum_j (x_j - lo_j) max(grad_j, 0) + (hi_j - x_j) max(-grad_j, 0).
 
-The solve reports success only when that bound is below ``tol * scale``; callers fall
-back to proxsuite otherwise. Near the MK2's optimum the interior point stalls 1e-9 to
+The solve reports success only when that bound is below ``tol * scale``; otherwise the
+caller (:class:`tocopt.methods.gauss_newton.GaussNewtonQP`) asks proxsuite and keeps
+the answer with the best bound. Near the MK2's optimum the interior point stalls 1e-9 to
 1e-7 of J short of the optimum on some QPs (more of them as N grows), and those go to
 proxsuite. (The interior point's own duality gap is no certificate here: its
 multipliers lose their digits once the slacks fall below ~1e-10.)
@@ -34,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BoxQPResult", "solve_box_qp"]
+__all__ = ["BoxQPResult", "solve_box_qp", "certificate"]
 
 
 @dataclass(frozen=True)
@@ -193,6 +194,14 @@ def solve_box_qp(
     # over all variables: a nearly fixed one (width <= 1e-14 |lo|) still contributes
     bound = _bound(S_all, residual, two_w, g_full, eps, lower, upper, x_full)
     return BoxQPResult(x_full, bool(bound <= tol * scale), it, bound)
+
+
+def certificate(S, residual, weights, N, eps, lower, upper, x) -> float:
+    """The bound of the module docstring on ``value(x) - optimal value`` for any x in the
+    box (same arguments as :func:`solve_box_qp`)."""
+    g = np.zeros(S.shape[1])
+    g[-1] = N
+    return _bound(S, residual, 2.0 * weights, g, eps, lower, upper, x)
 
 
 def _bound(S, r, two_w, g, eps, lo, hi, x):
