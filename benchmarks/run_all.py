@@ -1,6 +1,6 @@
 """Run every benchmark of tocopt, one after the other, in one command.
 
-    python benchmarks/run_all.py            # about 5 minutes on 2 cores
+    python benchmarks/run_all.py            # about 3 minutes on 2 cores
     python benchmarks/run_all.py --full     # the long versions (paper preset to 300
                                             # iterations, proxsuite's QP at N = 160) and
                                             # the CasADi + IPOPT baseline: about 45 minutes

@@ -1,7 +1,7 @@
 """Speed of tocopt: one rollout and one linearisation broken into phases, the MK2 solve,
 a profile of it, and how it scales with N and with the number of joints.
 
-Run: ``python benchmarks/speed.py`` (about 5 minutes; ``--quick`` for a shorter pass).
+Run: ``python benchmarks/speed.py`` (about 2 minutes; ``--quick`` for a shorter pass).
 
 Every figure is a median over repeated runs with its spread (min-max), measured in one
 process; compare ratios, not absolute times, on a shared machine.
