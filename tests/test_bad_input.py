@@ -120,6 +120,8 @@ def test_positive_penalty_vector_is_accepted(problem):
         ({"gn_line_search": tocopt.LineSearchSettings(span=1.5)}, ["gn_line_search", "span"]),
         ({"cg_line_search": tocopt.LineSearchSettings(kind="backtracking", factor=1.0)},
          ["cg_line_search", "factor"]),
+        ({"gn_line_search": tocopt.LineSearchSettings(kind="backtracking", expand=0.5)},
+         ["gn_line_search.expand", "None or > 1"]),
         ({"gauss_newton": tocopt.GaussNewtonSettings(eps=0.0)}, ["gauss_newton.eps", "> 0"]),
         ({"gauss_newton": tocopt.GaussNewtonSettings(eps=-1e-3)}, ["gauss_newton.eps", "> 0"]),
         ({"gauss_newton": tocopt.GaussNewtonSettings(qp_solver="osqp")},

@@ -345,3 +345,15 @@ def test_switching_rule_single_methods_and_warm_restart():
     assert _run(cg, [1e-6, 1e-6, 1.0, 1e-6, 1e-6, 1e-6, 1.0]) == "CCCCCC" and cg.terminated
     warm = SwitchingRule("switching", 3, 1e-5, start_with_cg=False)
     assert _run(warm, [1e-6, 1e-6, 1e-6, 1e-6]) == "GCCC" and warm.terminated
+
+
+@pytest.mark.parametrize("example", ["2dof", "mk2"])
+def test_gauss_newton_backtracking_start_does_not_change_the_answer(example):
+    """Starting the Gauss-Newton backtracking at 2x the last accepted alpha (the default)
+    or at 1 reaches the same discrete optimum."""
+    problem = example_problem(example)
+    base = tocopt.SolverSettings()
+    from_one = base.replace(gn_line_search=LineSearchSettings(kind="backtracking"))
+    a, b = tocopt.solve(problem), tocopt.solve(problem, from_one)
+    assert a.status == b.status == tocopt.Status.CONVERGED
+    assert a.t_final == pytest.approx(b.t_final, rel=1e-6)

@@ -64,6 +64,18 @@ class LineSearchSettings:
     """Backtracking and model searches: evaluate the first trial with its Jacobians, so
     that when it is accepted (the usual case) the next iteration's linearisation is
     already done."""
+    expand: float | None = None
+    """Gauss-Newton backtracking: start at ``min(1, expand * alpha_prev)``, alpha_prev the
+    previous Gauss-Newton step's accepted alpha (1 after a failed search), and evaluate
+    that first trial with its Jacobians. ``None``: start at 1, with Jacobians only while
+    full steps are being accepted. Where the arm's nonlinearity cuts Gauss-Newton steps
+    to alpha ~ 0.1 for many iterations (globalisation on the MK2, singular wrist motions
+    of the UR5 and Panda), starting at 1 costs a rejected trial and a separate
+    linearisation every iteration. Measured with ``expand = 2`` against ``None``
+    (same t_f everywhere): MK2 0.68 -> 0.39 s (15 -> 3 rollouts), MK2 at N = 40
+    0.83 -> 0.43 s, 2-DOF 0.56 -> 0.41 s, UR5 1.64 -> 1.14 s (85 -> 68 iterations), a
+    second Panda move 16.9 -> 2.7 s (402 -> 117 iterations, t_f 0.16964 -> 0.16916 s),
+    the Panda move of ``benchmarks/speed.py`` 4.5 -> 4.7 s (230 -> 264 iterations)."""
 
 
 @dataclass(frozen=True)
@@ -200,7 +212,7 @@ class SolverSettings:
         default_factory=lambda: LineSearchSettings(kind="model", max_trials=6)
     )
     gn_line_search: LineSearchSettings = field(
-        default_factory=lambda: LineSearchSettings(kind="backtracking")
+        default_factory=lambda: LineSearchSettings(kind="backtracking", expand=2.0)
     )
     trust_region: TrustRegionSettings = field(default_factory=TrustRegionSettings)
     gauss_newton: GaussNewtonSettings = field(default_factory=GaussNewtonSettings)
@@ -275,6 +287,8 @@ class SolverSettings:
                 raise InputError(f"{name}.span must lie in (0, 1), got {ls.span!r}")
             if not (0 < number(ls.factor, f"{name}.factor") < 1):
                 raise InputError(f"{name}.factor must lie in (0, 1), got {ls.factor!r}")
+            if ls.expand is not None and not number(ls.expand, f"{name}.expand") > 1:
+                raise InputError(f"{name}.expand must be None or > 1, got {ls.expand!r}")
         pen = self.penalty
         try:
             q = np.array(pen.q_initial, dtype=float)

@@ -155,13 +155,19 @@ class _Solver:
         d = self.qp.step(S, current.residual, self.weights, self.N, lower, upper,
                          scale=max(1.0, abs(current.J)))
         alpha_max = trust_region_alpha(d, self.du_max, self.ddt_max, self.m)
-        # Linearise the first trial only while full steps are being accepted: during the
-        # globalisation phase most first trials are rejected.
-        ls = line_search(self.obj, current, d, alpha_max, self.settings.gn_line_search,
-                         min_step=self.settings.switching.tol,
-                         linearize_first=self.settings.gn_line_search.linearize_first
-                         and self._last_gn_alpha >= 1.0)
-        self._last_gn_alpha = ls.alpha
+        gls = self.settings.gn_line_search
+        if gls.kind == "backtracking" and gls.expand is not None:
+            # start near the last accepted step (see LineSearchSettings.expand): the
+            # first trial is then usually accepted, so it carries the Jacobians
+            alpha_max = min(alpha_max, gls.expand * self._last_gn_alpha)
+            lin_first = gls.linearize_first
+        else:
+            # Linearise the first trial only while full steps are being accepted: during
+            # the globalisation phase most first trials from alpha = 1 are rejected.
+            lin_first = gls.linearize_first and self._last_gn_alpha >= 1.0
+        ls = line_search(self.obj, current, d, alpha_max, gls,
+                         min_step=self.settings.switching.tol, linearize_first=lin_first)
+        self._last_gn_alpha = ls.alpha if ls.alpha > 0 else 1.0
         gain = self.qp.predicted_decrease(S, current.residual, self.weights, self.N, d)
         self._stationary = gain <= self.settings.switching.ftol * max(1.0, abs(current.J))
         return ls, d
