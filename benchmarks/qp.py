@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import time
-from dataclasses import replace
 from pathlib import Path
 
 from _machine import cpu_model  # benchmarks/ is sys.path[0] when run as a script
