@@ -44,7 +44,9 @@ def record_qps(N: int) -> tuple[list[dict], tocopt.Solution]:
     original = gauss_newton.GaussNewtonQP.step
 
     def step(self, S, residual, weights, N_, lower, upper, scale=None):
-        if self.settings.eps < 1e-3:  # the solve's own QPs, not the eps = 1e-3 check
+        # the solve's own QPs: not the eps = 1e-3 optimality check, nor the reduced QPs
+        # proxsuite answers for the interior point
+        if self.settings.eps < 1e-3 and self.settings.qp_solver == "interior-point":
             recorded.append(dict(S=S.copy(), r=residual.copy(), w=weights.copy(), N=N_,
                                  lo=lower.copy(), hi=upper.copy(), eps=self.settings.eps,
                                  scale=scale))
@@ -80,7 +82,8 @@ def replay(qps: list[dict], limit: int | None) -> dict:
         it_ipm.append(res.iterations)
         cert += res.certified
         J = max(1.0, q["scale"] or 1.0)
-        if res.certified:  # uncertified results are not used: the solver asks proxsuite
+        if res.certified:  # the solver asks proxsuite about the others
+            # positive: proxsuite's value above the certified interior point's
             diff = max(diff, abs(value(q, res.x) - value(q, d_prox)) / J)
     return dict(count=len(qps), t_prox=t_prox, t_ipm=t_ipm, it_prox=it_prox, it_ipm=it_ipm,
                 cert=cert, diff=diff)
