@@ -6,7 +6,7 @@ SLSQP on ``min N dt`` with the terminal state as a hard equality constraint
 ``x_N(p) = x_f`` (no penalty, no CG/Gauss-Newton, no line search of tocopt's), using only
 the problem's rollout and its exact final-state Jacobian ``S = dx_N/dp``.
 
-``bvls_gauss_newton_qp`` solves the Gauss-Newton QP with scipy's bounded least squares,
+``gauss_newton_qp_value`` is that QP's objective, and ``bvls_gauss_newton_qp`` solves it with scipy's bounded least squares,
 independently of proxsuite and of tocopt's interior point.
 
 ``resimulated_final_state`` re-integrates piecewise-constant controls with scipy's DOP853
@@ -111,6 +111,12 @@ def resimulated_final_state(problem, controls, dt, rtol=1e-11, atol=1e-12) -> np
 def interpolate_controls(controls, factor: int) -> np.ndarray:
     """Piecewise-constant controls on a grid ``factor`` times finer (each repeated)."""
     return np.repeat(np.asarray(controls), factor, axis=0)
+
+
+def gauss_newton_qp_value(dp, S, r, w, N, eps):
+    """``N d_dt + |r + S dp|_Q^2 + eps |dp|^2``, the Gauss-Newton QP's objective."""
+    y = r + S @ dp
+    return N * dp[-1] + y @ (w * y) + eps * dp @ dp
 
 
 def bvls_gauss_newton_qp(S, r, w, N, eps, lower, upper):

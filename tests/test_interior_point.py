@@ -31,11 +31,7 @@ from tocopt.methods.interior_point import certificate, solve_box_qp
 from tocopt.settings import GaussNewtonSettings
 
 from _reference import bvls_gauss_newton_qp
-
-
-def _value(x, S, r, w, N, eps):
-    y = r + S @ x
-    return N * x[-1] + y @ (w * y) + eps * x @ x
+from _reference import gauss_newton_qp_value as _value
 
 
 def _solve_exact(A, b):

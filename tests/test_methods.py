@@ -52,7 +52,7 @@ from tocopt.methods import (
 from tocopt.methods.linesearch import model_alpha
 from tocopt.settings import GaussNewtonSettings, LineSearchSettings, SwitchingSettings
 
-from _reference import bvls_gauss_newton_qp, direct_min_time
+from _reference import bvls_gauss_newton_qp, direct_min_time, gauss_newton_qp_value
 
 
 # =========================================================================== whole solves
@@ -265,11 +265,6 @@ def test_model_line_search_hits_the_quadratic_minimum_first(integrator_problem):
 
 
 # =========================================================================== Gauss-Newton
-def _qp_objective(dp, S, r, w, N, eps):
-    y = r + S @ dp
-    return N * dp[-1] + y @ (w * y) + eps * dp @ dp
-
-
 @pytest.mark.parametrize("qp_solver", ["interior-point", "proxsuite"])
 @pytest.mark.parametrize("eps", [1e-3, 1e-6])
 def test_gauss_newton_step_matches_scipy(two_link, eps, qp_solver):
@@ -290,8 +285,8 @@ def test_gauss_newton_step_matches_scipy(two_link, eps, qp_solver):
     dp = qp.step(S, r, w, problem.N, lower, upper)
     ref = bvls_gauss_newton_qp(S, r, w, problem.N, eps, lower, upper)
     assert np.all(dp >= lower) and np.all(dp <= upper)
-    f_qp = _qp_objective(dp, S, r, w, problem.N, eps)
-    f_ref = _qp_objective(ref, S, r, w, problem.N, eps)
+    f_qp = gauss_newton_qp_value(dp, S, r, w, problem.N, eps)
+    f_ref = gauss_newton_qp_value(ref, S, r, w, problem.N, eps)
     # the accuracy the solver needs: a small fraction of J (its smallest decision
     # threshold is 1e-8 |J|), here |r|_Q^2 ~ 1e3 at the perturbed point
     J = max(1.0, float(r @ (w * r)))
@@ -303,8 +298,8 @@ def test_gauss_newton_step_matches_scipy(two_link, eps, qp_solver):
     # warm-started second call on a different QP
     dp2 = qp.step(S, 0.5 * r, w, problem.N, lower, upper)
     ref2 = bvls_gauss_newton_qp(S, 0.5 * r, w, problem.N, eps, lower, upper)
-    assert _qp_objective(dp2, S, 0.5 * r, w, problem.N, eps) == pytest.approx(
-        _qp_objective(ref2, S, 0.5 * r, w, problem.N, eps), abs=1e-8 * J)
+    assert gauss_newton_qp_value(dp2, S, 0.5 * r, w, problem.N, eps) == pytest.approx(
+        gauss_newton_qp_value(ref2, S, 0.5 * r, w, problem.N, eps), abs=1e-8 * J)
 
 
 # =========================================================================== switching

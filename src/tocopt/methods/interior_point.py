@@ -113,7 +113,7 @@ def solve_box_qp(
     B0 = np.sqrt(two_w)[:, None] * S
 
     def gradient(x):
-        return 2.0 * eps * x + S.T @ (two_w * (r + S @ x)) + g
+        return _gradient(S, r, two_w, g, eps, x)
 
     def max_step(a, v, dv):
         neg = dv < 0
@@ -210,8 +210,13 @@ def _bound(S, r, two_w, g, eps, lo, hi, x):
     (Computing the gradient in long double changes it by less than 1 % on the MK2's
     uncertified QPs: what remains there is the interior point's own stall, not rounding.)
     """
-    grad = 2.0 * eps * x + S.T @ (two_w * (r + S @ x)) + g
+    grad = _gradient(S, r, two_w, g, eps, x)
     return float((x - lo) @ np.maximum(grad, 0.0) + (hi - x) @ np.maximum(-grad, 0.0))
+
+
+def _gradient(S, r, two_w, g, eps, x):
+    """Gradient of ``g.x + (r + S x)^T W (r + S x) + eps |x|^2``, two_w = 2 diag(W)."""
+    return 2.0 * eps * x + S.T @ (two_w * (r + S @ x)) + g
 
 
 def _polish(S, r, two_w, g, eps, lo, hi, s1, s2, cut):
