@@ -1,13 +1,13 @@
 """``tocopt.solve``: the paper's optimiser with a continuation on the penalty weight.
 
-Each penalty stage runs the switching rule (CG / Gauss-Newton) to its termination at
-fixed weights Q. If the final-state residual is then above tolerance, the weights grow
-(see :class:`tocopt.settings.PenaltySettings`) and the next stage starts from the current
-iterate. The result is checked by re-simulating the controls with DOP853: a solution is
-``converged`` only if that re-simulated final state is within tolerance. When the gap
-between the fixed-step and the re-simulated final state is itself above half the
-tolerance, the RK4 substep is halved (up to three times) and the solve continues; the
-returned ``Solution.problem`` then carries the finer integrator.
+The solve is a sequence of penalty stages. Each stage runs the switching rule
+(:mod:`tocopt.methods.switching`: CG / Gauss-Newton iterations) to its termination at
+fixed weights Q. Then the stopping rules (:mod:`tocopt.methods.stopping`) decide from the
+stage's outcome: grow Q (:mod:`tocopt.methods.continuation`) and run another stage from
+the current iterate, halve the RK4 substep and run another stage, or stop with a status.
+A solution is ``converged`` only if the final state re-simulated with DOP853 is within
+tolerance; when a refinement happened, the returned ``Solution.problem`` carries the
+finer integrator.
 """
 
 from __future__ import annotations
@@ -20,11 +20,14 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
+from .methods import stopping
 from .methods.conjugate import conjugate_direction
+from .methods.continuation import PenaltyContinuation
 from .methods.gauss_newton import GaussNewtonQP
 from .methods.gradient import clip, projected_direction
 from .methods.linesearch import line_search, trust_region_alpha
 from .methods.objective import Evaluation, Objective
+from .methods.stopping import Action, Decision, StageState
 from .methods.switching import SwitchingRule
 from .problem import TimeOptimalProblem
 from .settings import SolverSettings
@@ -97,15 +100,19 @@ def solve(
 
 
 class _Solver:
-    """The run of one solve: scratch state, counters, history."""
+    """The run of one solve: scratch state, counters, history.
+
+    ``self.current`` is the last accepted iterate (what an interrupt returns); only
+    :meth:`_accept` sets it.
+    """
 
     def __init__(self, problem: TimeOptimalProblem, settings: SolverSettings) -> None:
         self.problem = problem
         self.settings = settings
         self.m = problem.m
         self.N = problem.N
-        self.weights = settings.initial_weights(problem.n)
-        self.obj = Objective(problem, self.weights, settings.jacobians)
+        self.penalty = PenaltyContinuation(settings.penalty, problem.n)
+        self.obj = Objective(problem, self.penalty.weights, settings.jacobians)
         self.qp = GaussNewtonQP(problem.num_variables, problem.n, settings.gauss_newton)
         umax = np.maximum(np.abs(problem.u_lower), np.abs(problem.u_upper))
         self.du_max = settings.trust_region.du_fraction * umax
@@ -131,6 +138,22 @@ class _Solver:
         self.max_refinements = 3
         # the last DOP853 check, (p, error): re-simulation is the costliest single call
         self._checked: tuple[np.ndarray, FinalStateError] | None = None
+        # what the stopping rules may ask for (stopping.Decision.needs -> measurement)
+        self._measures = {
+            stopping.RESIMULATED_RESIDUAL:
+                lambda ev: self._final_state_error(ev).residual_resimulated,
+            stopping.GAUSS_NEWTON_GAIN: self._gauss_newton_gain,
+        }
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Diagonal of Q in force, shape (n,)."""
+        return self.penalty.weights
+
+    def _accept(self, current: Evaluation) -> Evaluation:
+        """Make ``current`` the iterate an interrupt returns."""
+        self.current = current
+        return current
 
     # ------------------------------------------------------------------ one iteration
     def _cg_iteration(self, current: Evaluation, d_old: np.ndarray | None):
@@ -225,8 +248,7 @@ class _Solver:
                 ls, d = self._gn_iteration(current)
             new = ls.point
             step = float(np.linalg.norm(new.p - current.p))
-            current = new
-            self.current = current  # what an interrupt returns
+            current = self._accept(new)
             rule.report(step, self._stationary)
             prev_mode = mode
             self.iteration += 1
@@ -255,89 +277,62 @@ class _Solver:
         self.t_start = time.perf_counter()
         self.guess = {"controls": U0.tolist(), "dt": float(dt0)}
         p0 = clip(self.obj.pack(U0, dt0), self.obj.lower, self.obj.upper)
-        current = self.obj.evaluate(p0)
-        self.current = current
-        status, message = Status.MAX_ITERATIONS, "iteration limit reached"
-        pen = self.settings.penalty
+        current = self._accept(self.obj.evaluate(p0))
         stage = 0
         try:
             while True:
                 start_cg = stage == 0 or self.settings.restart_with_cg
                 current, terminated = self._stage(current, stage, start_cg)
-                self.current = current
-                dt = current.p[-1]
-                at_dt_max = dt >= self.problem.dt_bounds[1] * (1 - 1e-9)
-                if not terminated:
-                    status = Status.MAX_ITERATIONS
-                    message = f"iteration limit ({self.settings.max_iterations}) reached"
-                    r = np.abs(current.residual)
-                    if at_dt_max and np.any(r > self.tol):
-                        status = Status.UNREACHABLE
-                        message += (f" with dt at its upper bound and the goal not reached "
-                                    f"(residual {r.max():.3g}): it is likely out of reach "
-                                    f"within N * dt_max = {self.N * dt:.4g} s")
+                current = self._accept(current)
+                decision, state = self._decide(current, terminated)
+                if decision.action is Action.STOP:
                     break
-                # the re-simulated final state decides; the fixed-step one can only differ
-                # from it by the integration error
-                err = self._final_state_error(current)
-                r_ref = np.abs(err.residual_resimulated)
-                if np.all(r_ref <= self.tol):
-                    status, message = self._optimality(current)
-                    break
-                r = np.abs(current.residual)
-                gap = np.abs(err.residual - err.residual_resimulated)
-                if (np.all(r <= self.tol) and np.any(gap > 0.5 * self.tol)
-                        and self.refinements < self.max_refinements):
-                    # The fixed-step map itself is off by a share of the tolerance
-                    # (fast friction transients of large amplitude): no weight can fix
-                    # that. Halve the substep and carry on from here.
-                    current = self._refine_integrator(current)
-                    self.current = current
-                    stage += 1
-                    continue
-                r = np.maximum(r, r_ref)
-                if self.weights.max() >= pen.q_max:
-                    status, message = self._optimality(current)
-                    if status is Status.STALLED:
-                        break
-                    if at_dt_max:
-                        status = Status.UNREACHABLE
-                        message = (f"goal not reached within N * dt_max = {self.N * dt:.4g} s: "
-                                   f"residual {r.max():.3g} with dt at its upper bound")
-                    else:
-                        status = Status.STALLED
-                        message = (f"final-state residual {r.max():.3g} above tolerance at the "
-                                   f"largest penalty weight {pen.q_max:g}")
-                    break
-                growth = np.clip(r / (pen.target * self.tol), pen.growth_min, pen.growth_max)
-                growth[r <= pen.target * self.tol] = 1.0
-                self.weights = np.minimum(self.weights * growth, pen.q_max)
-                self.obj.weights = self.weights
-                # J changed with Q: re-evaluate the iterate at the new weights
-                current = Evaluation(current.p, self.obj.value_of(dt, current.residual), current.residual)
-                self.current = current
+                if decision.action is Action.REFINE:
+                    current = self._accept(self._refine_integrator(current))
+                elif decision.action is Action.GROW:
+                    r_ref = state.measurements[stopping.RESIMULATED_RESIDUAL]
+                    r = np.maximum(np.abs(current.residual), np.abs(r_ref))
+                    weights = self.penalty.grow(r, self.tol)
+                    current = self._accept(self.obj.reweight(weights, current))
+                else:  # pragma: no cover - decide() answers only the actions above
+                    raise AssertionError(f"unhandled stopping decision {decision}")
                 stage += 1
         except KeyboardInterrupt:
             # the last accepted iterate: every accepted step lowered J at the weights then
             # in force, so it is the best point of the current stage
             current = self.current
-            status, message = Status.INTERRUPTED, "interrupted by the user; best iterate so far"
-        return self._solution(current, status, message)
+            decision = stopping.interrupted()
+        return self._solution(current, decision)
 
-    def _optimality(self, current: Evaluation) -> tuple[Status, str]:
-        """CONVERGED if no Gauss-Newton step still predicts a real decrease, else STALLED."""
-        gain = self._gauss_newton_gain(current)
-        if not np.isfinite(gain):
-            return Status.STALLED, (
-                f"the {self.settings.method} rule stopped on small steps, but optimality "
-                "could not be checked (the Gauss-Newton QP did not converge)"
-            )
-        if gain > self.settings.switching.stationarity_tol * max(1.0, abs(current.J)):
-            return Status.STALLED, (
-                f"the {self.settings.method} rule stopped on small steps, but a Gauss-Newton "
-                f"step still predicts J lower by {gain:.3g}: not an optimum"
-            )
-        return Status.CONVERGED, "switching rule terminated; final state within tolerance"
+    def _decide(self, current: Evaluation, terminated: bool) -> tuple[Decision, StageState]:
+        """The stopping rules' decision at the end of a stage, with the state it was made
+        on; the measurements the rules ask for are made here, each at most once."""
+        dt = float(current.p[-1])
+        state = StageState(
+            terminated=terminated,
+            residual=current.residual,
+            tol=self.tol,
+            J=current.J,
+            horizon=self.N * dt,
+            at_dt_max=dt >= self.problem.dt_bounds[1] * (1 - 1e-9),
+            weight=self.penalty.largest,
+            weight_limit=self.settings.penalty.q_max,
+            refinements=self.refinements,
+            max_refinements=self.max_refinements,
+            refine_gap=0.5,
+            stationarity_tol=self.settings.switching.stationarity_tol,
+            method=self.settings.method,
+            max_iterations=self.settings.max_iterations,
+        )
+        for _ in range(len(self._measures) + 1):
+            decision = stopping.decide(state)
+            if decision.action is not Action.MEASURE:
+                return decision, state
+            if decision.needs in state.measurements or decision.needs not in self._measures:
+                break
+            state = state.with_measurement(decision.needs, self._measures[decision.needs](current))
+        raise RuntimeError(f"stopping rules asked for an unknown or repeated measurement "
+                           f"{decision.needs!r}")
 
     def _refine_integrator(self, current: Evaluation) -> Evaluation:
         """Continue on the same problem with half the RK4 substep."""
@@ -349,9 +344,7 @@ class _Solver:
             substeps_fixed=None if integ.substeps_fixed is None else 2 * integ.substeps_fixed,
         )
         self.problem = self.problem.replace(integrator=finer)
-        old = self.obj
-        self.obj = Objective(self.problem, self.weights, self.settings.jacobians)
-        self.obj.rollouts, self.obj.linearizations = old.rollouts, old.linearizations
+        self.obj = self.obj.for_problem(self.problem)
         self.refinements += 1
         self._checked = None
         log.info("integration error above tolerance: RK4 substep halved (%d)", self.refinements)
@@ -382,15 +375,16 @@ class _Solver:
                 counts[k] += v
         return counts
 
-    def _solution(self, current: Evaluation, status: Status, message: str) -> Solution:
+    def _solution(self, current: Evaluation, decision: Decision) -> Solution:
         U, dt = self.obj.unpack(current.p)
         # the plain rollout, so that sol.states is exactly what problem.rollout gives
         states = self.problem.rollout(U, dt)
         err = self._final_state_error(current)
-        if status is Status.CONVERGED and not (
+        if decision.status is Status.CONVERGED and not (
             np.all(np.abs(err.residual_resimulated) <= self.tol)
-        ):  # pragma: no cover - guarded in run(); kept as the last line of defence
-            status, message = Status.STALLED, "re-simulated final state above tolerance"
+        ):  # pragma: no cover - guarded by the stopping rules; the last line of defence
+            decision = stopping.not_verified()
+        status, message = decision.status, decision.message
         return Solution(
             problem=self.problem,
             controls=U.copy(),

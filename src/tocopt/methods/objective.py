@@ -51,6 +51,20 @@ class Objective:
         hi = np.concatenate((np.tile(problem.u_upper, self.N), [problem.dt_bounds[1]]))
         self.lower, self.upper = lo, hi
 
+    def for_problem(self, problem: TimeOptimalProblem) -> "Objective":
+        """The same objective (weights, Jacobian method, work counters) on another
+        problem with the same variables, e.g. one with a finer integrator."""
+        other = Objective(problem, self.weights, self.jacobians)
+        other.rollouts, other.linearizations = self.rollouts, self.linearizations
+        return other
+
+    def reweight(self, weights: np.ndarray, current: Evaluation) -> Evaluation:
+        """Put new weights in force; returns ``current`` valued at them (J changes with Q,
+        the residual does not)."""
+        self.weights = weights
+        dt = float(current.p[-1])
+        return Evaluation(current.p, self.value_of(dt, current.residual), current.residual)
+
     def unpack(self, p: np.ndarray) -> tuple[np.ndarray, float]:
         """(controls (N, m), dt) from p (N m + 1,)."""
         return p[:-1].reshape(self.N, self.m), float(p[-1])
