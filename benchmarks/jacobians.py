@@ -55,7 +55,7 @@ from tocopt.integration import Integrator
 
 N = 20
 REPEATS = 7
-METHODS = ("analytic", "perturbation", "perturbation-central")
+METHODS = tocopt.JacobianMethod.names()
 ROOT = Path(__file__).parents[1]
 
 

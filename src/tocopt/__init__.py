@@ -14,6 +14,7 @@ The public names::
     tocopt.InputError            raised for bad input, before any work
 """
 
+from .choices import JacobianMethod, QPSolver
 from .errors import InfeasibleProblemError, InputError
 from .io import load
 from .integration import Integrator
@@ -24,6 +25,7 @@ from .settings import (
     LineSearchSettings,
     PenaltySettings,
     SolverSettings,
+    StoppingSettings,
     SwitchingSettings,
     TrustRegionSettings,
 )
@@ -47,6 +49,9 @@ __all__ = [
     "GaussNewtonSettings",
     "SwitchingSettings",
     "PenaltySettings",
+    "StoppingSettings",
+    "QPSolver",
+    "JacobianMethod",
     "InputError",
     "InfeasibleProblemError",
     "load",

@@ -12,6 +12,12 @@ from Pinocchio's analytic ABA derivatives:
 
 Any other ODE with bounded controls can be solved by tocopt through :class:`ODEDynamics`.
 An evaluator holds scratch memory (Pinocchio ``Data``): give each thread its own.
+
+Every evaluator also integrates and differentiates the zero-order-hold interval maps
+(:meth:`Dynamics.rollout`, :meth:`Dynamics.linearize`): by default with the generic RK4
+kernels of :mod:`tocopt.integration`, which call :meth:`~Dynamics.f` and
+:meth:`~Dynamics.derivatives`; :class:`RobotDynamics` overrides them with kernels of the
+same arithmetic that work on Pinocchio directly.
 """
 
 from __future__ import annotations
@@ -21,6 +27,8 @@ from typing import Callable
 
 import numpy as np
 import pinocchio as pin
+
+from . import integration
 
 __all__ = ["Dynamics", "RobotDynamics", "ODEDynamics", "inverse_dynamics_acceleration"]
 
@@ -60,6 +68,16 @@ class Dynamics(ABC):
     def stiffness(self, states: np.ndarray) -> float:
         """An estimate of the fastest decay rate [1/s] around the given states (k, n)."""
         return 0.0
+
+    def rollout(self, x0: np.ndarray, U: np.ndarray, dt: float, S: int) -> np.ndarray:
+        """States at the interval boundaries, shape (N + 1, n), by RK4 with S substeps per
+        interval (see :func:`tocopt.integration.rollout`)."""
+        return integration.rk4_rollout(self, x0, U, dt, S)
+
+    def linearize(self, x0: np.ndarray, U: np.ndarray, dt: float, S: int):
+        """(X (N + 1, n), A (N, n, n), B (N, n, m), c (N, n)): the rollout and the exact
+        interval Jacobians (see :func:`tocopt.integration.linearize`)."""
+        return integration.rk4_linearize(self, x0, U, dt, S)
 
 
 class RobotDynamics(Dynamics):
@@ -116,6 +134,14 @@ class RobotDynamics(Dynamics):
 
     def stiffness(self, states: np.ndarray) -> float:
         return self.robot.fastest_rate(np.atleast_2d(states)[:, : self.m])
+
+    # q and v apart, on Pinocchio directly: the per-call numpy overhead of the generic
+    # kernels costs as much as ABA itself at this size
+    def rollout(self, x0, U, dt, S):
+        return integration.robot_rollout(self, x0, U, dt, S)
+
+    def linearize(self, x0, U, dt, S):
+        return integration.robot_linearize(self, x0, U, dt, S)
 
 
 class ODEDynamics(Dynamics):

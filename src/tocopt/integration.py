@@ -21,17 +21,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from .dynamics import Dynamics, RobotDynamics
+if TYPE_CHECKING:  # the dynamics call these kernels; they only read its attributes
+    from .dynamics import Dynamics, RobotDynamics
 
 __all__ = [
     "Integrator",
     "rollout",
     "linearize",
+    "rk4_rollout",
+    "rk4_linearize",
+    "robot_rollout",
+    "robot_linearize",
     "final_state_jacobian",
     "costate_gradient",
     "perturbation_linearize",
@@ -83,7 +89,8 @@ class Integrator:
 
 # --------------------------------------------------------------------------- rollout
 def rollout(dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int) -> np.ndarray:
-    """Integrate piecewise-constant controls with fixed-step RK4.
+    """Integrate piecewise-constant controls with fixed-step RK4: ``dyn.rollout``, which
+    is :func:`rk4_rollout` or the dynamics' own faster kernel of the same arithmetic.
 
     Parameters
     ----------
@@ -101,8 +108,11 @@ def rollout(dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int) -> 
     ndarray, shape (N + 1, n)
         States at the interval boundaries ``t_k = k dt``.
     """
-    if isinstance(dyn, RobotDynamics):
-        return _rollout_robot(dyn, x0, U, dt, S)
+    return dyn.rollout(x0, U, dt, S)
+
+
+def rk4_rollout(dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int) -> np.ndarray:
+    """:func:`rollout` for any :class:`Dynamics`, through ``dyn.f``."""
     N = U.shape[0]
     X = np.empty((N + 1, x0.shape[0]))
     X[0] = x0
@@ -125,7 +135,8 @@ def rollout(dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int) -> 
 def linearize(
     dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Roll out and differentiate the interval maps exactly.
+    """Roll out and differentiate the interval maps exactly: ``dyn.linearize``, which is
+    :func:`rk4_linearize` or the dynamics' own faster kernel of the same arithmetic.
 
     The forward pass evaluates ``f`` and its Jacobians at every RK4 stage; the chain rule
     through the stages is then applied to all substeps at once (batched matrix products),
@@ -146,8 +157,13 @@ def linearize(
     c : ndarray, shape (N,, n)
         ``dx_{k+1} / d dt``.
     """
-    if isinstance(dyn, RobotDynamics):
-        return _linearize_robot(dyn, x0, U, dt, S)
+    return dyn.linearize(x0, U, dt, S)
+
+
+def rk4_linearize(
+    dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`linearize` for any :class:`Dynamics`, through ``dyn.derivatives``."""
     N, m = U.shape
     n = x0.shape[0]
     T = N * S
@@ -177,7 +193,7 @@ def linearize(
     return X, A, B, c
 
 
-def _rollout_robot(dyn: RobotDynamics, x0, U, dt, S):
+def robot_rollout(dyn: RobotDynamics, x0, U, dt, S):
     """:func:`rollout` for a robot, on q and v separately.
 
     The same RK4 arithmetic as the generic loop (x = [q, v], f = [v, a]); splitting the
@@ -209,7 +225,7 @@ def _rollout_robot(dyn: RobotDynamics, x0, U, dt, S):
     return X
 
 
-def _linearize_robot(dyn: RobotDynamics, x0, U, dt, S):
+def robot_linearize(dyn: RobotDynamics, x0, U, dt, S):
     """:func:`linearize` for a robot.
 
     The forward pass calls ``pin.computeABADerivatives(q_i, v_i, tau_i = u - K v_i)`` at
@@ -337,7 +353,7 @@ def _aba_derivative_views(data):
     return views
 
 
-# Substeps per block of _linearize_robot: the working arrays of its forward pass and of
+# Substeps per block of robot_linearize: the working arrays of its forward pass and of
 # the stage chain (1.5 MB for the MK2) stay in the L2 cache and are reused from block to
 # block, instead of 7 MB of fresh memory per call for all substeps at once (N = 20),
 # with its first-touch page faults. Linearisation of the MK2 at N = 20 (33 substeps per

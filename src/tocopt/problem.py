@@ -13,26 +13,30 @@ Pinocchio ``Data`` and the like) lives in a per-thread :class:`Workspace`.
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from ._validate import finite_array, finite_scalar, finite_vector, frozen, positive_int
+from .choices import JacobianMethod
 from .dynamics import Dynamics, ODEDynamics
 from .errors import InfeasibleProblemError, InputError
 from .integration import (
     Integrator,
     final_state_jacobian,
-    linearize,
     perturbation_linearize,
     resimulate,
-    rollout,
 )
 
 __all__ = ["TimeOptimalProblem", "ODESystem", "Linearization", "Workspace", "JACOBIAN_METHODS"]
 
-JACOBIAN_METHODS = ("analytic", "perturbation", "perturbation-central")
+#: the names :class:`~tocopt.choices.JacobianMethod` accepts
+JACOBIAN_METHODS = JacobianMethod.names()
+
+# Field metadata for TimeOptimalProblem.describe(): "key" renames a field in the
+# description, "as" converts its value; "skip" gives the reason a field is not recorded.
+_KEY, _AS, _SKIP = "describe_key", "describe_as", "describe_skip"
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,23 +152,26 @@ class TimeOptimalProblem:
         For every malformed input, before any work.
     """
 
-    robot: Any
-    q0: Any = None
-    qf: Any = None
+    robot: Any = field(metadata={_KEY: "system", _AS: lambda system: system.describe()})
+    q0: Any = field(default=None, metadata={_SKIP: "recorded as x0"})
+    qf: Any = field(default=None, metadata={_SKIP: "recorded as xf"})
     N: int = 20
     dt_bounds: tuple[float, float] = (0.005, 0.25)
-    v0: Any = None
-    vf: Any = None
-    control_bounds: Any = None
+    v0: Any = field(default=None, metadata={_SKIP: "recorded as x0"})
+    vf: Any = field(default=None, metadata={_SKIP: "recorded as xf"})
+    control_bounds: Any = field(default=None, metadata={_SKIP: "recorded as u_lower, u_upper"})
     integrator: Integrator = field(default_factory=Integrator)
-    jacobians: str = "analytic"
-    check_feasibility: bool = True
+    jacobians: str = JacobianMethod.ANALYTIC.value
+    check_feasibility: bool = field(default=True, metadata={
+        _SKIP: "a check made when the problem is built; a recorded problem was feasible"})
     x0: np.ndarray = field(init=False, repr=False)
     xf: np.ndarray = field(init=False, repr=False)
     u_lower: np.ndarray = field(init=False, repr=False)
     u_upper: np.ndarray = field(init=False, repr=False)
-    stiffness: float = field(init=False, repr=False)
-    _local: threading.local = field(init=False, repr=False, compare=False)
+    stiffness: float = field(init=False, repr=False, metadata={
+        _SKIP: "computed from the system and the boundary states"})
+    _local: threading.local = field(init=False, repr=False, compare=False, metadata={
+        _SKIP: "per-thread scratch memory"})
 
     def __post_init__(self) -> None:
         system = self.robot
@@ -188,8 +195,7 @@ class TimeOptimalProblem:
                 f"dt_bounds must satisfy 0 < dt_min <= dt_max, got ({lo:g}, {hi:g}) s"
             )
         set_("dt_bounds", (lo, hi))
-        if self.jacobians not in JACOBIAN_METHODS:
-            raise InputError(f"jacobians must be one of {JACOBIAN_METHODS}, got {self.jacobians!r}")
+        set_("jacobians", JacobianMethod.parse(self.jacobians, "jacobians").value)
         if not isinstance(self.integrator, Integrator):
             raise InputError("integrator must be a tocopt.Integrator")
 
@@ -288,13 +294,11 @@ class TimeOptimalProblem:
         return cls(system, x0, xf, N, dt_bounds, **kwargs)
 
     def replace(self, **changes) -> "TimeOptimalProblem":
-        """A copy with some fields changed (e.g. ``N=40``)."""
-        args = dict(
-            robot=self.robot, q0=self.q0, qf=self.qf, N=self.N, dt_bounds=self.dt_bounds,
-            v0=self.v0, vf=self.vf, control_bounds=self.control_bounds,
-            integrator=self.integrator, jacobians=self.jacobians,
-            check_feasibility=self.check_feasibility,
-        )
+        """A copy with some fields changed (e.g. ``N=40``); the copy is validated anew."""
+        args = {f.name: getattr(self, f.name) for f in fields(self) if f.init}
+        unknown = sorted(set(changes) - set(args))
+        if unknown:
+            raise InputError(f"replace() got unknown fields {unknown}; the fields are {sorted(args)}")
         args.update(changes)
         return TimeOptimalProblem(**args)
 
@@ -348,7 +352,7 @@ class TimeOptimalProblem:
     def rollout(self, controls, dt) -> np.ndarray:
         """States at the interval boundaries, shape (N + 1, n), by fixed-step RK4."""
         U, t = self.check_controls(controls, dt)
-        return rollout(self.workspace().dynamics, np.array(self.x0), U, t, self.substeps(t))
+        return self.workspace().dynamics.rollout(np.array(self.x0), U, t, self.substeps(t))
 
     def final_state(self, controls, dt) -> np.ndarray:
         """x_N, shape (n,), for controls (N, m) [N m] and interval width dt [s]."""
@@ -360,18 +364,16 @@ class TimeOptimalProblem:
         ``method`` overrides the problem's ``jacobians`` setting.
         """
         U, t = self.check_controls(controls, dt)
-        method = method or self.jacobians
+        method = JacobianMethod.parse(method or self.jacobians, "method")
         dyn = self.workspace().dynamics
         S = self.substeps(t)
         x0 = np.array(self.x0)
-        if method == "analytic":
-            X, A, B, c = linearize(dyn, x0, U, t, S)
-        elif method == "perturbation":
+        if method is JacobianMethod.ANALYTIC:
+            X, A, B, c = dyn.linearize(x0, U, t, S)
+        elif method is JacobianMethod.PERTURBATION:
             X, A, B, c = perturbation_linearize(dyn, x0, U, t, S, "forward")
-        elif method == "perturbation-central":
-            X, A, B, c = perturbation_linearize(dyn, x0, U, t, S, "central")
         else:
-            raise InputError(f"method must be one of {JACOBIAN_METHODS}, got {method!r}")
+            X, A, B, c = perturbation_linearize(dyn, x0, U, t, S, "central")
         return Linearization(X, A, B, c)
 
     def final_state_jacobian(self, controls, dt, method: str | None = None):
@@ -380,26 +382,43 @@ class TimeOptimalProblem:
         return lin.final_state, lin.final_state_jacobian()
 
     def resimulate(self, controls, dt, dense_points: int = 0, rtol=1e-11, atol=1e-12):
-        """Re-integrate with scipy's DOP853: (X (N+1, n), t_dense, X_dense)."""
+        """Re-integrate with scipy's DOP853: (X (N+1, n), t_dense, X_dense).
+
+        The default ``rtol`` 1e-11 is ten times tighter than the solver's own final-state
+        check (``StoppingSettings.check_rtol``, 1e-10), so that it can serve as an
+        independent reference for that check. See
+        :func:`tocopt.integration.resimulate`.
+        """
         U, t = self.check_controls(controls, dt)
         return resimulate(self.workspace().dynamics, np.array(self.x0), U, t,
                           rtol=rtol, atol=atol, dense_points=dense_points)
 
     def describe(self) -> dict:
-        """Everything needed to rebuild this problem (JSON-ready)."""
-        return {
-            "system": self.robot.describe(),
-            "x0": self.x0.tolist(),
-            "xf": self.xf.tolist(),
-            "N": self.N,
-            "dt_bounds": list(self.dt_bounds),
-            "u_lower": self.u_lower.tolist(),
-            "u_upper": self.u_upper.tolist(),
-            "integrator": {
-                "step_rate": self.integrator.step_rate,
-                "max_substep": self.integrator.max_substep,
-                "min_substeps": self.integrator.min_substeps,
-                "substeps_fixed": self.integrator.substeps_fixed,
-            },
-            "jacobians": self.jacobians,
-        }
+        """Everything needed to rebuild this problem (JSON-ready).
+
+        One entry per field, in field order, except the fields whose metadata says why
+        they are not recorded (the inputs that ``x0``, ``xf``, ``u_lower`` and ``u_upper``
+        record resolved, and derived or scratch values): a new field is recorded unless
+        it says otherwise.
+        """
+        out = {}
+        for f in fields(self):
+            if _SKIP in f.metadata:
+                continue
+            value = getattr(self, f.name)
+            convert = f.metadata.get(_AS, _json_ready)
+            out[f.metadata.get(_KEY, f.name)] = convert(value)
+        return out
+
+
+def _json_ready(value):
+    """``value`` as plain JSON types: arrays and tuples as lists, dataclasses as dicts."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if is_dataclass(value) and not isinstance(value, type):
+        return asdict(value)
+    if isinstance(value, (tuple, list)):
+        return [_json_ready(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value

@@ -16,6 +16,7 @@ from typing import Any, Callable, Literal
 
 import numpy as np
 
+from .choices import JacobianMethod, QPSolver
 from .errors import InputError
 
 __all__ = [
@@ -24,6 +25,7 @@ __all__ = [
     "GaussNewtonSettings",
     "SwitchingSettings",
     "PenaltySettings",
+    "StoppingSettings",
     "SolverSettings",
 ]
 
@@ -126,7 +128,18 @@ class GaussNewtonSettings:
     eps: float = 1e-8
     qp_eps_abs: float = 1e-9
     qp_max_iter: int = 500
-    qp_solver: str = "interior-point"
+    qp_solver: str = QPSolver.INTERIOR_POINT.value
+    ip_tol: float = 1e-9
+    """The interior point's answer is taken when its certificate bounds the gap to the
+    optimal QP value by ``ip_tol * max(1, |J|)``: a tenth of ``SwitchingSettings.ftol``,
+    the smallest predicted decrease the solver acts on."""
+    ip_max_iter: int = 60
+    """Interior-point iteration cap: Mehrotra's method needs 15-25 here; beyond that it has
+    stalled and proxsuite takes over."""
+    reduced_share: float = 1e-3
+    """Where the interior point stalls, variables within this share of their box width of a
+    bound are fixed there and proxsuite solves for the rest: nearly all of them sit that
+    close, so the reduced QP is small."""
 
 
 @dataclass(frozen=True)
@@ -147,6 +160,10 @@ class SwitchingSettings:
     still predicts a decrease of J above ``stationarity_tol * max(1, |J|)`` the point is
     not optimal and the status is ``stalled``, whatever the step sizes said (CG alone
     stops on small steps far from the optimum in badly scaled problems)."""
+    stationarity_eps: float = 1e-3
+    """That QP's ``eps`` is at least this (the paper's value): any eps > 0 gives a descent
+    step wherever one exists, and a large one keeps the QP well conditioned at the largest
+    weights (at Q = 1e9 and eps = 1e-8 proxsuite stops at its iteration limit)."""
 
 
 @dataclass(frozen=True)
@@ -185,6 +202,26 @@ class PenaltySettings:
 
 
 @dataclass(frozen=True)
+class StoppingSettings:
+    """What happens when a penalty stage ends (:mod:`tocopt.methods.stopping`)."""
+
+    max_refinements: int = 3
+    """RK4 substep halvings allowed in one solve: each doubles the cost of a rollout."""
+    refine_gap: float = 0.5
+    """Halve the substep when the fixed-step final state meets the tolerance but differs
+    from the DOP853 one by more than this share of it: then the integration error, which
+    no penalty weight can reduce, decides the status."""
+    dt_max_rtol: float = 1e-9
+    """dt counts as at its upper bound within this relative distance (the clip into the
+    bounds leaves it within rounding of dt_max)."""
+    check_rtol: float = 1e-10
+    """Relative tolerance of the DOP853 re-simulation that checks every result: its own
+    error is then far below the 1e-4 final-state tolerance."""
+    check_atol: float = 1e-12
+    """Absolute tolerance of that re-simulation."""
+
+
+@dataclass(frozen=True)
 class SolverSettings:
     """Everything :func:`tocopt.solve` can be told.
 
@@ -194,7 +231,7 @@ class SolverSettings:
         The paper's switching rule, conjugate gradients only, or Gauss-Newton only.
     cg_line_search, gn_line_search : LineSearchSettings
         Line search along CG and along Gauss-Newton directions.
-    trust_region, gauss_newton, switching, penalty
+    trust_region, gauss_newton, switching, penalty, stopping
         See their classes.
     max_iterations : int
         Iteration limit over all penalty stages.
@@ -204,7 +241,8 @@ class SolverSettings:
     callback : callable(IterationRecord) or None
         Called after every iteration (progress display, logging).
     jacobians : str or None
-        Overrides the problem's Jacobian method ('analytic', 'perturbation').
+        Overrides the problem's Jacobian method (a :class:`tocopt.choices.JacobianMethod`
+        name: 'analytic', 'perturbation', 'perturbation-central').
     """
 
     method: Literal["switching", "cg", "gn"] = "switching"
@@ -218,6 +256,7 @@ class SolverSettings:
     gauss_newton: GaussNewtonSettings = field(default_factory=GaussNewtonSettings)
     switching: SwitchingSettings = field(default_factory=SwitchingSettings)
     penalty: PenaltySettings = field(default_factory=PenaltySettings)
+    stopping: StoppingSettings = field(default_factory=StoppingSettings)
     max_iterations: int = 500
     restart_with_cg: bool = False
     callback: Callable | None = field(default=None, compare=False)
@@ -315,10 +354,12 @@ class SolverSettings:
         number(gn.eps, "gauss_newton.eps")
         number(gn.qp_eps_abs, "gauss_newton.qp_eps_abs")
         whole(gn.qp_max_iter, "gauss_newton.qp_max_iter", 1)
-        if gn.qp_solver not in ("interior-point", "proxsuite"):
+        QPSolver.parse(gn.qp_solver, "gauss_newton.qp_solver")
+        number(gn.ip_tol, "gauss_newton.ip_tol")
+        whole(gn.ip_max_iter, "gauss_newton.ip_max_iter", 1)
+        if not (0 < number(gn.reduced_share, "gauss_newton.reduced_share") < 0.5):
             raise InputError(
-                f"gauss_newton.qp_solver must be 'interior-point' or 'proxsuite', "
-                f"got {gn.qp_solver!r}"
+                f"gauss_newton.reduced_share must lie in (0, 0.5), got {gn.reduced_share!r}"
             )
         number(self.trust_region.du_fraction, "trust_region.du_fraction")
         number(self.trust_region.ddt_max, "trust_region.ddt_max")
@@ -327,14 +368,21 @@ class SolverSettings:
         number(sw.tol, "switching.tol")
         number(sw.ftol, "switching.ftol", strict=False)
         number(sw.stationarity_tol, "switching.stationarity_tol")
+        number(sw.stationarity_eps, "switching.stationarity_eps")
+        st = self.stopping
+        if not isinstance(st, StoppingSettings):
+            raise InputError("stopping must be a tocopt.StoppingSettings")
+        whole(st.max_refinements, "stopping.max_refinements", 0)
+        number(st.refine_gap, "stopping.refine_gap")
+        if not (0 <= number(st.dt_max_rtol, "stopping.dt_max_rtol", strict=False) < 1):
+            raise InputError(f"stopping.dt_max_rtol must lie in [0, 1), got {st.dt_max_rtol!r}")
+        number(st.check_rtol, "stopping.check_rtol")
+        number(st.check_atol, "stopping.check_atol")
         whole(self.max_iterations, "max_iterations", 1)
         if self.callback is not None and not callable(self.callback):
             raise InputError(f"callback must be callable (called with each IterationRecord), got {self.callback!r}")
-        if self.jacobians is not None and self.jacobians not in ("analytic", "perturbation", "perturbation-central"):
-            raise InputError(
-                "jacobians must be None, 'analytic', 'perturbation' or 'perturbation-central', "
-                f"got {self.jacobians!r}"
-            )
+        if self.jacobians is not None:
+            JacobianMethod.parse(self.jacobians, "jacobians (None: the problem's)")
 
     def initial_weights(self, n: int) -> np.ndarray:
         q = np.array(self.penalty.q_initial, dtype=float)
@@ -344,6 +392,9 @@ class SolverSettings:
         """JSON-ready description (the callback left out)."""
         d = asdict(self)
         d.pop("callback", None)
+        d["gauss_newton"]["qp_solver"] = str(d["gauss_newton"]["qp_solver"])
+        if d["jacobians"] is not None:
+            d["jacobians"] = str(d["jacobians"])
         q = d["penalty"]["q_initial"]
         if isinstance(q, np.ndarray):
             d["penalty"]["q_initial"] = q.tolist()

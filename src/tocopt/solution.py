@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from .choices import QPSolver
+
 __all__ = ["Status", "IterationRecord", "FinalStateError", "Solution"]
 
 
@@ -85,7 +87,8 @@ class FinalStateError:
     residual : ndarray, shape (n,)
         ``x_N - x_f`` with the solver's fixed-step integration.
     residual_resimulated : ndarray, shape (n,)
-        ``x_N - x_f`` re-simulated with scipy's DOP853 at rtol 1e-11.
+        ``x_N - x_f`` re-simulated with scipy's DOP853 at the solver's check tolerances
+        (``StoppingSettings.check_rtol`` and ``check_atol``, 1e-10 and 1e-12 by default).
     position : float
         ``max |q_N - q_f|``, re-simulated [rad].
     velocity : float
@@ -167,7 +170,7 @@ class Solution:
     history: tuple = ()
     rollouts: int = 0
     linearizations: int = 0
-    qp_counts: dict = field(default_factory=lambda: {"interior-point": 0, "proxsuite": 0})
+    qp_counts: dict = field(default_factory=lambda: dict.fromkeys(QPSolver.names(), 0))
     wall_time: float = 0.0
     weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
     settings: dict = field(default_factory=dict)

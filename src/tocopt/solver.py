@@ -135,7 +135,6 @@ class _Solver:
         self._last_gn_alpha = 1.0
         self._stationary = False
         self._check_qp: GaussNewtonQP | None = None
-        self.max_refinements = 3
         # the last DOP853 check, (p, error): re-simulation is the costliest single call
         self._checked: tuple[np.ndarray, FinalStateError] | None = None
         # what the stopping rules may ask for (stopping.Decision.needs -> measurement)
@@ -203,17 +202,16 @@ class _Solver:
     def _gauss_newton_gain(self, current: Evaluation) -> float:
         """Decrease of J that one more Gauss-Newton step predicts at ``current``.
 
-        Solved with the paper's eps = 1e-3 (or the solve's, if larger) in a QP of its own:
-        any eps > 0 gives a descent step wherever one exists, and a large one keeps the QP
-        well conditioned even at the largest penalty weights (at Q = 1e9 and eps = 1e-8
-        proxsuite stops at its iteration limit with a meaningless step).
+        Solved in a QP of its own with eps at least ``SwitchingSettings.stationarity_eps``
+        (the paper's 1e-3; see there why).
         """
         if current.lin is None:
             current = self.obj.linearize(current.p)
         if self._check_qp is None:
             gn = self.settings.gauss_newton
+            eps = max(gn.eps, self.settings.switching.stationarity_eps)
             self._check_qp = GaussNewtonQP(
-                self.problem.num_variables, self.problem.n, replace(gn, eps=max(gn.eps, 1e-3))
+                self.problem.num_variables, self.problem.n, replace(gn, eps=eps)
             )
         S = current.lin.final_state_jacobian()
         lower, upper = self._step_box(current.p)
@@ -308,18 +306,19 @@ class _Solver:
         """The stopping rules' decision at the end of a stage, with the state it was made
         on; the measurements the rules ask for are made here, each at most once."""
         dt = float(current.p[-1])
+        st = self.settings.stopping
         state = StageState(
             terminated=terminated,
             residual=current.residual,
             tol=self.tol,
             J=current.J,
             horizon=self.N * dt,
-            at_dt_max=dt >= self.problem.dt_bounds[1] * (1 - 1e-9),
+            at_dt_max=dt >= self.problem.dt_bounds[1] * (1 - st.dt_max_rtol),
             weight=self.penalty.largest,
             weight_limit=self.settings.penalty.q_max,
             refinements=self.refinements,
-            max_refinements=self.max_refinements,
-            refine_gap=0.5,
+            max_refinements=st.max_refinements,
+            refine_gap=st.refine_gap,
             stationarity_tol=self.settings.switching.stationarity_tol,
             method=self.settings.method,
             max_iterations=self.settings.max_iterations,
@@ -354,7 +353,8 @@ class _Solver:
         if self._checked is not None and np.array_equal(self._checked[0], current.p):
             return self._checked[1]
         U, dt = self.obj.unpack(current.p)
-        X_ref, _, _ = self.problem.resimulate(U, dt, rtol=1e-10, atol=1e-12)
+        st = self.settings.stopping
+        X_ref, _, _ = self.problem.resimulate(U, dt, rtol=st.check_rtol, atol=st.check_atol)
         xf = np.array(self.problem.xf)
         res_ref = X_ref[-1] - xf
         m = self.problem.m if self.problem.is_robot else self.problem.n

@@ -4,15 +4,20 @@
 - :mod:`.gradient`      steepest descent with clipping (eqs. 9-10)
 - :mod:`.conjugate`     the conjugate direction of eq. 12
 - :mod:`.linesearch`    the trust region (eq. 13) and the fixed-cost line search
-- :mod:`.gauss_newton`  the box-constrained Gauss-Newton QP (proxsuite)
-- :mod:`.switching`     the CG / Gauss-Newton switching rule
+- :mod:`.gauss_newton`  the box-constrained Gauss-Newton QP (interior point, proxsuite)
+- :mod:`.interior_point` the structured interior point for that QP, and its certificate
+- :mod:`.switching`     the CG / Gauss-Newton switching rule within a penalty stage
+- :mod:`.continuation`  the growth of the penalty weights Q from stage to stage
+- :mod:`.stopping`      after a stage: grow Q, refine the integrator, or stop with a status
 """
 
 from .conjugate import conjugate_direction
 from .gauss_newton import GaussNewtonQP
 from .gradient import clip, projected_direction
 from .linesearch import LineSearchResult, line_search, trust_region_alpha
+from .continuation import PenaltyContinuation
 from .objective import Objective
+from .stopping import Decision, StageState, decide
 from .switching import SwitchingRule
 
 __all__ = [
@@ -25,4 +30,8 @@ __all__ = [
     "LineSearchResult",
     "GaussNewtonQP",
     "SwitchingRule",
+    "PenaltyContinuation",
+    "StageState",
+    "Decision",
+    "decide",
 ]

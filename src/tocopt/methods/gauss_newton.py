@@ -31,9 +31,11 @@ from dataclasses import replace
 import numpy as np
 import proxsuite
 
+from ..choices import QPSolver
 from ..settings import GaussNewtonSettings
 from .interior_point import certificate, solve_box_qp
 
+_IP, _PROX = QPSolver.INTERIOR_POINT.value, QPSolver.PROXSUITE.value
 _FREE = 1e20  # proxsuite's "no bound" for the lifted variables y
 #: A QP answer whose certificate is within this fraction of J is taken without asking
 #: proxsuite for the whole QP: the solver's smallest decision threshold
@@ -91,7 +93,7 @@ class GaussNewtonQP:
         self.last_solver = None
         self._reduced: GaussNewtonQP | None = None  # see _reduced_step
         #: QPs solved by each solver in this object's life
-        self.counts = {"interior-point": 0, "proxsuite": 0}
+        self.counts = {name: 0 for name in QPSolver.names()}
         nz = nvar + nx
         # persistent, aligned inputs (see _aligned); the constant parts are filled once
         self._H = _aligned((nz, nz))
@@ -131,7 +133,8 @@ class GaussNewtonQP:
             Box on dp (bounds and trust region combined); lower <= upper.
         scale : float, optional
             Size of J at the current point; the interior-point result must be within
-            ``1e-9 scale`` of the optimal QP value (default ``max(1, |r|_Q^2)``).
+            ``GaussNewtonSettings.ip_tol * scale`` of the optimal QP value (default
+            ``max(1, |r|_Q^2)``).
         """
         if np.any(lower > upper):
             # proxsuite reports such a box as solved: refuse it here
@@ -141,23 +144,24 @@ class GaussNewtonQP:
             # ``solved`` says so
             self.last_status, self.last_solver, self.last_iterations = "non-finite input", None, 0
             return np.zeros(self.nvar)
-        if self.settings.qp_solver == "proxsuite":
+        if self.settings.qp_solver == QPSolver.PROXSUITE:
             return self._proxsuite_step(S, residual, weights, N, lower, upper, None)
         if scale is None:
             scale = max(1.0, float(residual @ (weights * residual)))
         eps = self.settings.eps
-        res = solve_box_qp(S, residual, weights, N, eps, lower, upper, scale=scale)
+        res = solve_box_qp(S, residual, weights, N, eps, lower, upper, scale=scale,
+                           tol=self.settings.ip_tol, max_iter=self.settings.ip_max_iter)
         if res.certified:
-            return self._answer(res.x, "interior-point", res.iterations)
+            return self._answer(res.x, _IP, res.iterations)
         # Every candidate is judged by the same certificate, and the best one is kept:
         # proxsuite's "solved" is no guarantee here (on the MK2's QPs at N = 160 its
         # answers lie 8e-10 to 3e-3 of J above the optimum, the interior point's stalls
         # 1e-9 to 2e-7).
-        cands = [(res.bound, res.x, "interior-point", res.iterations)]
+        cands = [(res.bound, res.x, _IP, res.iterations)]
         red = self._reduced_step(S, residual, weights, N, lower, upper, res.x)
         if red is not None:
             cands.append((certificate(S, residual, weights, N, eps, lower, upper, red[0]),
-                          red[0], "proxsuite", red[1]))
+                          red[0], _PROX, red[1]))
         bound, d, solver, its = min(cands, key=lambda c: c[0])
         if bound <= _ACCEPT * scale:
             return self._answer(d, solver, its)
@@ -165,7 +169,7 @@ class GaussNewtonQP:
         proxsuite_solved = self.solved
         b_full = certificate(S, residual, weights, N, eps, lower, upper, full)
         if b_full < bound:
-            bound, d, solver, its = b_full, full, "proxsuite", self.last_iterations
+            bound, d, solver, its = b_full, full, _PROX, self.last_iterations
         out = self._answer(d, solver, its)
         if not (proxsuite_solved or bound <= _ACCEPT * scale):
             self.last_status = "not certified"
@@ -223,10 +227,10 @@ class GaussNewtonQP:
             if self.qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
             else str(self.qp.results.info.status)
         )
-        self.last_solver = "proxsuite"
+        self.last_solver = _PROX
         self.last_iterations = int(self.qp.results.info.iter)
         if start is None:
-            self.counts["proxsuite"] += 1
+            self.counts[_PROX] += 1
         # proxsuite may overshoot the box by about eps_abs
         return np.clip(self.qp.results.x[:nv], lower, upper)
 
@@ -239,15 +243,16 @@ class GaussNewtonQP:
     def _reduced_step(self, S, residual, weights, N, lower, upper, x):
         """proxsuite on the variables the interior point leaves undecided: (dp, its) or None.
 
-        Where the interior point stalls, nearly all variables already sit within 1e-3 of
-        their box width of a bound (all but 11-20 of 401-801 on the MK2 at N = 80-160).
+        Where the interior point stalls, nearly all variables already sit within
+        ``GaussNewtonSettings.reduced_share`` (1e-3) of their box width of a bound (all but
+        11-20 of 401-801 on the MK2 at N = 80-160).
         Fixing those there leaves a dense QP that proxsuite solves in 1-3 ms instead of
         0.3-0.5 s for the whole one; the caller judges the answer by the whole QP's
         certificate. dt stays free (it carries the objective's linear term).
         """
-        width = upper - lower
-        at_lo = x - lower <= 1e-3 * width
-        at_hi = (upper - x <= 1e-3 * width) & ~at_lo
+        near = self.settings.reduced_share * (upper - lower)
+        at_lo = x - lower <= near
+        at_hi = (upper - x <= near) & ~at_lo
         free = ~(at_lo | at_hi)
         free[-1] = True
         nfree = int(free.sum())
@@ -255,7 +260,7 @@ class GaussNewtonQP:
             return None  # no real reduction
         d = np.where(at_lo, lower, np.where(at_hi, upper, x))
         if self._reduced is None or self._reduced.nvar != nfree:
-            self._reduced = GaussNewtonQP(nfree, self.nx, replace(self.settings, qp_solver="proxsuite"))
+            self._reduced = GaussNewtonQP(nfree, self.nx, replace(self.settings, qp_solver=_PROX))
         sub = self._reduced
         d[free] = sub.step(S[:, free], residual + S[:, ~free] @ d[~free], weights, N,
                            lower[free], upper[free])

@@ -1,0 +1,97 @@
+"""Every named setting reaches the code it governs, and is recorded by describe().
+
+The solver's former literals (the interior point's tolerance and iteration cap, the
+reduced QP's share of the box, the optimality check's eps, the DOP853 check's
+tolerances) are settings now: each test sets a non-default value and watches the call it
+must reach.
+"""
+
+import json
+from dataclasses import asdict, fields
+
+import numpy as np
+import pytest
+
+import tocopt
+from tocopt import solver as solver_module
+from tocopt.methods import gauss_newton
+from tocopt.settings import GaussNewtonSettings, StoppingSettings, SwitchingSettings
+
+
+@pytest.fixture(scope="module")
+def small(mk2):
+    return tocopt.TimeOptimalProblem(mk2, np.zeros(5), np.radians([20, -20, 20, 0, 0]), N=4)
+
+
+def test_describe_records_every_setting():
+    s = tocopt.SolverSettings(stopping=StoppingSettings(max_refinements=1, check_rtol=1e-9),
+                              gauss_newton=GaussNewtonSettings(ip_tol=1e-8, ip_max_iter=30,
+                                                               reduced_share=1e-2),
+                              switching=SwitchingSettings(stationarity_eps=1e-2))
+    d = json.loads(json.dumps(s.describe()))
+    for section in ("stopping", "gauss_newton", "switching", "penalty", "trust_region"):
+        value = getattr(s, section)
+        assert d[section] == json.loads(json.dumps(asdict(value))), section
+        assert set(d[section]) == {f.name for f in fields(value)}
+    assert d["stopping"]["max_refinements"] == 1 and d["gauss_newton"]["ip_max_iter"] == 30
+
+
+def test_interior_point_settings_reach_it(monkeypatch, small):
+    seen = []
+    real = gauss_newton.solve_box_qp
+
+    def spy(*args, **kwargs):
+        seen.append((kwargs["tol"], kwargs["max_iter"]))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(gauss_newton, "solve_box_qp", spy)
+    settings = tocopt.SolverSettings(max_iterations=4,
+                                     gauss_newton=GaussNewtonSettings(ip_tol=3e-9, ip_max_iter=41))
+    tocopt.solve(small, settings)
+    assert seen and set(seen) == {(3e-9, 41)}
+
+
+def test_reduced_share_fixes_the_variables_near_their_bounds():
+    # x sits 0.5 % of the box width from its lower bound on variable 0: fixed there with a
+    # share of 1e-2, left free with the default 1e-3
+    rng = np.random.default_rng(0)
+    S = rng.normal(size=(2, 9))
+    lower, upper = -np.ones(9), np.ones(9)
+    x = np.full(9, -1.0)           # all at their lower bounds ...
+    x[0] = -1.0 + 0.005 * 2.0      # ... but variable 0 half a percent of the width away
+    x[-1] = 0.0
+    free_counts = {}
+    for share in (1e-3, 1e-2):
+        qp = gauss_newton.GaussNewtonQP(9, 2, GaussNewtonSettings(reduced_share=share))
+        qp._reduced_step(S, np.ones(2), np.ones(2), 1, lower, upper, x)
+        free_counts[share] = qp._reduced.nvar
+    assert free_counts == {1e-3: 2, 1e-2: 1}  # dt is always free
+
+
+def test_optimality_check_eps(monkeypatch, small):
+    made = []
+
+    class Spy(gauss_newton.GaussNewtonQP):
+        def __init__(self, nvar, nx, settings):
+            made.append(settings.eps)
+            super().__init__(nvar, nx, settings)
+
+    monkeypatch.setattr(solver_module, "GaussNewtonQP", Spy)
+    settings = tocopt.SolverSettings(switching=SwitchingSettings(stationarity_eps=0.02))
+    sol = tocopt.solve(small, settings)
+    assert sol.status is tocopt.Status.CONVERGED  # the check ran
+    assert made == [settings.gauss_newton.eps, 0.02]
+
+
+def test_dop853_check_tolerances(monkeypatch, small):
+    seen = []
+    real = tocopt.TimeOptimalProblem.resimulate
+
+    def spy(self, controls, dt, dense_points=0, rtol=1e-11, atol=1e-12):
+        seen.append((rtol, atol))
+        return real(self, controls, dt, dense_points, rtol, atol)
+
+    monkeypatch.setattr(tocopt.TimeOptimalProblem, "resimulate", spy)
+    tocopt.solve(small, tocopt.SolverSettings(stopping=StoppingSettings(check_rtol=2e-10,
+                                                                         check_atol=3e-12)))
+    assert seen and set(seen) == {(2e-10, 3e-12)}
