@@ -284,9 +284,9 @@ def robot_linearize(dyn: RobotDynamics, x0, U, dt, S):
     ]
     # Stages 1-3: [tau_i, q_i, v_i] = [tau_0, q_0, v_0] + c_i [-K a_{i-1}, v_{i-1}, a_{i-1}]
     # is linear in the substep's rows so far, Y[:i] (flattened): z_i = E_i rows_i, one
-    # product per stage instead of four ufuncs (x + c k, its slices, u - K v), 1.5 ms less
-    # on the MK2. Same arithmetic for q_i and v_i; tau_i = tau_0 - c_i K a_{i-1} rounds
-    # differently from u - K v_i, by an ulp.
+    # product per stage instead of four ufuncs (x + c k, its slices, u - K v), each a
+    # call's overhead. Same arithmetic for q_i and v_i; tau_i = tau_0 - c_i K a_{i-1}
+    # rounds differently from u - K v_i, by an ulp.
     products = []
     for i, c in ((1, h2), (2, h2), (3, h)):
         E = np.zeros((3 * m, 4 * m * i))
@@ -296,8 +296,8 @@ def robot_linearize(dyn: RobotDynamics, x0, U, dt, S):
         E[m:, prev + 2 * m : prev + 4 * m] += c * np.eye(n)
         products.append((E, Y.reshape(-1)[: 4 * m * i], Y[i, : 3 * m]))
     (E1, rows1, z1), (E2, rows2, z2), (E3, rows3, z3) = products
-    # The four stages are written out: a loop over them costs 0.6 ms more on the MK2,
-    # mostly in unpacking its tuples of views.
+    # The four stages are written out: a loop over them would spend its time unpacking
+    # tuples of views.
     for k0 in range(0, N, per_block):
         k1 = min(k0 + per_block, N)
         t = 0  # substep within the block
@@ -356,9 +356,8 @@ def _aba_derivative_views(data):
 # Substeps per block of robot_linearize: the working arrays of its forward pass and of
 # the stage chain (1.5 MB for the MK2) stay in the L2 cache and are reused from block to
 # block, instead of 7 MB of fresh memory per call for all substeps at once (N = 20),
-# with its first-touch page faults. Linearisation of the MK2 at N = 20 (33 substeps per
-# interval) with blocks of 66, 132, 198, 330 and all 660 substeps: 17.1, 16.5, 17.2,
-# 18.4 and 19.9 ms; the UR5 and the Panda (13 substeps) hardly depend on it.
+# with its first-touch page faults; a few intervals' worth was the fastest block size
+# on the MK2, and the UR5 and the Panda hardly depend on it.
 _STAGE_BLOCK = 150
 
 
@@ -384,8 +383,8 @@ def _robot_stage_chain(K, S, dt, b):
         ``dtau_i = [0, 0, I, 0] - K dv_i``,  ``dk_i = [dv_i; D_i dz_i]``,
     one product per stage and no assembly of ``[[0, I], [da/dq, da/dv - Minv K]]``.
     The working arrays are row-major, ``Z[row, t, column]``, so that the elementwise
-    operations on blocks of rows run over contiguous memory (1.7 -> 1.2 ms on the MK2;
-    the products take the transposed views as they are).
+    operations on blocks of rows run over contiguous memory (the products take the
+    transposed views as they are).
     """
     m = K.shape[0]
     n = 2 * m
@@ -488,8 +487,8 @@ def _chain_substeps(G, n):
 
     ``G`` (N, S, nz, nz) holds each substep's map ``z -> (x+, u, dt)`` with the rows of
     ``u`` and ``dt`` ``[0, I]``, so that the interval's Jacobian is the plain product
-    ``G_{S-1} ... G_0``: one batched product per substep (0.33 ms for the MK2 at N = 20,
-    against 0.55 ms for a product and a separate sum of the u and dt columns).
+    ``G_{S-1} ... G_0``: one batched product per substep, cheaper than a product and a
+    separate sum of the u and dt columns.
     Returns A (N, n, n), B (N, n, m), c (N, n).
     """
     P = G[:, 0]

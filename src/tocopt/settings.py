@@ -73,11 +73,7 @@ class LineSearchSettings:
     full steps are being accepted. Where the arm's nonlinearity cuts Gauss-Newton steps
     to alpha ~ 0.1 for many iterations (globalisation on the MK2, singular wrist motions
     of the UR5 and Panda), starting at 1 costs a rejected trial and a separate
-    linearisation every iteration. Measured with ``expand = 2`` against ``None``
-    (same t_f everywhere): MK2 0.68 -> 0.39 s (15 -> 3 rollouts), MK2 at N = 40
-    0.83 -> 0.43 s, 2-DOF 0.56 -> 0.41 s, UR5 1.64 -> 1.14 s (85 -> 68 iterations), a
-    second Panda move 16.9 -> 2.7 s (402 -> 117 iterations, t_f 0.16964 -> 0.16916 s),
-    the Panda move of ``benchmarks/speed.py`` 4.5 -> 4.7 s (230 -> 264 iterations)."""
+    linearisation every iteration (``benchmarks/defaults.py`` compares 2 with ``None``)."""
 
 
 @dataclass(frozen=True)
@@ -98,20 +94,12 @@ class GaussNewtonSettings:
     The paper sets ``eps = 1e-3`` (the ``paper`` preset). On singular arcs J is nearly
     flat in the directions the final state does not see (the null space of S, 24 of the
     MK2's 101 directions at its optimum), and there ``eps`` alone limits the step to
-    ``-g / (2 eps)``: with 1e-3 the MK2 solve creeps (J falls by ~1e-5 per iteration,
-    300 iterations without converging). Measured iterations to convergence (cap 400):
-
-    ==========  =====  =====  ======  =====  =====
-    eps         MK2    2-DOF  MK2/40  UR5    Panda
-    ==========  =====  =====  ======  =====  =====
-    1e-6        29     19     78      >400   >400
-    1e-7        24     19     29      342    210
-    1e-8        24     19     30      40     56
-    ==========  =====  =====  ======  =====  =====
-
-    The default 1e-8 still keeps the QP strictly convex; the trust region and the line
+    ``-g / (2 eps)``: with 1e-3 the MK2 solve creeps (J falls by ~1e-5 per iteration).
+    The default 1e-8 is the largest value that converges in a few dozen iterations on
+    every README case (``benchmarks/defaults.py`` prints the iterations for 1e-6 to
+    1e-8); it still keeps the QP strictly convex, and the trust region and the line
     search bound the step. Smaller eps makes the QP more LP-like, and proxsuite needs
-    more iterations for it (hundreds at N m = 200).
+    more iterations for it.
 
     ``qp_solver``: ``"interior-point"`` (default) tries
     :func:`tocopt.methods.interior_point.solve_box_qp` first, which uses the rank-n

@@ -197,9 +197,8 @@ class GaussNewtonQP:
         guess = proxsuite.proxqp.InitialGuess
         if start is not None:
             # Started from the interior point's x (and the multipliers of the coupling rows
-            # it implies, 2 Q (r + S x); the speed-up comes from x), proxsuite needs fewer
-            # iterations: 71 instead of 766 (0.06 s instead of 1.9 s) on an MK2 QP at
-            # N = 80, 117-490 instead of 216-506 on random ones.
+            # it implies, 2 Q (r + S x); the speed-up comes from x), proxsuite needs several
+            # times fewer iterations.
             self.qp.settings.initial_guess = guess.WARM_START
         elif self._initialised:
             self.qp.settings.initial_guess = guess.WARM_START_WITH_PREVIOUS_RESULT
@@ -246,9 +245,9 @@ class GaussNewtonQP:
         Where the interior point stalls, nearly all variables already sit within
         ``GaussNewtonSettings.reduced_share`` (1e-3) of their box width of a bound (all but
         11-20 of 401-801 on the MK2 at N = 80-160).
-        Fixing those there leaves a dense QP that proxsuite solves in 1-3 ms instead of
-        0.3-0.5 s for the whole one; the caller judges the answer by the whole QP's
-        certificate. dt stays free (it carries the objective's linear term).
+        Fixing those there leaves a dense QP of a few dozen variables, which proxsuite
+        solves in a small fraction of the whole one's time; the caller judges the answer
+        by the whole QP's certificate. dt stays free (it carries the objective's linear term).
         """
         near = self.settings.reduced_share * (upper - lower)
         at_lo = x - lower <= near
