@@ -95,9 +95,9 @@ class GaussNewtonSettings:
     flat in the directions the final state does not see (the null space of S, 24 of the
     MK2's 101 directions at its optimum), and there ``eps`` alone limits the step to
     ``-g / (2 eps)``: with 1e-3 the MK2 solve creeps (J falls by ~1e-5 per iteration).
-    The default 1e-8 is the largest value that converges in a few dozen iterations on
-    every README case (``benchmarks/defaults.py`` prints the iterations for 1e-6 to
-    1e-8); it still keeps the QP strictly convex, and the trust region and the line
+    Of 1e-6, 1e-7 and 1e-8, the default 1e-8 needs the fewest iterations on every README
+    case (half of 1e-7's on the UR5 and the Panda; ``benchmarks/defaults.py`` prints
+    them); it still keeps the QP strictly convex, and the trust region and the line
     search bound the step. Smaller eps makes the QP more LP-like, and proxsuite needs
     more iterations for it.
 

@@ -137,7 +137,9 @@ class _Solver:
         self._check_qp: GaussNewtonQP | None = None
         # the last DOP853 check, (p, error): re-simulation is the costliest single call
         self._checked: tuple[np.ndarray, FinalStateError] | None = None
-        # what the stopping rules may ask for (stopping.Decision.needs -> measurement)
+        # the stopping rules, and the measurements they may ask for (Decision.needs ->
+        # a function of the iterate): a new rule goes into the one, its data into the other
+        self.rules = stopping.RULES
         self._measures = {
             stopping.RESIMULATED_RESIDUAL:
                 lambda ev: self._final_state_error(ev).residual_resimulated,
@@ -324,7 +326,7 @@ class _Solver:
             max_iterations=self.settings.max_iterations,
         )
         for _ in range(len(self._measures) + 1):
-            decision = stopping.decide(state)
+            decision = stopping.decide(state, self.rules)
             if decision.action is not Action.MEASURE:
                 return decision, state
             if decision.needs in state.measurements or decision.needs not in self._measures:
