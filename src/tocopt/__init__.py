@@ -52,4 +52,4 @@ __all__ = [
     "load",
 ]
 
-__version__ = "0.1.0"
+from ._version import __version__  # noqa: E402

@@ -196,7 +196,7 @@ def _progress(rec) -> None:
 
 
 def _solve(args) -> int:
-    from .io import write_outputs
+    from .outputs import write_outputs
 
 
     from . import solve

@@ -22,12 +22,12 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
-from typing import IO, Any, Callable
+from typing import Any
 
 import numpy as np
 
+from .atomic import atomic_write
 from .errors import InputError
 
 __all__ = [
@@ -51,65 +51,6 @@ FORMAT_VERSION = 1
 # Relative deviation of re-computed states from the recorded ones above which the robot on
 # disk is taken to be a different robot. Same model, same library: ~1e-15.
 _REPRODUCE_RTOL = 1e-8
-
-
-# --------------------------------------------------------------------------- atomic files
-def _file_mode() -> int:
-    """Permissions a plainly created file would get (0o666 minus the umask)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    return 0o666 & ~umask
-
-
-def atomic_write(path: str | os.PathLike, write: Callable[[IO], Any], *, binary: bool = False) -> Path:
-    """Write a file atomically: all of it, or nothing.
-
-    Parameters
-    ----------
-    path : str or PathLike
-        The target. Its folder is created if missing.
-    write : callable(file object)
-        Writes the content into the open temporary file.
-    binary : bool
-        Open the temporary file in binary mode (for images) instead of UTF-8 text.
-
-    Returns
-    -------
-    Path
-        The target path.
-
-    Notes
-    -----
-    The temporary file ``.NAME.XXXX.tmp`` sits in the target's folder (so that
-    :func:`os.replace` is a rename on one file system); it is flushed and ``fsync``-ed
-    before the rename, and removed if anything (``KeyboardInterrupt`` included) is raised.
-    """
-    target = Path(path)
-    folder = target.parent
-    folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8", "newline": ""})) as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, _file_mode())
-        os.replace(tmp, target)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    try:  # make the rename itself durable
-        dfd = os.open(folder, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
-    except OSError:  # pragma: no cover - some file systems refuse fsync on folders
-        pass
-    return target
 
 
 # --------------------------------------------------------------------------- to / from dict
@@ -155,7 +96,7 @@ def solution_to_dict(solution) -> dict:
     InputError
         The solution is not of a robot problem.
     """
-    from . import __version__
+    from ._version import __version__
 
     problem = solution.problem
     if not getattr(problem, "is_robot", False):
@@ -503,32 +444,11 @@ def save_csv(solution, path: str | os.PathLike) -> Path:
     return atomic_write(path, write)
 
 
-def write_outputs(solution, out: str | os.PathLike, *, replay: bool = True) -> list[Path]:
-    """Write result.json, result.csv, the three plots and replay.html into ``out``.
+def __getattr__(name: str):
+    # ``write_outputs`` writes the plots and the replay too, so it lives above this module
+    # (tocopt.outputs); it stays importable from here without io importing the viewer.
+    if name == "write_outputs":
+        from .outputs import write_outputs
 
-    Every file is written atomically; result.json first, so that the result is on disk
-    even if a later file fails.
-
-    Parameters
-    ----------
-    solution : tocopt.Solution
-    out : Path
-        The folder, created if missing.
-    replay : bool
-        Also write replay.html (starts and stops a meshcat server on 127.0.0.1).
-
-    Returns
-    -------
-    list of Path
-    """
-    from .viz.plots import save_plots  # late: the plotting stack is only needed here
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    written = [save(solution, out / "result.json"), save_csv(solution, out / "result.csv")]
-    written += list(save_plots(solution, out).values())
-    if replay:
-        from .viz.meshcat_replay import to_html
-
-        written.append(to_html(solution, out / "replay.html"))
-    return written
+        return write_outputs
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

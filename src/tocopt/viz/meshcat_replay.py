@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from ..io import atomic_write
+from ..atomic import atomic_write
 
 __all__ = ["to_html", "play", "Replay", "frame_configurations"]
 

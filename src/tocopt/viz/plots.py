@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..io import atomic_write
+from ..atomic import atomic_write
 
 __all__ = ["plot_controls", "plot_positions", "plot_velocities", "save_plots", "DenseMotion", "dense_motion"]
 

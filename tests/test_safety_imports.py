@@ -1,0 +1,132 @@
+"""Layering: the core never imports the viewer, the plots or the command line, and the
+tocopt modules import each other without cycles."""
+
+from __future__ import annotations
+
+import ast
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "tocopt"
+
+CORE = [
+    "tocopt",
+    "tocopt.atomic",
+    "tocopt.errors",
+    "tocopt.robot",
+    "tocopt.dynamics",
+    "tocopt.integration",
+    "tocopt.problem",
+    "tocopt.methods",
+    "tocopt.settings",
+    "tocopt.solver",
+    "tocopt.solution",
+    "tocopt.io",
+]
+
+FORBIDDEN = ("tocopt.viz", "matplotlib", "tocopt.cli", "tocopt.outputs", "meshcat")
+
+# The convenience methods that hand over to a higher layer when called (as pandas'
+# DataFrame.plot does), and io's lazy re-export of write_outputs: these edges are
+# allowed to point upwards.
+_HANDOVERS = {("Solution", "save"), ("Solution", "to_html"), ("Solution", "play"), (None, "__getattr__")}
+
+
+@pytest.mark.parametrize("module", CORE)
+def test_core_module_imports_no_viewer_plots_or_cli(module):
+    code = (
+        "import importlib, json, sys; importlib.import_module(%r); "
+        "print(json.dumps(sorted(k for k in sys.modules if k.startswith(%r))))" % (module, FORBIDDEN)
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == []
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(SRC.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def _resolve(current: str, is_package: bool, node: ast.ImportFrom) -> list[str]:
+    if node.level:
+        base = current.split(".")
+        if not is_package:
+            base = base[:-1]
+        base = base[: len(base) - (node.level - 1)]
+        mod = ".".join(base + ([node.module] if node.module else []))
+    else:
+        mod = node.module or ""
+    targets = [mod]
+    # `from . import solve` / `from .viz import plots`: the names may be submodules
+    targets += [f"{mod}.{a.name}" for a in node.names]
+    return targets
+
+
+def _imports(path: Path, known: set[str]) -> set[str]:
+    name = _module_name(path)
+    is_package = path.name == "__init__.py"
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    edges: set[str] = set()
+
+    def visit(node, cls=None, func=None):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.ClassDef):
+                visit(child, child.name, func)
+                continue
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                if (cls, child.name) in _HANDOVERS and func is None:
+                    continue
+                visit(child, cls, child.name)
+                continue
+            if isinstance(child, ast.Import):
+                edges.update(a.name for a in child.names)
+            elif isinstance(child, ast.ImportFrom):
+                edges.update(_resolve(name, is_package, child))
+            visit(child, cls, func)
+
+    visit(tree)
+    return {e for e in edges if e in known and e != name}
+
+
+def test_no_import_cycles_even_through_function_level_imports():
+    files = sorted(SRC.rglob("*.py"))
+    known = {_module_name(p) for p in files}
+    graph = {_module_name(p): _imports(p, known) for p in files}
+    state: dict[str, int] = {}
+    cycle: list[str] = []
+
+    def dfs(u, stack):
+        state[u] = 1
+        stack.append(u)
+        for v in sorted(graph[u]):
+            if state.get(v) == 1:
+                cycle.extend(stack[stack.index(v):] + [v])
+                return True
+            if state.get(v) is None and dfs(v, stack):
+                return True
+        stack.pop()
+        state[u] = 2
+        return False
+
+    for u in sorted(graph):
+        if state.get(u) is None and dfs(u, []):
+            break
+    assert cycle == [], " -> ".join(cycle)
+
+
+def test_atomic_writing_is_a_leaf_and_io_keeps_its_names():
+    known = {_module_name(p) for p in SRC.rglob("*.py")}
+    assert _imports(SRC / "atomic.py", known) == set()
+    import tocopt.io
+    from tocopt.atomic import atomic_write
+    from tocopt.outputs import write_outputs
+
+    assert tocopt.io.atomic_write is atomic_write
+    assert tocopt.io.write_outputs is write_outputs
