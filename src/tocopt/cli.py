@@ -14,8 +14,10 @@ line per iteration on stderr and a summary on stdout.
 
 Exit codes: 0 converged; 1 the solve ended without converging (files written, the status
 recorded in them); 2 bad arguments or input (one line ``tocopt: error: ...`` on stderr);
-130 interrupted by Ctrl-C (the best iterate so far is written with status
-``interrupted``).
+130 / 143 / 129 interrupted by SIGINT (Ctrl-C) / SIGTERM / SIGHUP, i.e. 128 + the signal
+number: the three are handled alike, the best iterate so far is written with status
+``interrupted`` (result.json first; a second signal while it is written is held until it
+is complete, then stops the remaining files).
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
+import signal
 import sys
 import time
 from pathlib import Path
@@ -32,12 +36,70 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["main", "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_USAGE", "EXIT_INTERRUPTED"]
+__all__ = ["main", "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_USAGE", "EXIT_INTERRUPTED",
+           "EXIT_TERMINATED", "EXIT_HANGUP"]
 
 EXIT_OK = 0
 EXIT_NOT_CONVERGED = 1
 EXIT_USAGE = 2
-EXIT_INTERRUPTED = 130
+EXIT_INTERRUPTED = 128 + signal.SIGINT   # 130, Ctrl-C
+EXIT_TERMINATED = 128 + signal.SIGTERM   # 143, kill / a job scheduler's stop
+EXIT_HANGUP = 128 + signal.SIGHUP        # 129, the terminal closed
+
+# The signals a solve treats as "stop and keep the best iterate".
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+class _StopSignals:
+    """SIGINT, SIGTERM and SIGHUP all become a KeyboardInterrupt, at most once at a time.
+
+    ``raising`` (the solve, the plots): the first signal raises KeyboardInterrupt and
+    switches to holding, so that a second signal cannot break the solver's wrap-up of the
+    best iterate. ``holding`` (result.json being written): signals are only recorded.
+    :meth:`resume` goes back to raising, first raising for a signal held meanwhile.
+    """
+
+    def __init__(self):
+        self.first: int | None = None   # the first signal received (the exit code)
+        self.pending = False            # a signal arrived while holding
+        self.holding = False
+        self._previous: dict = {}
+
+    def _handler(self, signum, frame):
+        if self.first is None:
+            self.first = signum
+        if self.holding:
+            self.pending = True
+            return
+        self.holding = True
+        raise KeyboardInterrupt
+
+    def install(self):
+        for sig in _STOP_SIGNALS:
+            try:
+                self._previous[sig] = signal.signal(sig, self._handler)
+            except (ValueError, OSError):  # pragma: no cover - not the main thread
+                pass
+        return self
+
+    def restore(self):
+        for sig, old in self._previous.items():
+            signal.signal(sig, old)
+        self._previous.clear()
+
+    def hold(self):
+        self.holding = True
+
+    def resume(self):
+        """Raise for a signal held while holding; else let the next one raise."""
+        if self.pending:
+            self.pending = False
+            raise KeyboardInterrupt
+        self.holding = False
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + int(self.first if self.first is not None else signal.SIGINT)
 
 
 class _UsageError(Exception):
@@ -71,11 +133,14 @@ def _numbers(values: Sequence[str] | None, option: str) -> list[float] | None:
 
 
 def _build_parser() -> _Parser:
+    from ._version import __version__
+
     parser = _Parser(
         prog="tocopt",
         description="Time-optimal point-to-point motions for robot arms with "
         "piecewise-constant torques.",
     )
+    parser.add_argument("--version", action="version", version=f"tocopt {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="{solve,replay}", parser_class=_Parser)
 
     s = sub.add_parser("solve", help="solve a time-optimal rest-to-rest motion and write the results")
@@ -99,6 +164,9 @@ def _build_parser() -> _Parser:
     s.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default results/<example> or results/<robot name>)")
     s.add_argument("--no-replay", action="store_true", help="do not write replay.html")
+    s.add_argument("--package-dir", action="append", default=None, metavar="DIR",
+                   help="a folder where the URDF's package:// meshes are found (repeatable; "
+                   "default: the URDF's folder)")
 
     r = sub.add_parser("replay", help="replay a result in 3D (live meshcat viewer or an HTML page)")
     r.add_argument("result", metavar="RESULT.json", help="a result file written by tocopt solve")
@@ -107,25 +175,50 @@ def _build_parser() -> _Parser:
     r.add_argument("--speed", type=float, default=0.25,
                    help="playback speed relative to real time (default 0.25)")
     r.add_argument("--open", action="store_true", help="also open the viewer in the web browser")
+    r.add_argument("--host", default=None, metavar="ADDRESS",
+                   help="serve the live viewer on this address instead of 127.0.0.1 (e.g. "
+                   "0.0.0.0: visible to the whole network, unauthenticated; a warning is printed)")
     return parser
 
 
 # --------------------------------------------------------------------------- solve
-def _load_robot(spec: str, friction):
+def _load_robot(spec: str, friction, package_dirs=()):
     from .robot import EXAMPLE_ROBOTS, Robot
 
     path = Path(spec)
     if path.is_file():
-        return Robot.from_urdf(path, friction=friction)
+        return Robot.from_urdf(path, friction=friction, package_dirs=package_dirs)
     if path.is_dir():
         raise InputError(f"ROBOT {spec!r} is a folder; give a .urdf file")
     if spec.lower() in EXAMPLE_ROBOTS:
+        if package_dirs:
+            raise _UsageError("--package-dir is for URDF files; the example-robot-data arms find their meshes")
         return Robot.from_example_robot_data(spec.lower(), friction=friction)
     if spec.lower().endswith(".urdf") or os.sep in spec:
         raise InputError(f"URDF file not found: {spec!r}")
     raise InputError(
         f"unknown robot {spec!r}: give a URDF file or one of {', '.join(sorted(EXAMPLE_ROBOTS))}"
     )
+
+
+def safe_folder_name(name: str, default: str = "robot") -> str:
+    """One safe path component from a robot's name (which comes from the URDF, i.e. from
+    the file's content): letters, digits, ``.``, ``_`` and ``-`` kept, every other run of
+    characters (``/``, ``\\``, spaces, control characters) replaced by ``_``, no leading
+    dot and no ``..`` (so never a step up), at most 64 characters; ``default`` if nothing is left."""
+    cleaned = re.sub(r"[^A-Za-z0-9._-]+|\.{2,}", "_", str(name))
+    cleaned = re.sub(r"_{2,}", "_", cleaned).strip("._")
+    return cleaned[:64].rstrip("._") or default
+
+
+def _degrees_hint(args, exc: InputError) -> InputError:
+    """The range error, with a hint when the angles look like degrees given without --deg."""
+    if args.deg or "URDF range" not in str(exc):
+        return exc
+    values = (_numbers(args.q0, "--q0") or []) + (_numbers(args.qf, "--qf") or [])
+    if any(abs(v) > 2 * math.pi for v in values):
+        return InputError(f"{exc}; the angles look like degrees: add --deg")
+    return exc
 
 
 def _setup(args) -> tuple:
@@ -158,14 +251,14 @@ def _setup(args) -> tuple:
         urdf = ROBOTS_DIR / EXAMPLES[args.example]["urdf"]
         if not urdf.is_file():
             raise InputError(f"example {args.example!r} needs {urdf}, which does not exist")
-        robot = Robot.from_urdf(urdf, friction=friction)
+        robot = Robot.from_urdf(urdf, friction=friction, package_dirs=args.package_dir or ())
         problem = example_problem(args.example, N=args.N, dt_bounds=dt_bounds, robot=robot)
         out = Path(args.out) if args.out else Path("results") / args.example
         return problem, out
 
     if args.robot is None:
         raise _UsageError("give a ROBOT (URDF file or ur3/ur5/ur10/panda) or --example NAME")
-    robot = _load_robot(args.robot, friction)
+    robot = _load_robot(args.robot, friction, args.package_dir or ())
     m = robot.nq
     q = {}
     for name in ("q0", "qf"):
@@ -178,12 +271,29 @@ def _setup(args) -> tuple:
                 f"{robot.name!r} has {m} joints ({', '.join(robot.joint_names)})"
             )
         q[name] = np.radians(values) if args.deg else np.array(values)
-    problem = TimeOptimalProblem(
-        robot, q["q0"], q["qf"], N=20 if args.N is None else args.N,
-        dt_bounds=(0.005, 0.25) if dt_bounds is None else tuple(dt_bounds),
-    )
-    out = Path(args.out) if args.out else Path("results") / robot.name
+    try:
+        problem = TimeOptimalProblem(
+            robot, q["q0"], q["qf"], N=20 if args.N is None else args.N,
+            dt_bounds=(0.005, 0.25) if dt_bounds is None else tuple(dt_bounds),
+        )
+    except InputError as exc:
+        hinted = _degrees_hint(args, exc)
+        if hinted is exc:
+            raise
+        raise hinted from None
+    # the robot's name is the file's content: never let it choose where files go
+    out = Path(args.out) if args.out else Path("results") / safe_folder_name(robot.name)
     return problem, out
+
+
+def _check_replay_possible(robot) -> None:
+    """replay.html needs the robot's shapes: refuse before the solve, not after it."""
+    if getattr(robot, "visual_model", None) is None:
+        raise InputError(
+            f"the meshes of {robot.source} were not found, so replay.html cannot be drawn: "
+            "give the folder that holds its package:// meshes with --package-dir DIR, or "
+            "leave out the replay with --no-replay"
+        )
 
 
 def _progress(rec) -> None:
@@ -196,10 +306,8 @@ def _progress(rec) -> None:
 
 
 def _solve(args) -> int:
-    from .outputs import write_outputs
-
-
     from . import solve
+    from .outputs import lock_folder
     from .settings import SolverSettings
     from .solution import Status
 
@@ -212,6 +320,27 @@ def _solve(args) -> int:
         changes["max_iterations"] = args.max_iterations
     settings = settings.replace(**changes)
     robot = problem.robot
+    if not args.no_replay:
+        _check_replay_possible(robot)
+        from .viz.meshcat_replay import external_meshes
+
+        for path in external_meshes(robot):
+            print(f"tocopt: warning: replay.html embeds {path}, which is outside the URDF's "
+                  "folder and the package folders", file=sys.stderr)
+    signals = _StopSignals().install()
+    try:
+        # the output folder is checked and locked before the solve: a file, a read-only
+        # folder or another solve writing there is reported now, not after the work
+        with lock_folder(out, wait=False):
+            return _solve_locked(args, problem, settings, out, signals, solve, Status)
+    finally:
+        signals.restore()
+
+
+def _solve_locked(args, problem, settings, out, signals, solve, Status) -> int:
+    from .io import save, save_csv
+
+    robot = problem.robot
     print(
         f"tocopt: solving {robot.name} ({robot.nq} joints, from {robot.source}), N = {problem.N}, "
         f"dt in [{problem.dt_bounds[0]:g}, {problem.dt_bounds[1]:g}] s, preset {args.preset}",
@@ -222,44 +351,82 @@ def _solve(args) -> int:
     except KeyboardInterrupt:
         # raised outside the iterations (set-up or the final re-simulation): no iterate
         print("tocopt: interrupted before a result was available; nothing written", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return signals.exit_code
+    # result.json first, with every stop signal held until it is complete
+    signals.hold()
+    written = [save(solution, out / "result.json")]
     try:
-        written = write_outputs(solution, out, replay=not args.no_replay)
+        signals.resume()
+        written.append(save_csv(solution, out / "result.csv"))
+        from .viz.plots import save_plots  # late: the plotting stack is only needed here
+
+        written += list(save_plots(solution, out).values())
+        if not args.no_replay:
+            from .viz.meshcat_replay import to_html
+
+            written.append(to_html(solution, out / "replay.html"))
     except KeyboardInterrupt:
-        print(f"tocopt: interrupted while writing into {out}; files already written are complete",
-              file=sys.stderr)
-        return EXIT_INTERRUPTED
+        print(f"tocopt: interrupted while writing into {out}; written completely: "
+              f"{', '.join(p.name for p in written)}", file=sys.stderr)
+        return signals.exit_code
     print(solution.summary())
     print(f"written to {out}/: {', '.join(p.name for p in written)}")
+    if signals.first is not None or solution.status is Status.INTERRUPTED:
+        return signals.exit_code
     if solution.status is Status.CONVERGED:
         return EXIT_OK
-    if solution.status is Status.INTERRUPTED:
-        return EXIT_INTERRUPTED
     return EXIT_NOT_CONVERGED
 
 
 # --------------------------------------------------------------------------- replay
+def _headless() -> bool:
+    """No display to open a browser on (Linux/BSD without X11 or Wayland)."""
+    return (sys.platform.startswith(("linux", "freebsd", "openbsd"))
+            and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"))
+
+
 def _replay(args) -> int:
     from .io import load
-    from .viz.meshcat_replay import play, to_html
+    from .viz.meshcat_replay import LOOPBACK, play, to_html
 
     solution = load(args.result)
     if args.html:
+        if args.host is not None:
+            raise _UsageError("--host is for the live viewer; --html writes a file and serves nothing")
         path = to_html(solution, args.html, speed=args.speed)
         print(f"replay written to {path}")
         return EXIT_OK
-    replay = play(solution, speed=args.speed, open_browser=args.open)
+    host = LOOPBACK if args.host is None else args.host
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"tocopt: warning: the viewer listens on {host}: anyone who can reach this "
+              "machine on that address can open it (no authentication)", file=sys.stderr)
+    open_browser = args.open
+    if open_browser and _headless():
+        print("tocopt: --open: no display on this machine (DISPLAY and WAYLAND_DISPLAY are "
+              "unset), so no browser is opened; open the URL below from a machine with one",
+              file=sys.stderr)
+        open_browser = False
+    signals = _StopSignals().install()
+    replay = None
     try:
+        replay = play(solution, speed=args.speed, open_browser=False, host=host)
         print(f"meshcat viewer: {replay.url}  (t_f = {solution.t_final:.4f} s at speed "
               f"{args.speed:g}; Ctrl-C to stop)", flush=True)
+        if open_browser:
+            import webbrowser
+
+            if not webbrowser.open(replay.url, new=2):
+                print("tocopt: --open: no web browser found; open the URL yourself", file=sys.stderr)
         while replay.running:
-            time.sleep(0.5)
+            time.sleep(0.2)
         print("tocopt: the meshcat server stopped", file=sys.stderr)
         return EXIT_NOT_CONVERGED
     except KeyboardInterrupt:
-        return EXIT_OK
+        return EXIT_OK if signals.first in (None, signal.SIGINT) else signals.exit_code
     finally:
-        replay.close()
+        if replay is not None:
+            replay.close()
+        signals.restore()
 
 
 def main(argv: Sequence[str] | None = None) -> int:

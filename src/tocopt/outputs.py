@@ -20,6 +20,7 @@ import contextlib
 import errno
 import fcntl
 import os
+import tempfile
 import threading
 from pathlib import Path
 from typing import Iterator
@@ -56,8 +57,14 @@ def check_output_folder(out: str | os.PathLike) -> Path:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"cannot create the output folder {str(out)!r}: {exc.strerror or exc}") from None
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise InputError(f"the output folder {str(out)!r} is not writable; give another (--out DIR)")
+    try:  # a real write, not os.access: root, ACLs and read-only mounts answer it truly
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as exc:
+        raise InputError(
+            f"the output folder {str(out)!r} is not writable ({exc.strerror or exc}); give "
+            "another (--out DIR)"
+        ) from None
     return out
 
 

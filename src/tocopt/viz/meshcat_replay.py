@@ -8,18 +8,31 @@ pointed at ``Animation.at_frame(...)`` and ``display(q)`` writes the body placem
 that frame. Joint angles per frame come from the DOP853 re-simulation of the controls
 (20 samples per interval, linearly interpolated to the frame times).
 
-meshcat 0.3.2 starts its server as a subprocess on 127.0.0.1 (ports 7000+ for the web
-page, 6000+ for ZMQ). ``Visualizer.close()`` raises AttributeError in that version, so the
-server process is stopped here (:meth:`Replay.close`); :func:`to_html` starts a server
-only to obtain the page and stops it before returning.
+No server for the page: :func:`to_html` records meshcat's scene commands in this process
+(the same msgpack messages the meshcat server keeps) and embeds them in meshcat's own
+static page, so writing ``replay.html`` opens no socket and starts no process.
+
+The live viewer (:func:`play`) runs meshcat's bridge in a child process
+(:mod:`tocopt.viz._meshcat_server`) that listens on 127.0.0.1 only (meshcat 0.3.2's own
+server listens on every interface), ZMQ on 127.0.0.1 always, and exits when this process
+goes (it watches a pipe from us). ``host=`` is the only way to expose the page.
+
+The camera frames the robot: the scene is shifted so that the centre of the box swept by
+the arm during the motion is at meshcat's orbit target (the origin), the grid at the
+robot's base, and the camera is placed at the distance that fits that box in its field of
+view.
 """
 
 from __future__ import annotations
 
+import base64
 import contextlib
 import io
 import math
 import os
+import re
+import subprocess
+import sys
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +43,13 @@ import numpy as np
 from ..errors import InputError
 from ..atomic import atomic_write
 
-__all__ = ["to_html", "play", "Replay", "frame_configurations"]
+__all__ = ["to_html", "play", "Replay", "frame_configurations", "external_meshes", "LOOPBACK"]
+
+LOOPBACK = "127.0.0.1"
+"""Where the live viewer listens unless ``host=`` says otherwise."""
+
+# meshcat's PerspectiveCamera: 75 degrees vertical field of view
+_FOV = math.radians(75.0)
 
 
 # --------------------------------------------------------------------------- pieces
@@ -94,62 +113,269 @@ def visual_model(robot):
     return visual
 
 
-def _start_viewer():
-    """A meshcat Visualizer with its own server on 127.0.0.1 (meshcat's banner, printed to
-    stdout, is swallowed: stdout belongs to the caller)."""
+def _import_meshcat():
     try:
         with warnings.catch_warnings():  # meshcat 0.3.2 imports zmq.eventloop.ioloop (deprecated)
             warnings.simplefilter("ignore", DeprecationWarning)
             import meshcat
     except ImportError as exc:  # pragma: no cover - a dependency
         raise InputError(f"meshcat is needed for the replay: pip install meshcat ({exc})") from None
-    with contextlib.redirect_stdout(io.StringIO()):
-        return meshcat.Visualizer()
+    return meshcat
 
 
-def _stop_viewer(viewer) -> None:
-    """Stop the server process that meshcat.Visualizer() started, and close the socket."""
-    window = getattr(viewer, "window", None)
-    if window is None:
-        return
-    proc = getattr(window, "server_proc", None)
-    if proc is not None and proc.poll() is None:
+class _SceneRecorder:
+    """A meshcat "window" that keeps the scene in this process instead of sending it to a
+    server: the same tree of msgpack messages as meshcat's server (object, properties,
+    transform, animation per path), turned into meshcat's static page by
+    :meth:`get_scene`."""
+
+    server_proc = None
+    web_url = None
+
+    def __init__(self):
+        from meshcat.servers.tree import SceneTree
+
+        self._new_tree = SceneTree
+        self.tree = SceneTree()
+
+    def send(self, command) -> None:
+        import umsgpack
+        from meshcat.servers.tree import find_node
+
+        data = command.lower()
+        path = [p for p in data["path"].split("/") if p]
+        packed = umsgpack.packb(data)
+        kind = data["type"]
+        if kind == "set_transform":
+            find_node(self.tree, path).transform = packed
+        elif kind == "set_object":
+            node = find_node(self.tree, path)
+            node.object, node.properties = packed, []
+        elif kind == "set_property":
+            find_node(self.tree, path).properties.append(packed)
+        elif kind == "set_animation":
+            find_node(self.tree, path).animation = packed
+        elif kind == "delete":
+            if path:
+                find_node(self.tree, path[:-1]).pop(path[-1], None)
+            else:
+                self.tree = self._new_tree()
+
+    def get_scene(self) -> str:
+        """meshcat's standalone page (its viewer script inline) with the scene's commands."""
+        from meshcat.servers.tree import walk
+        from meshcat.servers.zmqserver import VIEWER_ROOT
+
+        commands = []
+        for node in walk(self.tree):
+            blobs = ([node.object] if node.object is not None else []) + list(node.properties)
+            blobs += [b for b in (node.transform, node.animation) if b is not None]
+            commands += [_command_js(b) for b in blobs]
+        with open(os.path.join(VIEWER_ROOT, "main.min.js"), encoding="utf-8") as f:
+            script = f.read()
+        return _PAGE.format(mainminjs=script, commands="".join(commands))
+
+
+def _command_js(blob: bytes) -> str:
+    # as meshcat's server does: each message decoded by the viewer from a data: URL
+    return ('fetch("data:application/octet-binary;base64,' + base64.b64encode(blob).decode("ascii")
+            + '").then(res => res.arrayBuffer()).then(buffer => '
+            "viewer.handle_command_bytearray(new Uint8Array(buffer)));\n")
+
+
+# meshcat 0.3.2's static page (zmqserver.py, "get_scene")
+_PAGE = """<!DOCTYPE html>
+<html>
+    <head> <meta charset=utf-8> <title>MeshCat</title> </head>
+    <body>
+        <div id="meshcat-pane">
+        </div>
+        <script>
+            {mainminjs}
+        </script>
+        <script>
+            var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+            {commands}
+        </script>
+         <style>
+            body {{margin: 0; }}
+            #meshcat-pane {{
+                width: 100vw;
+                height: 100vh;
+                overflow: hidden;
+            }}
+        </style>
+        <script id="embedded-json"></script>
+    </body>
+</html>
+"""
+
+
+def _recording_viewer():
+    """A meshcat Visualizer writing into a :class:`_SceneRecorder` (no server)."""
+    meshcat = _import_meshcat()
+    return meshcat.Visualizer(window=_SceneRecorder())
+
+
+def _start_viewer(host: str = LOOPBACK):
+    """A meshcat Visualizer connected to a server of ours that listens on ``host`` only
+    and dies with this process (see :mod:`tocopt.viz._meshcat_server`)."""
+    meshcat = _import_meshcat()
+    from meshcat.visualizer import ViewerWindow
+
+    if not isinstance(host, str) or not host or any(c.isspace() for c in host):
+        raise InputError(f"host must be an address such as 127.0.0.1, got {host!r}")
+    env = dict(os.environ)
+    # the child must import this very tocopt, wherever it comes from
+    here = str(Path(__file__).resolve().parents[2])
+    env["PYTHONPATH"] = os.pathsep.join([here] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    proc = subprocess.Popen(
+        [sys.executable, "-u", "-m", "tocopt.viz._meshcat_server", "--host", host],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env,
+        start_new_session=True,  # a Ctrl-C in the terminal goes to us; we stop it
+    )
+    try:
+        urls = {}
+        while len(urls) < 2:
+            line = proc.stdout.readline().decode("utf-8", "replace").strip()
+            if not line and proc.poll() is not None:
+                raise InputError(f"the meshcat server could not start on {host} (exit code {proc.returncode})")
+            key, _, value = line.partition("=")
+            if key in ("zmq_url", "web_url"):
+                urls[key] = value
+        with contextlib.redirect_stdout(io.StringIO()):  # meshcat's banner: stdout is the caller's
+            window = ViewerWindow(zmq_url=urls["zmq_url"], start_server=False, server_args=[])
+    except BaseException:
+        _kill(proc)
+        raise
+    window.server_proc = proc
+    window.web_url = urls["web_url"]
+    return meshcat.Visualizer(window=window)
+
+
+def _kill(proc) -> None:
+    if proc.poll() is None:
         proc.terminate()
         try:
             proc.wait(timeout=5)
         except Exception:  # pragma: no cover - a server that ignores SIGTERM
             proc.kill()
             proc.wait()
-    if proc is not None:
-        for stream in (proc.stdout, proc.stderr):
-            if stream is not None:
+    for stream in (proc.stdin, proc.stdout, proc.stderr):
+        if stream is not None:
+            with contextlib.suppress(Exception):
                 stream.close()
+
+
+def _stop_viewer(viewer) -> None:
+    """Stop the server process of a live viewer, and close the socket."""
+    window = getattr(viewer, "window", None)
+    if window is None:
+        return
+    proc = getattr(window, "server_proc", None)
+    if proc is not None:
+        _kill(proc)
     sock = getattr(window, "zmq_socket", None)
     if sock is not None:
         sock.close(linger=0)
 
 
-def _camera(viz, robot) -> None:
-    """Aim the default camera at the arm, at a distance that fits its reach."""
+def external_meshes(robot) -> list[str]:
+    """Mesh files of the robot's shapes that lie outside its URDF's folder and its package
+    folders (absolute paths or ``../..`` in the URDF): the replay page embeds whole files,
+    so these are named to the user.
+
+    Returns
+    -------
+    list of str
+        Resolved paths, sorted, without repeats.
+    """
+    visual = getattr(robot, "visual_model", None)
+    if visual is None:
+        return []
+    roots = [Path(d).resolve() for d in getattr(robot, "package_dirs", ()) or ()]
+    urdf = getattr(robot, "urdf_path", None)
+    if urdf:
+        roots.append(Path(urdf).resolve().parent)
+    outside = set()
+    for geom in visual.geometryObjects:
+        mesh = getattr(geom, "meshPath", "") or ""
+        if not mesh or not os.path.isfile(mesh):
+            continue
+        path = Path(mesh).resolve()
+        if not any(path.is_relative_to(root) for root in roots):
+            outside.add(str(path))
+    return sorted(outside)
+
+
+def _swept_box(robot, q_frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) corners [m] of the box holding every frame origin and shape centre of
+    the robot over (a sample of) the animation frames, with a margin for the shapes'
+    size."""
     import pinocchio as pin
 
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, pin.neutral(robot.model))
-    reach = max([float(np.linalg.norm(f.translation)) for f in data.oMf] + [0.2])
-    # meshcat's camera node lives in a Y-up frame: (x, y, z) there is (x, -z, y) in the world
-    d = 1.1 * reach
+    model = robot.model
+    data = model.createData()
+    visual = getattr(robot, "visual_model", None)
+    gdata = visual.createData() if visual is not None else None
+    points = []
+    sample = list(q_frames[:: max(1, len(q_frames) // 24)]) + [q_frames[-1]]
+    for q in sample:
+        q = np.asarray(q, dtype=float)
+        pin.framesForwardKinematics(model, data, q)
+        points += [np.array(f.translation) for f in data.oMf]
+        if visual is not None:
+            pin.updateGeometryPlacements(model, data, visual, gdata, q)
+            points += [np.array(g.translation) for g in gdata.oMg]
+    P = np.array(points)
+    lo, hi = P.min(axis=0), P.max(axis=0)
+    margin = 0.08 * float(np.max(hi - lo)) + 0.03
+    return lo - margin, hi + margin
+
+
+def _camera(viz, robot, q_frames: np.ndarray) -> None:
+    """Frame the robot: the centre of the box it sweeps goes to the orbit target (the
+    world origin, where meshcat's camera controls look), the grid moves with the robot's
+    base, and the camera sits on a three-quarter view at the distance that fits the box."""
+    lo, hi = _swept_box(robot, q_frames)
+    centre = 0.5 * (lo + hi)
+    radius = 0.5 * float(np.linalg.norm(hi - lo))
+    shift = np.eye(4)
+    shift[:3, 3] = -centre
+    viz.viewer.set_transform(shift)  # the robot's root node: every body moves with it
+    viz.viewer.window.send(_set_transform("/Grid", shift))
+    # the box's half-diagonal spans the vertical half field of view at this distance
+    d = radius / math.tan(_FOV / 2)
+    direction = np.array([1.0, -0.8, 0.9])  # world x, y, z: in front, to the side, 35 deg above
+    eye = d * direction / np.linalg.norm(direction)
+    # meshcat's camera node lives in a Y-up frame: world (x, y, z) is (x, z, -y) there
     viz.viewer["/Cameras/default"].set_transform(np.eye(4))
-    viz.viewer["/Cameras/default/rotated/<object>"].set_property("position", [d, 0.6 * d, d * 0.8])
+    viz.viewer["/Cameras/default/rotated/<object>"].set_property(
+        "position", [float(eye[0]), float(eye[2]), float(-eye[1])])
     viz.viewer["/Grid"].set_property("visible", True)
 
 
-def _load(viewer, robot):
+def _set_transform(path: str, matrix: np.ndarray):
+    from meshcat.commands import SetTransform
+    from meshcat.path import Path as MeshcatPath
+
+    return SetTransform(matrix, MeshcatPath(tuple(p for p in path.split("/") if p)))
+
+
+def _node_name(robot) -> str:
+    """The robot's node in the scene: its name as one path component (it comes from the
+    URDF, and a "/" would make nested nodes)."""
+    name = re.sub(r"[^A-Za-z0-9._-]+", "_", str(getattr(robot, "name", "") or "")).strip("._")
+    return name[:64] or "robot"
+
+
+def _load(viewer, robot, q_frames):
     from pinocchio.visualize import MeshcatVisualizer
 
     viz = MeshcatVisualizer(robot.model, None, visual_model(robot))
     viz.initViewer(viewer=viewer)
-    viz.loadViewerModel(rootNodeName=getattr(robot, "name", "robot") or "robot")
-    _camera(viz, robot)
+    viz.loadViewerModel(rootNodeName=_node_name(robot))
+    _camera(viz, robot, q_frames)
     return viz
 
 
@@ -176,17 +402,19 @@ def _check_solution(solution) -> None:
 
 
 # --------------------------------------------------------------------------- public
-def _recorded_viewer(solution, fps, speed, hold, repetitions):
-    """A meshcat server on 127.0.0.1 holding the robot and the recorded animation.
+def _recorded_viewer(solution, fps, speed, hold, repetitions, *, live: bool, host: str = LOOPBACK):
+    """A meshcat viewer holding the robot and the recorded animation: a live server on
+    ``host`` (``live=True``) or an in-process recording for the static page.
 
-    Returns (viewer, visualizer, frame configurations); the server is stopped here if
+    Returns (viewer, visualizer, frame configurations); a server is stopped here if
     anything fails, otherwise the caller stops it.
     """
     _check_solution(solution)
     q_frames = frame_configurations(solution, fps=fps, speed=speed, hold=hold)
-    viewer = _start_viewer()
+    visual_model(solution.problem.robot)  # no shapes: refuse before starting anything
+    viewer = _start_viewer(host) if live else _recording_viewer()
     try:
-        viz = _load(viewer, solution.problem.robot)
+        viz = _load(viewer, solution.problem.robot, q_frames)
         _record(viz, q_frames, fps, repetitions)
     except BaseException:
         _stop_viewer(viewer)
@@ -200,7 +428,9 @@ def to_html(solution, path: str | os.PathLike, *, fps: float = 30.0, speed: floa
 
     The page holds meshcat's viewer, the robot's shapes and the animation: it opens
     offline in any browser (``file://``), plays on load and loops; meshcat's controls
-    (top right, "Animations") pause, scrub and change the speed.
+    (top right, "Animations") pause, scrub and change the speed. No server is started:
+    the scene is recorded in this process. Mesh files outside the URDF's folder and the
+    package folders are embedded with a warning naming each.
 
     Parameters
     ----------
@@ -225,11 +455,11 @@ def to_html(solution, path: str | os.PathLike, *, fps: float = 30.0, speed: floa
     InputError
         Not a robot problem, or the robot has no shapes.
     """
-    viewer, _viz, _q = _recorded_viewer(solution, fps, speed, hold, repetitions)
-    try:
-        html = viewer.static_html()
-    finally:
-        _stop_viewer(viewer)
+    for mesh in external_meshes(solution.problem.robot):
+        warnings.warn(f"replay page embeds {mesh}, which is outside the URDF's folder and "
+                      "the package folders", stacklevel=2)
+    viewer, _viz, _q = _recorded_viewer(solution, fps, speed, hold, repetitions, live=False)
+    html = viewer.window.get_scene()
     return atomic_write(path, lambda f: f.write(html))
 
 
@@ -282,8 +512,8 @@ class Replay:
 
 
 def play(solution, *, fps: float = 30.0, speed: float = 0.25, hold: float = 0.5,
-         repetitions: int = 1000, open_browser: bool = False) -> Replay:
-    """Replay the motion in a live meshcat viewer served on 127.0.0.1.
+         repetitions: int = 1000, open_browser: bool = False, host: str = LOOPBACK) -> Replay:
+    """Replay the motion in a live meshcat viewer served on 127.0.0.1 (only).
 
     A browser that opens :attr:`Replay.url` (now or later) receives the scene and the
     animation, which plays and loops.
@@ -295,13 +525,21 @@ def play(solution, *, fps: float = 30.0, speed: float = 0.25, hold: float = 0.5,
         As in :func:`to_html`.
     open_browser : bool
         Also open the page in the default web browser.
+    host : str
+        The address the page listens on. Anything but loopback exposes an
+        unauthenticated viewer to the network, so it warns.
 
     Returns
     -------
     Replay
-        Call ``close()`` to stop the server (it is also stopped when Python exits).
+        Call ``close()`` to stop the server (it also stops when this process exits, even
+        when killed: it watches a pipe from this process).
     """
-    viewer, viz, q_frames = _recorded_viewer(solution, fps, speed, hold, repetitions)
+    if host not in (LOOPBACK, "localhost", "::1"):
+        warnings.warn(f"the meshcat viewer listens on {host}: anyone who can reach this machine "
+                      "there can open it (no authentication)", stacklevel=2)
+    viewer, viz, q_frames = _recorded_viewer(solution, fps, speed, hold, repetitions, live=True,
+                                             host=host)
     replay = Replay(url=viewer.url(), viewer=viewer, visualizer=viz, q_frames=q_frames,
                     fps=fps, repetitions=repetitions)
     if open_browser:
