@@ -9,11 +9,28 @@ and the signals the command line turns into it included) leaves the target as it
 from __future__ import annotations
 
 import os
+import signal
 import tempfile
 from pathlib import Path
 from typing import IO, Any, Callable
 
 __all__ = ["atomic_write"]
+
+_STOP = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+
+
+def _block_stop_signals():
+    """Hold SIGINT, SIGTERM and SIGHUP (delivered when unblocked); None where that is not
+    possible."""
+    try:
+        return signal.pthread_sigmask(signal.SIG_BLOCK, _STOP)
+    except (AttributeError, OSError, ValueError):  # pragma: no cover - not POSIX
+        return None
+
+
+def _unblock(previous) -> None:
+    if previous is not None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def _file_mode() -> int:
@@ -49,8 +66,16 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO], Any], *, binary:
     target = Path(path)
     folder = target.parent
     folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{target.name}.", suffix=".tmp")
+    # a signal handler that raises (the command line's SIGINT/SIGTERM/SIGHUP) must not
+    # land between the temporary file's creation and the `try` that removes it
+    blocked = _block_stop_signals()
     try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{target.name}.", suffix=".tmp")
+    except BaseException:
+        _unblock(blocked)
+        raise
+    try:
+        _unblock(blocked)
         with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8", "newline": ""})) as f:
             write(f)
             f.flush()

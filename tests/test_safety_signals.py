@@ -1,0 +1,115 @@
+"""Signals lose nothing: SIGTERM and SIGHUP are handled like Ctrl-C (best iterate saved,
+status interrupted), result.json is written first and completely even under a second
+signal, and no temporary file is left behind. Real signals to a `tocopt solve` process."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+import tocopt
+from _fixtures_user import temp_files, tocopt_command
+
+# N = 60 with the paper's fixed-cost line search runs for minutes: long enough to be
+# interrupted at any point
+LONG = ["solve", "--example", "mk2", "-N", "60", "--preset", "paper"]
+
+
+def _start(args, out):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.Popen(tocopt_command() + args + ["--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+
+
+def _wait_for_iteration(proc) -> list[str]:
+    seen = []
+    for line in proc.stderr:
+        seen.append(line)
+        if line.startswith("iter"):
+            return seen
+    raise AssertionError("".join(seen))
+
+
+def _finish(proc, timeout=120):
+    try:
+        return proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def _complete_result(out: Path):
+    data = json.loads((out / "result.json").read_text())  # complete JSON
+    sol = tocopt.load(out / "result.json")  # and a result whose states match its controls
+    return data, sol
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
+def test_sigterm_and_sighup_save_the_best_iterate(tmp_path, sig, code):
+    out = tmp_path / "run"
+    proc = _start(LONG, out)
+    try:
+        _wait_for_iteration(proc)
+        proc.send_signal(sig)
+    finally:
+        stdout, stderr = _finish(proc)
+    assert proc.returncode == code, stderr
+    assert "Traceback" not in stderr
+    data, sol = _complete_result(out)
+    assert data["result"]["status"] == "interrupted"
+    assert sol.status is tocopt.Status.INTERRUPTED and sol.iterations >= 1
+    assert {"result.json", "result.csv", "controls.png", "replay.html"} <= {p.name for p in out.iterdir()}
+    assert temp_files(out) == []
+
+
+@pytest.mark.parametrize("gap", [0.1, 0.25, 0.4])
+def test_two_ctrl_c_still_leave_a_complete_result(tmp_path, gap):
+    out = tmp_path / "run"
+    proc = _start(LONG, out)
+    try:
+        _wait_for_iteration(proc)
+        proc.send_signal(signal.SIGINT)
+        time.sleep(gap)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    finally:
+        stdout, stderr = _finish(proc)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    data, sol = _complete_result(out)
+    assert sol.status is tocopt.Status.INTERRUPTED
+    assert temp_files(out) == []
+    # what the message calls complete is on disk, complete
+    listed = [l for l in stderr.splitlines() if "written completely:" in l]
+    for line in listed:
+        for name in line.split("written completely:")[1].split(","):
+            assert (out / name.strip()).is_file()
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.15, 0.4])
+def test_sigterm_while_the_files_are_written_leaves_no_temporary_file(tmp_path, delay):
+    out = tmp_path / "run"
+    proc = _start(["solve", "--example", "2dof"], out)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "result.json").exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.005)
+        time.sleep(delay)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+    finally:
+        stdout, stderr = _finish(proc)
+    assert proc.returncode in (0, 143), stderr
+    assert "Traceback" not in stderr
+    data, sol = _complete_result(out)
+    assert sol.status is tocopt.Status.CONVERGED
+    assert temp_files(out) == []
+    for png in out.glob("*.png"):  # every image that is there is whole
+        assert png.read_bytes()[-8:] == b"IEND\xaeB`\x82"
