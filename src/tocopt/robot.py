@@ -9,7 +9,9 @@ one per workspace.
 from __future__ import annotations
 
 import importlib.metadata
+import math
 import os
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +23,7 @@ import pinocchio as pin
 from ._validate import finite_vector, frozen
 from .errors import InputError
 
-__all__ = ["Robot", "EXAMPLE_ROBOTS"]
+__all__ = ["Robot", "EXAMPLE_ROBOTS", "MAX_JOINTS"]
 
 # Revolute joints with one degree of freedom and nq == nv: what the dynamics support.
 _REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}
@@ -83,46 +85,182 @@ def _check_joints(model: pin.Model, source: str) -> None:
             )
 
 
-def _urdf_has_continuous_or_floating(path: Path, locked: Sequence[str] = ()) -> None:
-    """Pinocchio maps URDF 'floating' and 'planar' joints to multi-DoF joints and
-    'continuous' to unbounded ones; name them here from the file itself. Joints in
-    ``locked`` are frozen before the dynamics see them (e.g. a gripper's prismatic
-    fingers), so they are not refused."""
+# Joints tocopt accepts in one arm: its memory grows like N S (3 m)^2 (the interval
+# Jacobians of every RK4 substep), so a 1000-joint chain needs tens of GB. Arms have
+# fewer than 50; this cap refuses a runaway file before Pinocchio builds it.
+MAX_JOINTS = 200
+
+_FLOAT = re.compile(r"\s+")
+
+
+def _numbers(text: str | None, count: int) -> list[float] | None:
+    """``count`` numbers from an attribute, or None if it does not hold exactly that."""
+    if text is None:
+        return None
+    parts = [p for p in _FLOAT.split(text.strip()) if p]
+    if len(parts) != count:
+        return None
     try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        raise InputError(f"{path}: the URDF is not well-formed XML ({exc})") from None
-    if root.tag != "robot":
-        raise InputError(f"{path}: the top element is <{root.tag}>, a URDF needs <robot>")
-    for joint in root.iter("joint"):
+        values = [float(p) for p in parts]
+    except ValueError:
+        return None
+    return values if all(math.isfinite(v) for v in values) else None
+
+
+class _URDFChecker:
+    """Every number of a URDF that the dynamics or the replay use, checked in one pass
+    before Pinocchio (whose parser, urdfdom, prints an error for ``mass="nan"`` and then
+    loads the link with mass 0) sees it; messages name the element and the attribute."""
+
+    def __init__(self, path: Path, locked: Sequence[str]):
+        self.path = path
+        self.locked = set(locked)
+        self.joints = 0
+
+    def fail(self, message: str):
+        raise InputError(f"{self.path}: {message}")
+
+    def vector(self, elem, attr: str, count: int, where: str, unit: str, default_ok=True):
+        text = elem.get(attr)
+        if text is None:
+            return None
+        values = _numbers(text, count)
+        if values is None:
+            self.fail(f"{where} <{elem.tag} {attr}=\"{text}\">: needs {count} finite numbers [{unit}]")
+        return values
+
+    def scalar(self, elem, attr: str, where: str, unit: str, *, minimum=None, positive=False):
+        text = elem.get(attr)
+        if text is None:
+            return None
+        values = _numbers(text, 1)
+        if values is None:
+            self.fail(f"{where} <{elem.tag} {attr}=\"{text}\">: needs a finite number [{unit}]")
+        x = values[0]
+        if positive and not x > 0:
+            self.fail(f"{where} <{elem.tag} {attr}=\"{text}\">: must be > 0 {unit}")
+        if minimum is not None and x < minimum:
+            self.fail(f"{where} <{elem.tag} {attr}=\"{text}\">: must be >= {minimum:g} {unit}")
+        return x
+
+    def origin(self, parent, where: str):
+        o = parent.find("origin")
+        if o is not None:
+            self.vector(o, "xyz", 3, where, "m")
+            self.vector(o, "rpy", 3, where, "rad")
+
+    def link(self, link):
+        where = f"link '{link.get('name')}'"
+        inertial = link.find("inertial")
+        if inertial is not None:
+            w = f"{where} <inertial>"
+            self.origin(inertial, w)
+            mass = inertial.find("mass")
+            if mass is not None:
+                if mass.get("value") is None:
+                    self.fail(f"{w} <mass>: needs value=\"...\" [kg]")
+                # finite here; its sign is checked with the moments, on the built model
+                self.scalar(mass, "value", w, "kg")
+            inertia = inertial.find("inertia")
+            if inertia is not None:
+                for attr in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz"):
+                    self.scalar(inertia, attr, w, "kg m^2")
+        for kind in ("visual", "collision"):
+            for shape in link.findall(kind):
+                w = f"{where} <{kind}>"
+                self.origin(shape, w)
+                geometry = shape.find("geometry")
+                if geometry is None:
+                    continue
+                for g in geometry:
+                    if g.tag == "box":
+                        size = self.vector(g, "size", 3, w, "m")
+                        if size is not None and min(size) < 0:
+                            self.fail(f"{w} <box size=\"{g.get('size')}\">: sizes must be >= 0 m")
+                    elif g.tag == "cylinder":
+                        self.scalar(g, "radius", w, "m", minimum=0.0)
+                        self.scalar(g, "length", w, "m", minimum=0.0)
+                    elif g.tag == "sphere":
+                        self.scalar(g, "radius", w, "m", minimum=0.0)
+                    elif g.tag == "mesh":
+                        self.vector(g, "scale", 3, w, "1")
+
+    def joint(self, joint):
+        name = joint.get("name")
         jtype = joint.get("type")
-        if jtype in ("continuous", "prismatic", "floating", "planar") and (
-            joint.get("name") not in locked
-        ):
-            raise InputError(
-                f"{path}: joint '{joint.get('name')}' is {jtype}; tocopt supports "
-                "revolute joints only (type=\"revolute\" with <limit lower upper effort>), "
-                f"or freeze it with locked_joints=['{joint.get('name')}']"
+        where = f"joint '{name}'"
+        locked = name in self.locked
+        if jtype in ("continuous", "prismatic", "floating", "planar") and not locked:
+            self.fail(
+                f"joint '{name}' is {jtype}; tocopt supports revolute joints only "
+                "(type=\"revolute\" with <limit lower upper effort>), "
+                f"or freeze it with locked_joints=['{name}']"
             )
-        if jtype == "revolute" and joint.get("name") not in locked:
+        if jtype != "fixed" and not locked:
+            self.joints += 1
+            if self.joints > MAX_JOINTS:
+                self.fail(
+                    f"more than {MAX_JOINTS} movable joints; tocopt's memory grows like the "
+                    "square of the joint count (about N x substeps x (3 m)^2 numbers), so it "
+                    f"handles arms of up to {MAX_JOINTS} joints (lock the others with locked_joints=)"
+                )
+        self.origin(joint, where)
+        axis = joint.find("axis")
+        if axis is not None:
+            xyz = self.vector(axis, "xyz", 3, where, "1")
+            if xyz is not None and math.sqrt(sum(v * v for v in xyz)) < 1e-12:
+                self.fail(f"{where} has <axis xyz=\"{axis.get('xyz')}\">: a joint axis needs a "
+                          "nonzero direction, e.g. xyz=\"0 0 1\"")
+        limit = joint.find("limit")
+        if limit is not None:
+            for attr, unit in (("lower", "rad"), ("upper", "rad"), ("velocity", "rad/s")):
+                self.scalar(limit, attr, where, unit)
+        dynamics = joint.find("dynamics")
+        if dynamics is not None:
+            self.scalar(dynamics, "damping", where, "N m s/rad", minimum=0.0)
+            self.scalar(dynamics, "friction", where, "N m", minimum=0.0)
+        if jtype == "revolute" and not locked:
             # Pinocchio's URDF parser refuses these without naming the joint.
-            limit = joint.find("limit")
             effort = None if limit is None else limit.get("effort")
             if effort is None:
-                raise InputError(
-                    f"{path}: joint '{joint.get('name')}' has no <limit effort=...>; a "
+                self.fail(
+                    f"joint '{name}' has no <limit effort=...>; a "
                     "revolute joint needs <limit effort lower upper velocity> (effort is "
                     "its torque bound in N m)"
                 )
-            try:
-                negative = float(effort) < 0
-            except ValueError:
-                negative = True
-            if negative:
-                raise InputError(
-                    f"{path}: joint '{joint.get('name')}' has <limit effort=\"{effort}\">; "
-                    "effort is the joint's torque bound and must be a number > 0 N m"
+            values = _numbers(effort, 1)
+            if values is None or values[0] < 0:
+                self.fail(
+                    f"joint '{name}' has <limit effort=\"{effort}\">; "
+                    "effort is the joint's torque bound and must be a finite number > 0 N m"
                 )
+
+
+def _check_urdf(path: Path, locked: Sequence[str] = ()) -> None:
+    """One streaming pass over the URDF (linear in its size: each <link> and <joint> is
+    checked when it closes, then dropped): a <robot> root, revolute joints only (joints in
+    ``locked`` are frozen before the dynamics see them, e.g. a gripper's prismatic
+    fingers), at most :data:`MAX_JOINTS` movable joints, and every inertial, limit, axis,
+    origin and shape value a finite number in its range, named by link or joint and
+    attribute."""
+    checker = _URDFChecker(path, locked)
+    depth = 0
+    try:
+        for event, elem in ET.iterparse(path, events=("start", "end")):
+            if event == "start":
+                if depth == 0 and elem.tag != "robot":
+                    raise InputError(f"{path}: the top element is <{elem.tag}>, a URDF needs <robot>")
+                depth += 1
+                continue
+            depth -= 1
+            if depth == 1:  # a direct child of <robot>: checked, then its memory freed
+                if elem.tag == "link":
+                    checker.link(elem)
+                elif elem.tag == "joint":
+                    checker.joint(elem)
+                elem.clear()
+    except ET.ParseError as exc:
+        raise InputError(f"{path}: the URDF is not well-formed XML ({exc})") from None
 
 
 @dataclass(frozen=True, eq=False)
@@ -207,7 +345,7 @@ class Robot:
         p = Path(path)
         if not p.is_file():
             raise InputError(f"URDF file not found: {str(p)!r} (give the path to a .urdf file)")
-        _urdf_has_continuous_or_floating(p, tuple(locked_joints))
+        _check_urdf(p, tuple(locked_joints))
         dirs = [str(d) for d in package_dirs] or [str(p.parent)]
         try:
             model, _collision, visual = pin.buildModelsFromUrdf(str(p), package_dirs=dirs)
