@@ -27,6 +27,7 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 
 from .dynamics import Dynamics, RobotDynamics
+from .errors import InputError
 
 __all__ = [
     "Integrator",
@@ -36,7 +37,19 @@ __all__ = [
     "costate_gradient",
     "perturbation_linearize",
     "resimulate",
+    "MAX_SUBSTEPS",
+    "HARD_MAX_SUBSTEPS",
 ]
+
+MAX_SUBSTEPS = 10_000
+"""RK4 substeps per interval that a problem's stiffness may require at ``dt_max`` with
+the default step rate (``dt_max * lambda / 0.5``, lambda the fastest friction rate
+``max eig M(q)^-1 K``). The MK2 needs 358, a UR3 with K = 0.5 N m s/rad 317; above the cap
+a rollout costs minutes: the problem is refused, naming the stiff joint."""
+
+HARD_MAX_SUBSTEPS = 8 * MAX_SUBSTEPS
+"""Substeps per interval that any integrator setting may give at ``dt_max``: the cap with
+room for the solver's three halvings of the substep."""
 
 
 @dataclass(frozen=True)
@@ -66,6 +79,27 @@ class Integrator:
     max_substep: float = 0.002
     min_substeps: int = 2
     substeps_fixed: int | None = None
+
+    def __post_init__(self) -> None:
+        # checked here so that a result file's settings are refused before any work
+        # (substeps_fixed 0 divided by zero; 1e9 or max_substep 1e-300 never finished)
+        for name in ("step_rate", "max_substep"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise InputError(f"Integrator.{name} must be a number, got {value!r}")
+            if not (math.isfinite(value) and value > 0):
+                raise InputError(f"Integrator.{name} must be a finite number > 0, got {value!r}")
+        for name in ("min_substeps", "substeps_fixed"):
+            value = getattr(self, name)
+            if value is None and name == "substeps_fixed":
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise InputError(f"Integrator.{name} must be a whole number of substeps, got {value!r}")
+            if not 1 <= value <= HARD_MAX_SUBSTEPS:
+                raise InputError(
+                    f"Integrator.{name} must be between 1 and {HARD_MAX_SUBSTEPS} substeps per "
+                    f"interval, got {value!r}"
+                )
 
     def substep_bound(self, stiffness: float) -> float:
         """The longest substep [s] for a system of the given stiffness [1/s]."""

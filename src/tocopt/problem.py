@@ -12,7 +12,10 @@ Pinocchio ``Data`` and the like) lives in a per-thread :class:`Workspace`.
 
 from __future__ import annotations
 
+import math
+import os
 import threading
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
@@ -22,6 +25,8 @@ from ._validate import finite_array, finite_scalar, finite_vector, frozen, posit
 from .dynamics import Dynamics, ODEDynamics
 from .errors import InfeasibleProblemError, InputError
 from .integration import (
+    HARD_MAX_SUBSTEPS,
+    MAX_SUBSTEPS,
     Integrator,
     final_state_jacobian,
     linearize,
@@ -29,6 +34,37 @@ from .integration import (
     resimulate,
     rollout,
 )
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (Linux: MemAvailable), or None."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, OSError, ValueError):  # pragma: no cover - not POSIX
+        return None
+
+
+def _stiffest_joint(robot, q0, qf) -> tuple[int, float]:
+    """(joint index, time constant [s]) of the fastest friction mode ``M(q)^-1 K`` over
+    the straight line from q0 to qf: the joint that mode moves most."""
+    best = (0, math.inf)
+    K = np.diag(robot.friction)
+    for q in np.linspace(q0, qf, 5):
+        M = robot.mass_matrix(q)
+        L = np.linalg.cholesky(M)
+        Li = np.linalg.inv(L)
+        w, V = np.linalg.eigh(Li @ K @ Li.T)
+        mode = Li.T @ V[:, -1]  # the generalised eigenvector in joint coordinates
+        if w[-1] > 0 and 1.0 / w[-1] < best[1]:
+            best = (int(np.argmax(np.abs(mode))), 1.0 / float(w[-1]))
+    return best
+
 
 __all__ = ["TimeOptimalProblem", "ODESystem", "Linearization", "Workspace", "JACOBIAN_METHODS"]
 
@@ -232,6 +268,8 @@ class TimeOptimalProblem:
 
         if is_robot and self.check_feasibility:
             self._check_robot_feasibility(system, x0[:m], xf[:m], ul, uu, v0, vf)
+        if is_robot:
+            self._check_scales(system, x0[:m], xf[:m], ul, uu, v0, vf)
 
         # Stiffness: the fastest friction time constant over the start, the goal and the
         # straight line between them (for arms it barely depends on q: the distal links
@@ -244,6 +282,104 @@ class TimeOptimalProblem:
         else:
             stiff = dyn.stiffness(np.stack((x0, xf)))
         set_("stiffness", float(stiff))
+        self._check_cost(names)
+
+    # Bytes per (substep x nz^2) entry of the linearisation's arrays: the stage Jacobians
+    # G (T, nz, nz) in float64 and the working copies of a block (measured peak: about 2x).
+    _BYTES_PER_ENTRY = 16
+
+    def _check_cost(self, names) -> None:
+        """Refuse, before any work, a problem whose integration cannot finish or whose
+        linearisation cannot fit in memory (and warn when it will need a lot)."""
+        dt_max = self.dt_bounds[1]
+        needed = int(math.ceil(dt_max * self.stiffness / Integrator().step_rate))
+        if needed > MAX_SUBSTEPS:
+            raise InputError(self._stiff_message(needed, names))
+        if needed > MAX_SUBSTEPS // 8:
+            warnings.warn("slow solve ahead: " + self._stiff_message(needed, names, warn=True),
+                          RuntimeWarning, stacklevel=3)
+        S = self.substeps(dt_max)
+        if S > HARD_MAX_SUBSTEPS:
+            raise InputError(
+                f"the integrator settings give {S} RK4 substeps per interval at dt_max = "
+                f"{dt_max:g} s (at most {HARD_MAX_SUBSTEPS}): raise Integrator.max_substep or "
+                "step_rate, or lower dt_max"
+            )
+        m, n = self.m, self.n
+        nz = n + m + 1
+        estimate = self._BYTES_PER_ENTRY * self.N * S * nz * nz
+        available = _available_memory()
+        what = (f"{self.N} intervals x {S} RK4 substeps at dt_max = {dt_max:g} s x ({nz})^2 "
+                f"Jacobian entries for {m} joints")
+        if available is not None and estimate > available:
+            raise InputError(
+                f"this problem needs about {estimate / 2**30:.1f} GiB for its Jacobians ({what}); "
+                f"{available / 2**30:.1f} GiB is available: lower N or dt_max, or lock joints"
+            )
+        if estimate > 2**30:
+            warnings.warn(f"this problem needs about {estimate / 2**30:.1f} GiB for its Jacobians "
+                          f"({what})", RuntimeWarning, stacklevel=3)
+
+    def _stiff_message(self, needed: int, names, warn: bool = False) -> str:
+        dt_max = self.dt_bounds[1]
+        tau = 1.0 / self.stiffness
+        where = ""
+        if self.is_robot:
+            joint, tau = _stiffest_joint(self.robot, self.x0[: self.m], self.xf[: self.m])
+            where = (f" joint '{names[joint]}' has a friction time constant I/K = {tau:.3g} s "
+                     f"(friction K = {self.robot.friction[joint]:g} N m s/rad on a body of "
+                     f"inertia I = {tau * self.robot.friction[joint]:.3g} kg m^2 about it):")
+        limit = (f"more than the MK2's 358 by {needed / 358:.0f} times" if warn
+                 else f"above the cap of {MAX_SUBSTEPS}")
+        return (
+            f"the dynamics are {'stiff' if warn else 'too stiff'} for fixed-step RK4:{where} "
+            f"resolving a time constant of {tau:.3g} s needs {needed} substeps per interval at "
+            f"dt_max = {dt_max:g} s, {limit}. Lower that joint's friction (friction=[...]), give "
+            "its link a realistic mass and inertia, lock the joint (locked_joints=[...]) or lower dt_max"
+        )
+
+    # A bound or a velocity this many times beyond what one interval can use is refused:
+    # the arm cannot feel the difference, and the solver's scaling (steps of a share of
+    # the bound) then walks in steps the dynamics cannot resolve.
+    _FEEL_FACTOR = 1e3
+
+    def _check_scales(self, robot, q0, qf, ul, uu, v0, vf) -> None:
+        """Refuse torque bounds and boundary velocities beyond what the arm can feel.
+
+        The torque scale of joint i is the torque that turns it a full revolution, from
+        rest, within one shortest interval dt_min (``M_ii 4 pi / dt_min^2``) plus the
+        gravity torque at the start and goal. Beyond ``1e3`` times that, every admissible
+        motion is done within one interval and the result is noise (torque limits of
+        1e30 N m gave a false `converged` at 25 times the true time). A boundary velocity
+        above a full revolution per dt_min cannot be resolved either (v0 = 1e6 rad/s gave
+        NaN states).
+        """
+        dt_min = self.dt_bounds[0]
+        names = robot.joint_names
+        Mdiag = np.maximum(np.diag(robot.mass_matrix(q0)), np.diag(robot.mass_matrix(qf)))
+        gravity = np.maximum(np.abs(robot.gravity_torque(q0)), np.abs(robot.gravity_torque(qf)))
+        feel = Mdiag * 4.0 * math.pi / dt_min**2 + gravity
+        cap = self._FEEL_FACTOR * feel
+        big = [i for i in range(len(names)) if max(abs(ul[i]), abs(uu[i])) > cap[i]]
+        if big:
+            i = big[0]
+            raise InputError(
+                f"the torque bounds [{ul[i]:g}, {uu[i]:g}] N m of joint '{names[i]}' are beyond what "
+                f"the arm can feel: the joint moves an inertia of {Mdiag[i]:.3g} kg m^2, which "
+                f"{feel[i]:.3g} N m already turns a full revolution within one interval of "
+                f"dt_min = {dt_min:g} s; give bounds of at most {cap[i]:.3g} N m (the motor's real "
+                "torque limit), or give its links their real mass and inertia"
+            )
+        vcap = 2.0 * math.pi / dt_min  # a full revolution per shortest interval
+        for label, v in (("v0", v0), ("vf", vf)):
+            fast = [i for i in range(len(names)) if abs(v[i]) > vcap]
+            if fast:
+                i = fast[0]
+                raise InputError(
+                    f"{label}[{i}] = {v[i]:g} rad/s for joint '{names[i]}' is beyond what the "
+                    f"intervals can resolve (a full revolution per dt_min = {dt_min:g} s is "
+                    f"{vcap:.3g} rad/s); give a real joint velocity"
+                )
 
     @staticmethod
     def _check_robot_feasibility(robot, q0, qf, ul, uu, v0, vf) -> None:
