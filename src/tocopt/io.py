@@ -190,6 +190,15 @@ def _rebuild_robot(system: dict, base_dir: Path | None, where: str):
         names = system["joint_names"]
     except KeyError as exc:
         raise InputError(f"{where}: not a complete tocopt result: 'problem.system.{exc.args[0]}' is missing") from None
+    for label, value in (("joint_names", names), ("locked_joints", locked)):
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise InputError(f"{where}: 'problem.system.{label}' must be a list of joint names, got {value!r:.80}")
+    name = system.get("name")
+    if name is not None and not isinstance(name, str):
+        raise InputError(f"{where}: 'problem.system.name' must be a string, got {name!r:.80}")
+    for label in ("urdf_path",):
+        if system.get(label) is not None and not isinstance(system.get(label), str):
+            raise InputError(f"{where}: 'problem.system.{label}' must be a path string")
     try:
         if source.startswith("example-robot-data:"):
             robot = Robot.from_example_robot_data(
@@ -230,6 +239,46 @@ def solution_from_dict(data: Any, *, where: str = "result", base_dir: str | os.P
     check : bool
         Re-run the fixed-step rollout of the recorded controls on the rebuilt robot and
         refuse the file if it does not reproduce the recorded states (relative deviation
+        above 1e-8): the robot's dynamics changed since the result was saved. Also
+        re-simulate the controls with DOP853 when the file claims ``converged``, and refuse
+        it if they do not reach the goal within the recorded tolerances.
+
+    Returns
+    -------
+    tocopt.Solution
+
+    Raises
+    ------
+    InputError
+        Not a tocopt result, a newer format, missing or malformed entries (wrong types,
+        non-finite numbers), a robot that does not match, or a status its states belie.
+        Whatever the content, nothing else is raised.
+    """
+    try:
+        return _solution_from_dict(data, where=where, base_dir=base_dir, check=check)
+    except InputError:
+        raise
+    except (TypeError, ValueError, OverflowError, AttributeError, KeyError, IndexError,
+            ZeroDivisionError, RecursionError, MemoryError) as exc:
+        # every entry is checked where it is read; this is the net for a shape of file
+        # nobody foresaw: still a one-line refusal, never a traceback
+        raise InputError(f"{where}: malformed tocopt result ({type(exc).__name__}: {exc})") from None
+
+
+def _solution_from_dict(data: Any, *, where: str, base_dir, check: bool):
+    """:func:`solution_from_dict` without its net for unforeseen exceptions.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed JSON.
+    where : str
+        Names the origin in error messages (the file path).
+    base_dir : path, optional
+        Folder against which a relative URDF path is also tried.
+    check : bool
+        Re-run the fixed-step rollout of the recorded controls on the rebuilt robot and
+        refuse the file if it does not reproduce the recorded states (relative deviation
         above 1e-8): the robot's dynamics changed since the result was saved.
 
     Returns
@@ -252,7 +301,7 @@ def solution_from_dict(data: Any, *, where: str = "result", base_dir: str | os.P
             f"\"format\": \"{FORMAT}\", as written by Solution.save)"
         )
     version = data.get("format_version")
-    if not isinstance(version, int) or version < 1:
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
         raise InputError(f"{where}: 'format_version' must be a positive integer, got {version!r}")
     if version > FORMAT_VERSION:
         raise InputError(
@@ -267,14 +316,20 @@ def solution_from_dict(data: Any, *, where: str = "result", base_dir: str | os.P
         raise InputError(f"{where}: 'problem.system' must be an object")
     robot = _rebuild_robot(system, base, where)
     m = robot.nq
+    N_value = _get(data, "problem.N", where)
+    if isinstance(N_value, bool) or not isinstance(N_value, int) or N_value < 1:
+        raise InputError(f"{where}: 'problem.N' must be a positive whole number, got {N_value!r}")
+    integ_value = _get(data, "problem.integrator", where)
+    if not isinstance(integ_value, dict) or not all(isinstance(k, str) for k in integ_value):
+        raise InputError(f"{where}: 'problem.integrator' must be an object of Integrator fields")
     try:
-        N = int(_get(data, "problem.N", where))
+        N = int(N_value)
         x0 = _array(data, "problem.x0", (2 * m,), where)
         xf = _array(data, "problem.xf", (2 * m,), where)
         ul = _array(data, "problem.u_lower", (m,), where)
         uu = _array(data, "problem.u_upper", (m,), where)
         dtb = _array(data, "problem.dt_bounds", (2,), where)
-        integ = _get(data, "problem.integrator", where)
+        integ = integ_value
         problem = TimeOptimalProblem.from_states(
             robot, x0, xf, N, (float(dtb[0]), float(dtb[1])),
             control_bounds=(ul, uu),
@@ -328,6 +383,15 @@ def solution_from_dict(data: Any, *, where: str = "result", base_dir: str | os.P
         raise InputError(f"{where}: malformed result entry ({exc})") from None
     if not (dt > 0 and np.isfinite(dt)):
         raise InputError(f"{where}: 'result.dt' must be a positive number of seconds, got {dt!r}")
+    for label, arr in (("result.controls", controls), ("result.states", states), ("result.weights", weights),
+                       ("result.final_state_error.residual", error.residual),
+                       ("result.final_state_error.residual_resimulated", error.residual_resimulated)):
+        if not np.all(np.isfinite(arr)):
+            raise InputError(f"{where}: '{label}' holds non-finite numbers (NaN or infinity)")
+    for label in ("position", "velocity", "integration"):
+        value = getattr(error, label)
+        if not (np.isfinite(value) and value >= 0):
+            raise InputError(f"{where}: 'result.final_state_error.{label}' must be a finite number >= 0, got {value!r}")
 
     if check:
         X = problem.rollout(controls, dt)
@@ -339,7 +403,38 @@ def solution_from_dict(data: Any, *, where: str = "result", base_dir: str | os.P
                 f"(states differ by up to {dev:.3g}): its inertias or geometry changed since the "
                 "result was saved (load(..., check=False) to read the file anyway)"
             )
+        _check_status_claim(solution, where)
     return solution
+
+
+def _check_status_claim(solution, where: str) -> None:
+    """A file that says ``converged`` must hold controls that reach the goal: re-simulate
+    them with DOP853 (as the solver's own final check does) and compare with the recorded
+    tolerances, as the states were compared with the controls."""
+    from .solution import Status
+
+    if solution.status is not Status.CONVERGED:
+        return
+    penalty = solution.settings.get("penalty", {}) if isinstance(solution.settings, dict) else {}
+    try:
+        tol_p = float(penalty.get("tol_position", 1e-4))
+        tol_v = float(penalty.get("tol_velocity", 1e-4))
+    except (TypeError, ValueError, AttributeError):
+        raise InputError(f"{where}: 'settings.penalty' tolerances must be numbers") from None
+    if not (np.isfinite(tol_p) and np.isfinite(tol_v) and tol_p > 0 and tol_v > 0):
+        raise InputError(f"{where}: 'settings.penalty' tolerances must be finite numbers > 0")
+    problem = solution.problem
+    X, _, _ = problem.resimulate(solution.controls, solution.dt)
+    r = X[-1] - np.asarray(problem.xf)
+    m = problem.m
+    pos, vel = float(np.max(np.abs(r[:m]))), float(np.max(np.abs(r[m:])))
+    # 10x: the recorded check ran at rtol 1e-10, this one at the default tolerances
+    if not (pos <= 10 * tol_p and vel <= 10 * tol_v):
+        raise InputError(
+            f"{where}: records status 'converged', but its controls end {pos:.3g} rad and "
+            f"{vel:.3g} rad/s from the goal (tolerances {tol_p:g} rad, {tol_v:g} rad/s): the file "
+            "was edited or corrupted"
+        )
 
 
 # --------------------------------------------------------------------------- files
@@ -362,8 +457,14 @@ def save(solution, path: str | os.PathLike) -> Path:
     InputError
         The solution is not of a robot problem.
     """
+    for label in ("controls", "states"):
+        if not np.all(np.isfinite(np.asarray(getattr(solution, label), dtype=float))):
+            raise InputError(
+                f"the solution's {label} hold non-finite numbers (the integration diverged); "
+                "nothing is written. Check the problem's bounds and velocities"
+            )
     data = solution_to_dict(solution)
-    return atomic_write(path, lambda f: json.dump(data, f, indent=1))
+    return atomic_write(path, lambda f: json.dump(data, f, indent=1, allow_nan=False))
 
 
 def load(path: str | os.PathLike, *, check: bool = True):
@@ -398,7 +499,11 @@ def load(path: str | os.PathLike, *, check: bool = True):
         raise InputError(f"result file not found: '{p}'")
     try:
         with open(p, encoding="utf-8") as f:
-            data = json.load(f)
+            data = json.load(f, parse_constant=_no_constant, parse_float=_finite_float, parse_int=_short_int)
+    except _BadNumber as exc:
+        raise InputError(f"{p}: {exc}") from None
+    except RecursionError:
+        raise InputError(f"{p}: not a tocopt result file (nested too deeply)") from None
     except UnicodeDecodeError:
         raise InputError(f"{p}: not a tocopt result file (not UTF-8 text)") from None
     except json.JSONDecodeError as exc:
@@ -407,6 +512,28 @@ def load(path: str | os.PathLike, *, check: bool = True):
             "the file is truncated or corrupt"
         ) from None
     return solution_from_dict(data, where=str(p), base_dir=p.parent, check=check)
+
+
+class _BadNumber(ValueError):
+    pass
+
+
+def _no_constant(name: str):
+    raise _BadNumber(f"holds {name}, which a result file never does (non-finite numbers are refused)")
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if not np.isfinite(value):
+        raise _BadNumber(f"holds the number {text[:40]}, beyond the float range")
+    return value
+
+
+def _short_int(text: str) -> int:
+    # a result's integers are counts and indices; Python refuses > 4300 digits slowly
+    if len(text) > 30:
+        raise _BadNumber(f"holds a {len(text)}-digit integer; a result's integers are counts")
+    return int(text)
 
 
 def save_csv(solution, path: str | os.PathLike) -> Path:
