@@ -153,7 +153,10 @@ def _plot_states(solution, which: str, dense: DenseMotion | None, degrees: bool,
     ax.set_ylabel(f"[{unit}]")
     ax.set_xlim(0.0, solution.t_final * 1.02)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small", loc="best")
+    # below the axes, not inside: with m curves spread over the whole height, "best"
+    # still covers one of them (the MK2's velocities)
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", fontsize="small",
+               ncols=min(4, m + 2))
     ax.set_title(_title(solution, what), fontsize="medium")
     return fig
 
