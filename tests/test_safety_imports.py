@@ -54,7 +54,7 @@ def _module_name(path: Path) -> str:
     return ".".join(parts)
 
 
-def _resolve(current: str, is_package: bool, node: ast.ImportFrom) -> list[str]:
+def _resolve(current: str, is_package: bool, node: ast.ImportFrom, known: set[str]) -> list[str]:
     if node.level:
         base = current.split(".")
         if not is_package:
@@ -63,10 +63,13 @@ def _resolve(current: str, is_package: bool, node: ast.ImportFrom) -> list[str]:
         mod = ".".join(base + ([node.module] if node.module else []))
     else:
         mod = node.module or ""
-    targets = [mod]
-    # `from . import solve` / `from .viz import plots`: the names may be submodules
-    targets += [f"{mod}.{a.name}" for a in node.names]
-    return targets
+    # `from . import solve` / `from .viz import plots`: the names may be submodules; a
+    # name that is a submodule is an edge to it alone (every submodule's import of its
+    # own package is implicit, and not a cycle of the code's making)
+    subs = [f"{mod}.{a.name}" for a in node.names]
+    if node.module is None and all(s in known for s in subs):
+        return subs
+    return [mod] + subs
 
 
 def _imports(path: Path, known: set[str]) -> set[str]:
@@ -85,10 +88,13 @@ def _imports(path: Path, known: set[str]) -> set[str]:
                     continue
                 visit(child, cls, child.name)
                 continue
+            if (isinstance(child, ast.If) and isinstance(child.test, ast.Name)
+                    and child.test.id == "TYPE_CHECKING"):
+                continue  # annotations only: never imported at run time
             if isinstance(child, ast.Import):
                 edges.update(a.name for a in child.names)
             elif isinstance(child, ast.ImportFrom):
-                edges.update(_resolve(name, is_package, child))
+                edges.update(_resolve(name, is_package, child, known))
             visit(child, cls, func)
 
     visit(tree)
