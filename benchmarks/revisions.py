@@ -38,6 +38,13 @@ print(json.dumps({"wall": time.perf_counter() - t, "t_f": sol.t_final,
 """
 
 
+def _mk2_urdf(tree: Path) -> Path:
+    """The MK2 URDF of a checked-out revision: inside the package since the robots ship
+    with it, in the top-level ``robots`` folder before."""
+    packaged = tree / "src" / "tocopt" / "robots" / "mk2.urdf"
+    return packaged if packaged.is_file() else tree / "robots" / "mk2.urdf"
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("revisions", nargs="+", help="git revisions (hashes, tags, HEAD)")
@@ -56,7 +63,7 @@ def main() -> int:
                 for rev, path in trees.items():
                     env = dict(os.environ, PYTHONPATH=str(path / "src"))
                     out = subprocess.run(
-                        [sys.executable, "-c", CHILD, str(path / "robots" / "mk2.urdf")],
+                        [sys.executable, "-c", CHILD, str(_mk2_urdf(path))],
                         env=env, check=True, capture_output=True, text=True,
                     )
                     results[rev].append(json.loads(out.stdout.strip().splitlines()[-1]))

@@ -1,4 +1,4 @@
-"""The paper's 2-DOF case on the planar two-link arm of robots/two_link.urdf (the URDF's
+"""The paper's 2-DOF case on the planar two-link arm of tocopt/robots/two_link.urdf (the URDF's
 comment block documents the arm): from (0, 0) to (90, 0) deg, N = 20, dt in
 [0.005, 0.15] s (paper: t_f = 0.389 s on its own, unpublished arm).
 

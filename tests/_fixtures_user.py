@@ -16,8 +16,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tocopt.examples import robot_file
+
 REPO = Path(__file__).resolve().parents[1]
-MK2_URDF = REPO / "robots" / "mk2.urdf"
+MK2_URDF = robot_file("mk2")
 MK2_QF = np.radians([90.0, -90.0, 90.0, 0.0, 0.0])
 
 

@@ -3,7 +3,7 @@
 Fixtures
 --------
 mk2_urdf : pathlib.Path
-    ``robots/mk2.urdf``, the Eshed MK2 model of the paper.
+    ``tocopt/robots/mk2.urdf`` (shipped in the package), the Eshed MK2 model of the paper.
 mk2 : tocopt.Robot
     The MK2 loaded from that URDF (limits and friction from its tags). Session-scoped.
 ur5 : tocopt.Robot
@@ -30,9 +30,10 @@ import numpy as np
 import pytest
 
 import tocopt
+from tocopt.examples import robot_file
 
 ROOT = Path(__file__).parents[1]
-MK2_URDF = ROOT / "robots" / "mk2.urdf"
+MK2_URDF = robot_file("mk2")  # shipped inside the package
 
 _AXES = {"x": "1 0 0", "y": "0 1 0", "z": "0 0 1"}
 
@@ -132,7 +133,7 @@ def write_random_chain_urdf(
 
 @pytest.fixture(scope="session")
 def mk2_urdf() -> Path:
-    """Path of ``robots/mk2.urdf``."""
+    """Path of ``tocopt/robots/mk2.urdf``."""
     return MK2_URDF
 
 

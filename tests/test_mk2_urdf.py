@@ -1,4 +1,4 @@
-"""``robots/mk2.urdf`` against the paper's tables (Tables 1-3, read as in mk2.md).
+"""``tocopt/robots/mk2.urdf`` against the paper's tables (Tables 1-3, read as in mk2.md).
 
 References used
 ---------------

@@ -80,7 +80,8 @@ def _build_parser() -> _Parser:
 
     s = sub.add_parser("solve", help="solve a time-optimal rest-to-rest motion and write the results")
     s.add_argument("robot", nargs="?", metavar="ROBOT",
-                   help="a URDF file, or an example-robot-data arm: ur3, ur5, ur10, panda")
+                   help="a URDF file, a robot shipped with tocopt (mk2, two_link), or an "
+                   "example-robot-data arm: ur3, ur5, ur10, panda")
     s.add_argument("--example", metavar="NAME",
                    help="a case of the paper: mk2, 2dof (also mk2-narrow, 2dof-narrow)")
     s.add_argument("--q0", nargs="+", metavar="ANGLE", help="start configuration, one angle per joint [rad]")
@@ -112,6 +113,9 @@ def _build_parser() -> _Parser:
 
 # --------------------------------------------------------------------------- solve
 def _load_robot(spec: str, friction):
+    """A URDF file, a robot shipped with tocopt (mk2, two_link) or an example-robot-data
+    arm (ur3, ur5, ur10, panda), in that order."""
+    from .examples import ROBOTS, robot_file
     from .robot import EXAMPLE_ROBOTS, Robot
 
     path = Path(spec)
@@ -119,12 +123,15 @@ def _load_robot(spec: str, friction):
         return Robot.from_urdf(path, friction=friction)
     if path.is_dir():
         raise InputError(f"ROBOT {spec!r} is a folder; give a .urdf file")
+    if spec.lower() in ROBOTS:
+        return Robot.from_urdf(robot_file(spec.lower()), friction=friction)
     if spec.lower() in EXAMPLE_ROBOTS:
         return Robot.from_example_robot_data(spec.lower(), friction=friction)
     if spec.lower().endswith(".urdf") or os.sep in spec:
         raise InputError(f"URDF file not found: {spec!r}")
     raise InputError(
-        f"unknown robot {spec!r}: give a URDF file or one of {', '.join(sorted(EXAMPLE_ROBOTS))}"
+        f"unknown robot {spec!r}: give a URDF file or one of "
+        f"{', '.join(sorted(ROBOTS) + sorted(EXAMPLE_ROBOTS))}"
     )
 
 
