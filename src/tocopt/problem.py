@@ -323,6 +323,19 @@ class TimeOptimalProblem:
         """N m + 1."""
         return self.N * self.m + 1
 
+    # ------------------------------------------------------------------ pickling
+    def __getstate__(self) -> dict:
+        """Everything but the per-thread workspaces (Pinocchio ``Data``): they are rebuilt
+        on first use where the problem is unpickled. The robot pickles without its visual
+        model (see :meth:`tocopt.Robot.__getstate__`)."""
+        state = dict(self.__dict__)
+        del state["_local"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)  # frozen dataclass: no __setattr__
+        self.__dict__["_local"] = threading.local()
+
     def workspace(self) -> Workspace:
         """This thread's scratch workspace (created on first use)."""
         ws = getattr(self._local, "ws", None)

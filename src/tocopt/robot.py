@@ -470,6 +470,20 @@ class Robot:
             rate = max(rate, float(np.linalg.eigvalsh(Li @ K @ Li.T).max()))
         return rate
 
+    # ------------------------------------------------------------------ pickling
+    def __getstate__(self) -> dict:
+        """The pickled state: the Pinocchio ``Model`` (kilobytes), bounds and source, but
+        not the visual model. Shapes matter only for replay, and with meshes they are
+        large (the UR5's pickle to 177 MB against 19 kB for its ``Model``); after
+        unpickling ``visual_model`` is None. A pickle is how a robot travels to a worker
+        process (:func:`tocopt.solve_many`), and the workers never draw."""
+        state = dict(self.__dict__)
+        state["visual_model"] = None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)  # frozen dataclass: no __setattr__
+
     def describe(self) -> dict:
         """What is needed to rebuild this robot: source and overrides (JSON-ready)."""
         return {

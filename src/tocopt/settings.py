@@ -202,7 +202,10 @@ class SolverSettings:
         Start every penalty stage with n_CG CG iterations (True) or go straight to
         Gauss-Newton after the first stage (False).
     callback : callable(IterationRecord) or None
-        Called after every iteration (progress display, logging).
+        Called after every iteration (progress display, logging). Settings pickle with
+        their callback, so it must be picklable (a module-level function) for the settings
+        to go to another process (:func:`tocopt.solve_many`); a lambda or a local
+        function raises :class:`pickle.PicklingError` saying so.
     jacobians : str or None
         Overrides the problem's Jacobian method ('analytic', 'perturbation').
     """
@@ -222,6 +225,31 @@ class SolverSettings:
     restart_with_cg: bool = False
     callback: Callable | None = field(default=None, compare=False)
     jacobians: str | None = None
+
+    def __getstate__(self) -> dict:
+        """The fields, the callback included if the standard pickler can take it.
+
+        A callback that does not pickle is refused here with a clear message rather than
+        dropped: a solve on a worker would otherwise silently lose the logging the caller
+        asked for.
+        """
+        if self.callback is not None:
+            import pickle
+
+            try:
+                pickle.dumps(self.callback)
+            except Exception as exc:
+                raise pickle.PicklingError(
+                    f"SolverSettings.callback {self.callback!r} cannot be pickled ({exc}); "
+                    "to send settings to another process give a module-level function, or "
+                    "settings.replace(callback=None)"
+                ) from None
+        return dict(self.__dict__)
+
+    def __deepcopy__(self, memo) -> "SolverSettings":
+        # The fields are frozen dataclasses and plain values; only the callback could
+        # stand in the way of the default (pickle-based) deep copy, and it is shared.
+        return replace(self)
 
     @classmethod
     def paper(cls, **changes) -> "SolverSettings":
