@@ -11,6 +11,7 @@ The public names::
     tocopt.Robot                 a URDF or example-robot-data arm
     tocopt.TimeOptimalProblem    start, goal, grid, bounds; final-state map and Jacobian
     tocopt.solve                 the optimiser
+    tocopt.solve_many            many problems at once on Dask (tocopt.batch)
     tocopt.InputError            raised for bad input, before any work
 """
 
@@ -29,6 +30,7 @@ from .settings import (
 )
 from .solution import FinalStateError, IterationRecord, Solution, Status
 from .solver import solve
+from .batch import solve_many  # Dask is imported only when it is called
 
 __all__ = [
     "Robot",
@@ -37,6 +39,7 @@ __all__ = [
     "Integrator",
     "Linearization",
     "solve",
+    "solve_many",
     "Solution",
     "Status",
     "IterationRecord",

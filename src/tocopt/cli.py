@@ -6,6 +6,10 @@
                  [--preset default|paper] [--friction K] [--out DIR] [--no-replay]
     tocopt solve --example mk2|2dof|mk2-narrow|2dof-narrow [-N ...] [--out DIR]
     tocopt replay RESULT.json [--html FILE]
+    tocopt batch TASKS --robot R --out DIR [--scheduler ADDR] [--workers K]
+    tocopt map ROBOT --joints 1 2 [--grid 15] [--out DIR]
+
+``batch`` and ``map`` are described in :mod:`tocopt._cli_batch`.
 
 ``ROBOT`` is a URDF file or the name of an example-robot-data arm (ur3, ur5, ur10, panda).
 ``solve`` writes ``result.json``, ``result.csv``, ``controls.png``, ``positions.png``,
@@ -76,7 +80,7 @@ def _build_parser() -> _Parser:
         description="Time-optimal point-to-point motions for robot arms with "
         "piecewise-constant torques.",
     )
-    sub = parser.add_subparsers(dest="command", metavar="{solve,replay}", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="{solve,replay,batch,map}", parser_class=_Parser)
 
     s = sub.add_parser("solve", help="solve a time-optimal rest-to-rest motion and write the results")
     s.add_argument("robot", nargs="?", metavar="ROBOT",
@@ -108,6 +112,10 @@ def _build_parser() -> _Parser:
     r.add_argument("--speed", type=float, default=0.25,
                    help="playback speed relative to real time (default 0.25)")
     r.add_argument("--open", action="store_true", help="also open the viewer in the web browser")
+
+    from ._cli_batch import add_parsers
+
+    add_parsers(sub)
     return parser
 
 
@@ -279,6 +287,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_USAGE
         if args.command == "solve":
             return _solve(args)
+        if args.command in ("batch", "map"):
+            from ._cli_batch import run
+
+            return run(args, _UsageError)
         return _replay(args)
     except (_UsageError, InputError) as exc:
         message = " ".join(str(exc).split())  # one line, whatever the message holds
