@@ -163,21 +163,24 @@ def test_interrupted_run_resumes_without_duplicates(tmp_path):
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "tocopt.cli", "batch", str(table), "--robot", "two_link",
            "--out", str(out), "--workers", "2"]
+    # Its own process group, so that SIGINT goes to the command and its worker processes
+    # together, as Ctrl-C in a terminal does.
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, start_new_session=True)
     try:
         deadline = time.monotonic() + 120
         while len(list(out.glob("tasks/*/row.json"))) < 3 and time.monotonic() < deadline:
             time.sleep(0.1)
             assert proc.poll() is None, proc.communicate()
         children = psutil.Process(proc.pid).children(recursive=True)
-        proc.send_signal(signal.SIGINT)  # Ctrl-C
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C
         stdout, stderr = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 130, stderr[-2000:]
     assert "run the same command again to resume" in stderr
+    assert "Traceback" not in stderr, stderr[-3000:]
     # Every worker process went with it.
     gone, alive = psutil.wait_procs(children, timeout=30)
     assert not alive

@@ -40,6 +40,7 @@ import csv
 import hashlib
 import itertools
 import json
+import logging
 import math
 import os
 import pickle
@@ -541,10 +542,37 @@ def embedded_cluster(workers: int | None = None, *, scheduler: str | None = None
             yield c
         return
     n = workers or os.cpu_count() or 1
+    # silence_logs: the workers' warnings about tasks cancelled at Ctrl-C are noise.
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, worker_dashboard_address=None) as cluster:
+                      dashboard_address=None, worker_dashboard_address=None,
+                      silence_logs=logging.ERROR) as cluster:
         with Client(cluster) as c:
+            c.register_plugin(_IgnoreCtrlC(), name="tocopt-ignore-ctrl-c")
             yield c
+
+
+def _ignore_sigint() -> None:
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+try:
+    from distributed.diagnostics.plugin import WorkerPlugin as _WorkerPlugin
+except ImportError:  # pragma: no cover - distributed is a dependency
+    _WorkerPlugin = object
+
+
+class _IgnoreCtrlC(_WorkerPlugin):
+    """Workers of an embedded cluster ignore Ctrl-C: the terminal sends SIGINT to the whole
+    process group, and the client, which owns the cluster, stops it (each worker would
+    otherwise print a KeyboardInterrupt traceback). Also applied to workers the nanny
+    restarts."""
+
+    def setup(self, worker) -> None:
+        _ignore_sigint()
 
 
 def _nworkers(client) -> int:
