@@ -105,6 +105,7 @@ def test_six_tasks(client, tmp_path):
     assert not [p for p in out.rglob("*.tmp")]
 
 
+@pytest.mark.slow
 def test_worker_killed_mid_task(client, tmp_path):
     text = "id,q0,qf,N\n" + "".join(
         f"k{i},0 0,{0.4 + 0.1 * i} {(-1) ** i * 0.5},10\n" for i in range(8))
@@ -155,6 +156,7 @@ def test_rerun_skips_finished_tasks(client, tmp_path):
         batch.run_batch(changed, ROBOT, out, client=client, progress=False)
 
 
+@pytest.mark.slow
 def test_interrupted_run_resumes_without_duplicates(tmp_path):
     text = "id,q0,qf,N\n" + "".join(
         f"t{i:02d},0 0,{-1.2 + 0.2 * i} {0.6 - 0.1 * i},10\n" for i in range(12))
