@@ -52,10 +52,11 @@ import scipy
 from scipy.integrate import solve_ivp
 
 import tocopt
+from tocopt.examples import robot_file
 from tocopt.examples import example_problem
 
 ROOT = Path(__file__).resolve().parents[1]
-MK2 = ROOT / "robots" / "mk2.urdf"
+MK2 = robot_file("mk2")  # shipped inside the package
 
 _AXES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
 

@@ -51,6 +51,7 @@ import pinocchio as pin
 import scipy
 
 import tocopt
+from tocopt.examples import robot_file
 from tocopt.integration import Integrator
 
 N = 20
@@ -84,7 +85,7 @@ def machine() -> str:
 def cases():
     """(label, problem, controls, dt) for the three arms."""
     rng = np.random.default_rng(2024)
-    mk2 = tocopt.Robot.from_urdf(ROOT / "robots" / "mk2.urdf")
+    mk2 = tocopt.Robot.from_urdf(robot_file("mk2"))
     q0, qf = np.zeros(5), np.deg2rad([90.0, -90.0, 90.0, 0.0, 0.0])
     # random feasible torques anywhere within the bounds (the MK2 is direct-drive and light)
     U = rng.uniform(mk2.torque_lower, mk2.torque_upper, (N, 5))

@@ -26,12 +26,13 @@ from _machine import cpu_model  # benchmarks/ is sys.path[0] when run as a scrip
 import numpy as np
 
 import tocopt
+from tocopt.examples import robot_file
 from tocopt.methods import gauss_newton
 from tocopt.methods.interior_point import solve_box_qp
 from tocopt.settings import GaussNewtonSettings
 
 ROOT = Path(__file__).resolve().parents[1]
-MK2 = ROOT / "robots" / "mk2.urdf"
+MK2 = robot_file("mk2")  # shipped inside the package
 
 
 def record_qps(N: int) -> tuple[list[dict], tocopt.Solution]:

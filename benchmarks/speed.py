@@ -26,11 +26,12 @@ import proxsuite
 import scipy
 
 import tocopt
+from tocopt.examples import robot_file
 from tocopt import integration
 
 ROOT = Path(__file__).resolve().parents[1]
-MK2 = ROOT / "robots" / "mk2.urdf"
-TWO_LINK = ROOT / "robots" / "two_link.urdf"
+MK2 = robot_file("mk2")  # shipped inside the package
+TWO_LINK = robot_file("two_link")
 
 
 def machine() -> str:
