@@ -6,6 +6,10 @@
                  [--preset default|paper] [--friction K] [--out DIR] [--no-replay]
     tocopt solve --example mk2|2dof|mk2-narrow|2dof-narrow [-N ...] [--out DIR]
     tocopt replay RESULT.json [--html FILE]
+    tocopt batch TASKS --robot R --out DIR [--scheduler ADDR] [--workers K]
+    tocopt map ROBOT --joints 1 2 [--grid 15] [--out DIR]
+
+``batch`` and ``map`` are described in :mod:`tocopt._cli_batch`.
 
 ``ROBOT`` is a URDF file or the name of an example-robot-data arm (ur3, ur5, ur10, panda).
 ``solve`` writes ``result.json``, ``result.csv``, ``controls.png``, ``positions.png``,
@@ -141,11 +145,12 @@ def _build_parser() -> _Parser:
         "piecewise-constant torques.",
     )
     parser.add_argument("--version", action="version", version=f"tocopt {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="{solve,replay}", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="{solve,replay,batch,map}", parser_class=_Parser)
 
     s = sub.add_parser("solve", help="solve a time-optimal rest-to-rest motion and write the results")
     s.add_argument("robot", nargs="?", metavar="ROBOT",
-                   help="a URDF file, or an example-robot-data arm: ur3, ur5, ur10, panda")
+                   help="a URDF file, a robot shipped with tocopt (mk2, two_link), or an "
+                   "example-robot-data arm: ur3, ur5, ur10, panda")
     s.add_argument("--example", metavar="NAME",
                    help="a case of the paper: mk2, 2dof (also mk2-narrow, 2dof-narrow)")
     s.add_argument("--q0", nargs="+", metavar="ANGLE", help="start configuration, one angle per joint [rad]")
@@ -178,11 +183,18 @@ def _build_parser() -> _Parser:
     r.add_argument("--host", default=None, metavar="ADDRESS",
                    help="serve the live viewer on this address instead of 127.0.0.1 (e.g. "
                    "0.0.0.0: visible to the whole network, unauthenticated; a warning is printed)")
+
+    from ._cli_batch import add_parsers
+
+    add_parsers(sub)
     return parser
 
 
 # --------------------------------------------------------------------------- solve
 def _load_robot(spec: str, friction, package_dirs=()):
+    """A URDF file, a robot shipped with tocopt (mk2, two_link) or an example-robot-data
+    arm (ur3, ur5, ur10, panda), in that order."""
+    from .examples import ROBOTS, robot_file
     from .robot import EXAMPLE_ROBOTS, Robot
 
     path = Path(spec)
@@ -190,6 +202,10 @@ def _load_robot(spec: str, friction, package_dirs=()):
         return Robot.from_urdf(path, friction=friction, package_dirs=package_dirs)
     if path.is_dir():
         raise InputError(f"ROBOT {spec!r} is a folder; give a .urdf file")
+    if spec.lower() in ROBOTS:
+        if package_dirs:
+            raise _UsageError("--package-dir is for URDF files; the robots tocopt ships need none")
+        return Robot.from_urdf(robot_file(spec.lower()), friction=friction)
     if spec.lower() in EXAMPLE_ROBOTS:
         if package_dirs:
             raise _UsageError("--package-dir is for URDF files; the example-robot-data arms find their meshes")
@@ -197,7 +213,8 @@ def _load_robot(spec: str, friction, package_dirs=()):
     if spec.lower().endswith(".urdf") or os.sep in spec:
         raise InputError(f"URDF file not found: {spec!r}")
     raise InputError(
-        f"unknown robot {spec!r}: give a URDF file or one of {', '.join(sorted(EXAMPLE_ROBOTS))}"
+        f"unknown robot {spec!r}: give a URDF file or one of "
+        f"{', '.join(sorted(ROBOTS) + sorted(EXAMPLE_ROBOTS))}"
     )
 
 
@@ -439,6 +456,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_USAGE
         if args.command == "solve":
             return _solve(args)
+        if args.command in ("batch", "map"):
+            from ._cli_batch import run
+
+            return run(args, _UsageError)
         return _replay(args)
     except (_UsageError, InputError) as exc:
         message = " ".join(str(exc).split())  # one line, whatever the message holds
