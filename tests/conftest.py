@@ -176,3 +176,11 @@ def random_chain(tmp_path_factory) -> tocopt.Robot:
     """A 4-joint random serial chain (seed 0), effort 10 N m, friction 0.2 N m s/rad."""
     path = write_random_chain_urdf(tmp_path_factory.mktemp("chain") / "chain.urdf", 4, 0)
     return tocopt.Robot.from_urdf(path)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Everything under tests/solve/ (whole solves, examples, CLI, browser) is ``slow``."""
+    solve_dir = Path(__file__).parent / "solve"
+    for item in items:
+        if solve_dir in item.path.parents:
+            item.add_marker(pytest.mark.slow)

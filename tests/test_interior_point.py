@@ -108,6 +108,7 @@ def test_small_qps_match_exhaustive_kkt(seed, eps):
         assert res.certified
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(4))
 @pytest.mark.parametrize("w_scale", [1e4, 1e7])
 def test_gauss_newton_steps_match_bvls_and_bounds_are_honest(seed, w_scale):
@@ -127,6 +128,7 @@ def test_gauss_newton_steps_match_bvls_and_bounds_are_honest(seed, w_scale):
     assert abs(_value(d, S, r, w, N, eps) - _value(ref, S, r, w, N, eps)) <= 1e-8 * scale
 
 
+@pytest.mark.slow
 def test_the_mk2_gauss_newton_qps_are_certified():
     """On the solver's own QPs the interior point needs no fallback, save near the end."""
     problem = example_problem("mk2")
@@ -174,6 +176,7 @@ def test_gauss_newton_qp_uses_each_solver_as_asked():
     assert _value(d1, S, r, w, 4, 1e-3) == pytest.approx(_value(d2, S, r, w, 4, 1e-3), abs=1e-8 * scale)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("example", ["2dof", "mk2"])
 def test_solution_does_not_depend_on_the_qp_solver(example):
     problem = example_problem(example)
@@ -186,6 +189,7 @@ def test_solution_does_not_depend_on_the_qp_solver(example):
     assert a.t_final == pytest.approx(b.t_final, rel=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("example", ["2dof", "mk2"])
 def test_default_solve_is_bitwise_repeatable(example):
     """Without proxsuite (not bitwise repeatable, see methods/gauss_newton.py) the whole

@@ -51,6 +51,7 @@ def test_round_trip_is_exact(mk2_result, tmp_path):
     assert temp_files(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_round_trip_example_robot_data(tmp_path):
     robot = tocopt.Robot.from_example_robot_data("ur5", friction=0.3)
     q0 = np.array([0.0, -1.2, 1.2, 0.0, 0.0, 0.0])

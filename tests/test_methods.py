@@ -84,6 +84,7 @@ def _perturbed(problem, solution, seed, amplitude=0.05):
     return U, solution.dt * 1.02
 
 
+@pytest.mark.slow
 def test_mk2_gauss_newton_alone_matches_switching():
     problem = example_problem("mk2")
     switching = tocopt.solve(problem)
@@ -95,6 +96,7 @@ def test_mk2_gauss_newton_alone_matches_switching():
     assert {r.method for r in switching.history} == {"CG", "GN"}
 
 
+@pytest.mark.slow
 def test_two_link_gauss_newton_alone_is_a_local_optimum(two_link, two_link_gn):
     problem, switching = two_link
     gn = two_link_gn
@@ -108,6 +110,7 @@ def test_two_link_gauss_newton_alone_is_a_local_optimum(two_link, two_link_gn):
     assert ref.t_final == pytest.approx(gn.t_final, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_two_link_gauss_newton_alone_reaches_switching_t_final_nearby(two_link):
     problem, switching = two_link
     for seed in (1, 2):
@@ -117,6 +120,7 @@ def test_two_link_gauss_newton_alone_reaches_switching_t_final_nearby(two_link):
         assert gn.t_final == pytest.approx(switching.t_final, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_two_link_switching_from_perturbed_start_reaches_same_t_final(two_link):
     problem, switching = two_link
     again = tocopt.solve(problem, initial_guess=_perturbed(problem, switching, 3))
@@ -124,6 +128,7 @@ def test_two_link_switching_from_perturbed_start_reaches_same_t_final(two_link):
     assert again.t_final == pytest.approx(switching.t_final, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_cg_alone_descends_within_bounds(two_link, two_link_cg):
     problem, _ = two_link
     cg = two_link_cg
@@ -142,6 +147,7 @@ def test_cg_alone_descends_within_bounds(two_link, two_link_cg):
     assert cg.history[-1].J < 0.5 * start_J
 
 
+@pytest.mark.slow
 def test_cg_alone_keeps_the_optimum(two_link):
     problem, switching = two_link
     cg = tocopt.solve(problem, tocopt.SolverSettings(method="cg", max_iterations=50),
@@ -342,6 +348,7 @@ def test_switching_rule_single_methods_and_warm_restart():
     assert _run(warm, [1e-6, 1e-6, 1e-6, 1e-6]) == "GCCC" and warm.terminated
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("example", ["2dof", "mk2"])
 def test_gauss_newton_backtracking_start_does_not_change_the_answer(example):
     """Starting the Gauss-Newton backtracking at 2x the last accepted alpha (the default)

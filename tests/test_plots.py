@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from matplotlib.figure import Figure
 from matplotlib.patches import StepPatch
 from PIL import Image
@@ -59,6 +60,7 @@ def test_velocities_in_degrees(mk2_result):
     assert "deg/s" in fig.axes[0].get_ylabel()
 
 
+@pytest.mark.slow
 def test_save_plots_writes_three_pngs(mk2_result, tmp_path):
     import matplotlib.pyplot as plt
 
