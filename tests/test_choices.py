@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.choices import JacobianMethod, QPSolver
+from tocopt.choices import JacobianMethod, LineSearchKind, QPSolver, SolverMethod
 
 
 def test_names_are_the_documented_strings():
+    assert SolverMethod.names() == ("switching", "cg", "gn")
+    assert LineSearchKind.names() == ("grid", "backtracking", "model")
     assert QPSolver.names() == ("interior-point", "proxsuite")
     assert JacobianMethod.names() == ("analytic", "perturbation", "perturbation-central")
     assert tocopt.problem.JACOBIAN_METHODS == JacobianMethod.names()
@@ -17,9 +19,12 @@ def test_names_are_the_documented_strings():
 
 def test_members_and_strings_are_interchangeable(mk2):
     by_member = tocopt.SolverSettings(
+        method=SolverMethod.GN,
+        gn_line_search=tocopt.LineSearchSettings(kind=LineSearchKind.MODEL),
         gauss_newton=tocopt.GaussNewtonSettings(qp_solver=QPSolver.PROXSUITE),
         jacobians=JacobianMethod.PERTURBATION)
     by_name = tocopt.SolverSettings(
+        method="gn", gn_line_search=tocopt.LineSearchSettings(kind="model"),
         gauss_newton=tocopt.GaussNewtonSettings(qp_solver="proxsuite"), jacobians="perturbation")
     by_member.validate(10)
     # a result file stores the plain names either way

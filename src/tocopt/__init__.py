@@ -14,7 +14,7 @@ The public names::
     tocopt.InputError            raised for bad input, before any work
 """
 
-from .choices import JacobianMethod, QPSolver
+from .choices import JacobianMethod, LineSearchKind, QPSolver, SolverMethod
 from .errors import InfeasibleProblemError, InputError
 from .io import load
 from .integration import Integrator
@@ -50,6 +50,8 @@ __all__ = [
     "SwitchingSettings",
     "PenaltySettings",
     "StoppingSettings",
+    "SolverMethod",
+    "LineSearchKind",
     "QPSolver",
     "JacobianMethod",
     "InputError",

@@ -12,7 +12,7 @@ from enum import Enum
 
 from .errors import InputError
 
-__all__ = ["Choice", "QPSolver", "JacobianMethod"]
+__all__ = ["Choice", "SolverMethod", "LineSearchKind", "QPSolver", "JacobianMethod"]
 
 
 class Choice(str, Enum):
@@ -35,6 +35,28 @@ class Choice(str, Enum):
         except ValueError:
             listing = ", ".join(repr(n) for n in cls.names())
             raise InputError(f"{what} must be one of {listing}, got {value!r}") from None
+
+
+class SolverMethod(Choice):
+    """The optimiser of :func:`tocopt.solve` (``SolverSettings.method``)."""
+
+    SWITCHING = "switching"
+    """The paper's switching rule between conjugate gradients and Gauss-Newton."""
+    CG = "cg"
+    """Conjugate gradients alone."""
+    GN = "gn"
+    """Gauss-Newton alone."""
+
+
+class LineSearchKind(Choice):
+    """How the step size along a direction is chosen (``LineSearchSettings.kind``)."""
+
+    GRID = "grid"
+    """The paper's fixed-cost search: log-spaced trials, then refined ones."""
+    BACKTRACKING = "backtracking"
+    """From alpha = 1 (or the last accepted step), shrinking until J decreases."""
+    MODEL = "model"
+    """Backtracking from the minimiser of the Gauss-Newton model along the direction."""
 
 
 class QPSolver(Choice):

@@ -16,7 +16,7 @@ from typing import Any, Callable, Literal
 
 import numpy as np
 
-from .choices import JacobianMethod, QPSolver
+from .choices import JacobianMethod, LineSearchKind, QPSolver, SolverMethod
 from .errors import InputError
 
 __all__ = [
@@ -298,15 +298,11 @@ class SolverSettings:
                 raise InputError(f"{name} must be >= {low}, got {value}")
             return int(value)
 
-        if self.method not in ("switching", "cg", "gn"):
-            raise InputError(f"method must be 'switching', 'cg' or 'gn', got {self.method!r}")
+        SolverMethod.parse(self.method, "method")
         for ls, name in ((self.cg_line_search, "cg_line_search"), (self.gn_line_search, "gn_line_search")):
             if not isinstance(ls, LineSearchSettings):
                 raise InputError(f"{name} must be a tocopt.LineSearchSettings")
-            if ls.kind not in ("grid", "backtracking", "model"):
-                raise InputError(
-                    f"{name}.kind must be 'grid', 'backtracking' or 'model', got {ls.kind!r}"
-                )
+            LineSearchKind.parse(ls.kind, f"{name}.kind")
             whole(ls.trials, f"{name}.trials", 2)
             whole(ls.refine, f"{name}.refine", 0)
             whole(ls.max_trials, f"{name}.max_trials", 1)
@@ -380,6 +376,9 @@ class SolverSettings:
         """JSON-ready description (the callback left out)."""
         d = asdict(self)
         d.pop("callback", None)
+        d["method"] = str(d["method"])
+        for ls in ("cg_line_search", "gn_line_search"):
+            d[ls]["kind"] = str(d[ls]["kind"])
         d["gauss_newton"]["qp_solver"] = str(d["gauss_newton"]["qp_solver"])
         if d["jacobians"] is not None:
             d["jacobians"] = str(d["jacobians"])

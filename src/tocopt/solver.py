@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from .choices import LineSearchKind
 from .errors import InputError
 from .methods import stopping
 from .methods.conjugate import conjugate_direction
@@ -180,7 +181,7 @@ class _Solver:
                          scale=max(1.0, abs(current.J)))
         alpha_max = trust_region_alpha(d, self.du_max, self.ddt_max, self.m)
         gls = self.settings.gn_line_search
-        if gls.kind == "backtracking" and gls.expand is not None:
+        if gls.kind == LineSearchKind.BACKTRACKING and gls.expand is not None:
             # start near the last accepted step (see LineSearchSettings.expand): the
             # first trial is then usually accepted, so it carries the Jacobians
             alpha_max = min(alpha_max, gls.expand * self._last_gn_alpha)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..choices import LineSearchKind
 from ..settings import LineSearchSettings
 from .gradient import clip
 from .objective import Evaluation, Objective
@@ -76,8 +77,8 @@ def line_search(
     """
     if not np.isfinite(alpha_max) or alpha_max <= 0 or not np.any(d):
         return LineSearchResult(0.0, start, 0, False)
-    if settings.kind in ("backtracking", "model"):
-        alpha0 = 1.0 if settings.kind == "backtracking" else model_alpha(obj, start, d)
+    if settings.kind in (LineSearchKind.BACKTRACKING, LineSearchKind.MODEL):
+        alpha0 = 1.0 if settings.kind == LineSearchKind.BACKTRACKING else model_alpha(obj, start, d)
         lin_first = settings.linearize_first if linearize_first is None else linearize_first
         return _backtracking(obj, start, d, min(alpha0, alpha_max), settings, min_step, lin_first)
     return _grid(obj, start, d, alpha_max, settings)

@@ -9,6 +9,8 @@ one small step.
 
 from __future__ import annotations
 
+from ..choices import SolverMethod
+
 
 class SwitchingRule:
     """Which method runs next, and when to stop.
@@ -30,9 +32,9 @@ class SwitchingRule:
         self.terminated = False
         self._count = 0
         self._all_small = True
-        if method == "gn":
+        if method == SolverMethod.GN:
             self.mode, self.phase = "GN", "gn"
-        elif method == "cg":
+        elif method == SolverMethod.CG:
             self.mode, self.phase = "CG", "cg-only"
         else:
             self.mode = "CG" if start_with_cg else "GN"
@@ -52,7 +54,7 @@ class SwitchingRule:
         small_cg = step <= self.tol
         if self.phase == "gn":
             if step < self.tol or stationary:
-                if self.method_kind == "gn":
+                if self.method_kind == SolverMethod.GN:
                     self.terminated = True
                 else:
                     self.mode, self.phase, self._count, self._all_small = "CG", "check", 0, True
