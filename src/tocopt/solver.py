@@ -291,7 +291,8 @@ class _Solver:
                 if decision.action is Action.REFINE:
                     current = self._accept(self._refine_integrator(current))
                 elif decision.action is Action.GROW:
-                    r_ref = state.measurements[stopping.RESIMULATED_RESIDUAL]
+                    # the larger of the fixed-step and the re-simulated residual
+                    r_ref = state.measurements.get(stopping.RESIMULATED_RESIDUAL, current.residual)
                     r = np.maximum(np.abs(current.residual), np.abs(r_ref))
                     weights = self.penalty.grow(r, self.tol)
                     current = self._accept(self.obj.reweight(weights, current))
