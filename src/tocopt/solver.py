@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from .choices import LineSearchKind
 from .errors import InputError
 from .methods import stopping
 from .methods.conjugate import conjugate_direction
@@ -180,7 +181,7 @@ class _Solver:
                          scale=max(1.0, abs(current.J)))
         alpha_max = trust_region_alpha(d, self.du_max, self.ddt_max, self.m)
         gls = self.settings.gn_line_search
-        if gls.kind == "backtracking" and gls.expand is not None:
+        if gls.kind == LineSearchKind.BACKTRACKING and gls.expand is not None:
             # start near the last accepted step (see LineSearchSettings.expand): the
             # first trial is then usually accepted, so it carries the Jacobians
             alpha_max = min(alpha_max, gls.expand * self._last_gn_alpha)
@@ -290,7 +291,8 @@ class _Solver:
                 if decision.action is Action.REFINE:
                     current = self._accept(self._refine_integrator(current))
                 elif decision.action is Action.GROW:
-                    r_ref = state.measurements[stopping.RESIMULATED_RESIDUAL]
+                    # the larger of the fixed-step and the re-simulated residual
+                    r_ref = state.measurements.get(stopping.RESIMULATED_RESIDUAL, current.residual)
                     r = np.maximum(np.abs(current.residual), np.abs(r_ref))
                     weights = self.penalty.grow(r, self.tol)
                     current = self._accept(self.obj.reweight(weights, current))
