@@ -29,6 +29,7 @@ import re
 import signal
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Sequence
 
@@ -364,7 +365,9 @@ def _solve_locked(args, problem, settings, out, signals, solve, Status) -> int:
         if not args.no_replay:
             from .viz.meshcat_replay import to_html
 
-            written.append(to_html(solution, out / "replay.html"))
+            with warnings.catch_warnings():  # the external meshes were named before the solve
+                warnings.filterwarnings("ignore", message="replay page embeds")
+                written.append(to_html(solution, out / "replay.html"))
     except KeyboardInterrupt:
         print(f"tocopt: interrupted while writing into {out}; written completely: "
               f"{', '.join(p.name for p in written)}", file=sys.stderr)
@@ -432,6 +435,8 @@ def _replay(args) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``tocopt`` command; returns the exit code (see the module docstring)."""
     parser = _build_parser()
+    previous_showwarning = warnings.showwarning
+    warnings.showwarning = _one_line_warning
     try:
         args = parser.parse_args(argv)
         if args.command is None:
@@ -453,6 +458,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     except BrokenPipeError:  # pragma: no cover - `tocopt ... | head`
         return EXIT_OK
+    finally:
+        warnings.showwarning = previous_showwarning
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """Python warnings (slow solve ahead, large memory, a viewer exposed to the network,
+    meshes outside the package folders) as one line ``tocopt: warning: ...`` on stderr."""
+    text = " ".join(str(message).split())
+    print(f"tocopt: warning: {text}", file=sys.stderr if file is None else file)
 
 
 if __name__ == "__main__":  # pragma: no cover
