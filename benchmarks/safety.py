@@ -39,7 +39,7 @@ def chain_urdf(path: Path, joints: int) -> Path:
     return path
 
 
-def preparse(sizes=(4000, 16000, 64000)) -> None:
+def preparse(sizes=(4000, 16000, 64000), comments=(2, 8, 32)) -> None:
     import tocopt.robot as robot
 
     robot.MAX_JOINTS = 10**9  # read the whole file
@@ -50,6 +50,13 @@ def preparse(sizes=(4000, 16000, 64000)) -> None:
             mb = path.stat().st_size / 1e6
             best = min(_timed(robot._check_urdf, path) for _ in range(2))
             print(f"  {joints:6d} joints, {mb:6.1f} MB: {best:6.3f} s, {best / mb * 1e3:6.1f} ms/MB")
+        # one huge token (a comment): fed in small fixed chunks, expat's rescans were quadratic
+        arm = (ROOT / "robots" / "two_link.urdf").read_text()
+        for mb in comments:
+            path = Path(tmp) / f"comment{mb}.urdf"
+            path.write_text(arm.replace('<robot name="two_link">', '<robot name="two_link"><!--' + "x" * (mb * 10**6) + "-->"))
+            best = min(_timed(robot._check_urdf, path) for _ in range(2))
+            print(f"  a {mb:3d} MB comment: {best:6.3f} s, {best / mb * 1e3:6.1f} ms/MB")
 
 
 def _timed(f, *args) -> float:

@@ -106,3 +106,29 @@ def test_a_runaway_chain_is_refused_before_it_is_built(tmp_path, monkeypatch):
 def test_a_30_joint_chain_loads(tmp_path):
     robot = tocopt.Robot.from_urdf(_chain(tmp_path / "chain.urdf", 30))
     assert robot.nq == 30
+
+
+def test_a_giant_token_is_fed_in_growing_chunks(tmp_path, monkeypatch):
+    """expat rescans a token that spans chunks from its start at every chunk, so the work
+    on one token of L bytes is the sum of what has been fed of it at each chunk: with
+    chunks that double inside the token that sum stays below 4 L (linear); fixed 64 KB
+    chunks made it L^2 / 128 KB (a 50 MB comment: 34 s)."""
+    import xml.etree.ElementTree as ET
+
+    size = 8 * 10**6
+    path = tmp_path / "comment.urdf"
+    path.write_text(TWO_LINK.replace('<robot name="two_link">', '<robot name="two_link"><!--' + "x" * size + "-->"))
+    fed = []
+    real_feed = ET.XMLPullParser.feed
+
+    def feed(self, data):
+        fed.append(len(data))
+        return real_feed(self, data)
+
+    monkeypatch.setattr(ET.XMLPullParser, "feed", feed)
+    robot = tocopt.Robot.from_urdf(path)
+    assert robot.nq == 2
+    assert sum(fed) == path.stat().st_size
+    # the rescanned bytes: at each chunk, all of the token fed so far
+    rescanned = sum(sum(fed[: i + 1]) for i in range(len(fed)))
+    assert rescanned < 4 * size

@@ -236,6 +236,10 @@ class _URDFChecker:
                 )
 
 
+_CHUNK = 64 << 10
+_MAX_CHUNK = 64 << 20
+
+
 def _check_urdf(path: Path, locked: Sequence[str] = ()) -> None:
     """One streaming pass over the URDF (linear in its size: each <link> and <joint> is
     checked when it closes, then dropped): a <robot> root, revolute joints only (joints in
@@ -245,20 +249,37 @@ def _check_urdf(path: Path, locked: Sequence[str] = ()) -> None:
     attribute."""
     checker = _URDFChecker(path, locked)
     depth = 0
+    parser = ET.XMLPullParser(events=("start", "end"))
     try:
-        for event, elem in ET.iterparse(path, events=("start", "end")):
-            if event == "start":
-                if depth == 0 and elem.tag != "robot":
-                    raise InputError(f"{path}: the top element is <{elem.tag}>, a URDF needs <robot>")
-                depth += 1
-                continue
-            depth -= 1
-            if depth == 1:  # a direct child of <robot>: checked, then its memory freed
-                if elem.tag == "link":
-                    checker.link(elem)
-                elif elem.tag == "joint":
-                    checker.joint(elem)
-                elem.clear()
+        with open(path, "rb") as f:
+            size = _CHUNK
+            while True:
+                chunk = f.read(size)
+                if not chunk:
+                    break
+                parser.feed(chunk)
+                events = 0
+                for event, elem in parser.read_events():
+                    events += 1
+                    if event == "start":
+                        if depth == 0 and elem.tag != "robot":
+                            raise InputError(f"{path}: the top element is <{elem.tag}>, a URDF needs <robot>")
+                        depth += 1
+                        continue
+                    depth -= 1
+                    if depth == 1:  # a direct child of <robot>: checked, then its memory freed
+                        if elem.tag == "link":
+                            checker.link(elem)
+                        elif elem.tag == "joint":
+                            checker.joint(elem)
+                        elem.clear()
+                # expat rescans a token that spans chunks from its start at every chunk:
+                # fed in fixed small pieces, a 50 MB comment or attribute cost time
+                # quadratic in its size (34 s). Inside such a token (a chunk that completed
+                # no element) the next chunk doubles, so the rescans sum to about twice
+                # the token: linear; ordinary elements keep small chunks.
+                size = min(2 * size, _MAX_CHUNK) if events == 0 else _CHUNK
+        parser.close()
     except ET.ParseError as exc:
         raise InputError(f"{path}: the URDF is not well-formed XML ({exc})") from None
 
