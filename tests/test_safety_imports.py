@@ -46,6 +46,20 @@ def test_core_module_imports_no_viewer_plots_or_cli(module):
     assert json.loads(out.stdout.strip().splitlines()[-1]) == []
 
 
+def test_the_replay_module_imports_no_plotting_stack():
+    code = ("import sys, tocopt.viz.meshcat_replay, tocopt.outputs, tocopt.cli; "
+            "print(sorted(k for k in sys.modules if k.startswith('matplotlib')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_the_viewer_package_still_offers_its_names():
+    import tocopt.viz
+
+    for name in tocopt.viz.__all__:
+        assert callable(getattr(tocopt.viz, name))
+
+
 def _module_name(path: Path) -> str:
     rel = path.relative_to(SRC.parent).with_suffix("")
     parts = list(rel.parts)

@@ -113,3 +113,28 @@ def test_sigterm_while_the_files_are_written_leaves_no_temporary_file(tmp_path, 
     assert temp_files(out) == []
     for png in out.glob("*.png"):  # every image that is there is whole
         assert png.read_bytes()[-8:] == b"IEND\xaeB`\x82"
+
+
+def test_result_json_is_written_before_the_plotting_stack_is_imported(tmp_path):
+    import sys
+    import textwrap
+
+    script = textwrap.dedent(f"""
+        import json, sys
+        import tocopt.io as io
+        import tocopt.cli as cli
+        original = io.save
+        seen = []
+        def save(solution, path):
+            seen.append(["matplotlib" in sys.modules, "meshcat" in sys.modules, str(path)])
+            return original(solution, path)
+        io.save = save
+        code = cli.main(["solve", "--example", "2dof", "-N", "5", "--max-iterations", "1",
+                         "--out", {str(tmp_path / 'out')!r}])
+        print(json.dumps([code, seen, "matplotlib" in sys.modules]))
+    """)
+    env = dict(os.environ, MPLBACKEND="Agg")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=300)
+    code, seen, plotted = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert code == 1 and plotted  # the plots were drawn, after
+    assert seen == [[False, False, str(tmp_path / "out" / "result.json")]]

@@ -15,8 +15,34 @@ Replay (meshcat; also as ``solution.to_html(path)`` and ``solution.play()``)::
     tocopt.viz.play(solution)              a live viewer on 127.0.0.1 (returns a Replay)
 """
 
-from .meshcat_replay import Replay, play, to_html
-from .plots import plot_controls, plot_positions, plot_velocities, save_plots
+import importlib
+
+# Names resolved on first use (PEP 562), so that importing the replay module does not
+# import matplotlib (0.8 s) and the plots do not import meshcat: `tocopt solve` writes
+# result.json before either is loaded.
+_WHERE = {
+    "plot_controls": "plots",
+    "plot_positions": "plots",
+    "plot_velocities": "plots",
+    "save_plots": "plots",
+    "to_html": "meshcat_replay",
+    "play": "meshcat_replay",
+    "Replay": "meshcat_replay",
+}
+
+
+def __getattr__(name: str):
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_WHERE))
+
 
 __all__ = [
     "plot_controls",
