@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def cases(quick: bool):
-    mk2 = tocopt.Robot.from_urdf(ROOT / "robots" / "mk2.urdf")
+    mk2 = tocopt.Robot.from_urdf(ROOT / "src" / "tocopt" / "robots" / "mk2.urdf")
     goal = np.radians([90, -90, 90, 0, 0])
     out = [
         ("MK2", tocopt.TimeOptimalProblem(mk2, np.zeros(5), goal, N=20)),

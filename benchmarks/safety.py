@@ -51,7 +51,7 @@ def preparse(sizes=(4000, 16000, 64000), comments=(2, 8, 32)) -> None:
             best = min(_timed(robot._check_urdf, path) for _ in range(2))
             print(f"  {joints:6d} joints, {mb:6.1f} MB: {best:6.3f} s, {best / mb * 1e3:6.1f} ms/MB")
         # one huge token (a comment): fed in small fixed chunks, expat's rescans were quadratic
-        arm = (ROOT / "robots" / "two_link.urdf").read_text()
+        arm = (ROOT / "src" / "tocopt" / "robots" / "two_link.urdf").read_text()
         for mb in comments:
             path = Path(tmp) / f"comment{mb}.urdf"
             path.write_text(arm.replace('<robot name="two_link">', '<robot name="two_link"><!--' + "x" * (mb * 10**6) + "-->"))
@@ -79,7 +79,7 @@ print(min(times), p.stat().st_size)
 
 def page(src: str | None, label: str, result: str) -> None:
     with tempfile.TemporaryDirectory() as tmp:
-        code = PAGE.format(urdf=str(ROOT / "robots" / "mk2.urdf"), result=result, page=str(Path(tmp) / "p.html"))
+        code = PAGE.format(urdf=str(ROOT / "src" / "tocopt" / "robots" / "mk2.urdf"), result=result, page=str(Path(tmp) / "p.html"))
         env = dict(os.environ, PYTHONPATH=src or str(ROOT / "src"))
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
         t, size = out.stdout.split()
@@ -94,7 +94,7 @@ def main() -> None:
     sys.path.insert(0, str(ROOT / "src"))
     import tocopt
 
-    robot = tocopt.Robot.from_urdf(ROOT / "robots" / "mk2.urdf")
+    robot = tocopt.Robot.from_urdf(ROOT / "src" / "tocopt" / "robots" / "mk2.urdf")
     problem = tocopt.TimeOptimalProblem(robot, np.zeros(5), np.radians([90, -90, 90, 0, 0]), N=20,
                                         dt_bounds=(0.005, 0.25))
     with tempfile.TemporaryDirectory() as tmp:

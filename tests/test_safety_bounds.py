@@ -14,7 +14,7 @@ import tocopt
 from tocopt.integration import HARD_MAX_SUBSTEPS, MAX_SUBSTEPS
 from _fixtures_user import REPO
 
-TWO_LINK = REPO / "robots" / "two_link.urdf"
+TWO_LINK = REPO / "src" / "tocopt" / "robots" / "two_link.urdf"
 
 
 @pytest.fixture
@@ -103,7 +103,7 @@ def test_a_tiny_max_substep_is_refused_before_it_hangs(no_work):
 def test_memory_beyond_the_machine_is_refused(no_work, monkeypatch):
     import tocopt.problem as tp
 
-    robot = tocopt.Robot.from_urdf(REPO / "robots" / "mk2.urdf")
+    robot = tocopt.Robot.from_urdf(REPO / "src" / "tocopt" / "robots" / "mk2.urdf")
     monkeypatch.setattr(tp, "_available_memory", lambda: 2 * 2**30)  # a 2 GiB machine
     N = 2000
     S = robot and tocopt.TimeOptimalProblem(robot, np.zeros(5), np.radians([90, -90, 90, 0, 0]),
@@ -117,7 +117,7 @@ def test_memory_beyond_the_machine_is_refused(no_work, monkeypatch):
 def test_a_large_problem_warns_of_its_memory(monkeypatch):
     import tocopt.problem as tp
 
-    robot = tocopt.Robot.from_urdf(REPO / "robots" / "mk2.urdf")
+    robot = tocopt.Robot.from_urdf(REPO / "src" / "tocopt" / "robots" / "mk2.urdf")
     monkeypatch.setattr(tp, "_available_memory", lambda: 64 * 2**30)
     with pytest.warns(RuntimeWarning, match="GiB for its Jacobians"):
         tocopt.TimeOptimalProblem(robot, np.zeros(5), np.radians([90, -90, 90, 0, 0]), N=2000,

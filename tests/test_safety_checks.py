@@ -12,7 +12,7 @@ import pytest
 import tocopt
 from _fixtures_user import REPO, mk2_result, run, tocopt_command  # noqa: F401 - fixture
 
-TWO_LINK = (REPO / "robots" / "two_link.urdf").read_text()
+TWO_LINK = (REPO / "src" / "tocopt" / "robots" / "two_link.urdf").read_text()
 STL = """solid tip
 facet normal 0 0 1
 outer loop
@@ -88,13 +88,13 @@ def test_version():
 
 
 def test_range_error_suggests_deg_when_the_angles_look_like_degrees(tmp_path):
-    mk2 = str(REPO / "robots" / "mk2.urdf")
+    mk2 = str(REPO / "src" / "tocopt" / "robots" / "mk2.urdf")
     proc = run(tocopt_command() + ["solve", mk2, "--q0", "0", "0", "0", "0", "0", "--qf", "45", "-30", "60", "0", "0",
                                    "--out", str(tmp_path / "x")])
     assert proc.returncode == 2 and "outside its URDF range" in proc.stderr
     assert "look like degrees: add --deg" in proc.stderr
     # radians out of range: no such hint
-    proc = run(tocopt_command() + ["solve", str(REPO / "robots" / "two_link.urdf"), "--q0", "0", "0",
+    proc = run(tocopt_command() + ["solve", str(REPO / "src" / "tocopt" / "robots" / "two_link.urdf"), "--q0", "0", "0",
                                    "--qf", "3.5", "0", "--out", str(tmp_path / "y")])
     assert proc.returncode == 2 and "outside its URDF range" in proc.stderr
     assert "--deg" not in proc.stderr

@@ -14,7 +14,7 @@ import pytest
 from tocopt.cli import safe_folder_name
 from _fixtures_user import REPO, run, tocopt_command
 
-TWO_LINK = (REPO / "robots" / "two_link.urdf").read_text()
+TWO_LINK = (REPO / "src" / "tocopt" / "robots" / "two_link.urdf").read_text()
 
 
 def _urdf_named(folder: Path, name: str) -> Path:

@@ -12,7 +12,7 @@ import pytest
 import tocopt
 from _fixtures_user import REPO, run, tocopt_command
 
-TWO_LINK = REPO / "robots" / "two_link.urdf"
+TWO_LINK = REPO / "src" / "tocopt" / "robots" / "two_link.urdf"
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ import tocopt
 from tocopt.robot import MAX_JOINTS
 from _fixtures_user import REPO
 
-TWO_LINK = (REPO / "robots" / "two_link.urdf").read_text()
+TWO_LINK = (REPO / "src" / "tocopt" / "robots" / "two_link.urdf").read_text()
 
 
 def _edited(tmp_path, old: str, new: str):
