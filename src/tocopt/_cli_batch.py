@@ -72,7 +72,7 @@ def _common(p) -> None:
 
 
 def _exit_code(report) -> int:
-    from .cli import EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK
+    from .exit_codes import EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK
 
     if report.interrupted:
         print("tocopt: interrupted; every finished task is on disk and in the table; run the "
@@ -90,16 +90,20 @@ def _settings(args, usage_error):
         raise usage_error("give either --workers (embedded cluster) or --scheduler, not both")
 
 
-def run(args, usage_error) -> int:
-    """Run ``tocopt batch`` or ``tocopt map``; returns the exit code."""
+def run(args, usage_error, *, load_robot, numbers) -> int:
+    """Run ``tocopt batch`` or ``tocopt map``; returns the exit code.
+
+    ``usage_error``, ``load_robot`` and ``numbers`` are the command line's own (the
+    exception for a bad command line, ROBOT and angle-list parsing), handed in so that
+    this module does not import the one that imports it.
+    """
     from . import batch
-    from .cli import _load_robot, _numbers
 
     _settings(args, usage_error)
-    friction = _numbers(args.friction, "--friction")
+    friction = numbers(args.friction, "--friction")
     if friction is not None and len(friction) == 1:
         friction = friction[0]
-    robot = _load_robot(args.robot, friction)
+    robot = load_robot(args.robot, friction)
     common = dict(scheduler=args.scheduler, workers=args.workers, warm_start=args.warm_start,
                   progress=not args.no_progress)
 
@@ -114,8 +118,8 @@ def run(args, usage_error) -> int:
     # map
     scale = math.pi / 180.0 if args.deg else 1.0
     m = robot.nq
-    q0 = np.zeros(m) if args.q0 is None else np.array(_numbers(args.q0, "--q0")) * scale
-    qf = None if args.qf is None else np.array(_numbers(args.qf, "--qf")) * scale
+    q0 = np.zeros(m) if args.q0 is None else np.array(numbers(args.q0, "--q0")) * scale
+    qf = None if args.qf is None else np.array(numbers(args.qf, "--qf")) * scale
     for name, q in (("--q0", q0), ("--qf", qf)):
         if q is not None and len(q) != m:
             raise usage_error(f"{name} has {len(q)} angles; robot {robot.name!r} has {m} joints "
@@ -127,7 +131,7 @@ def run(args, usage_error) -> int:
     span = math.pi / 2 if args.span is None else args.span * scale
     dt_bounds = (0.005, 0.25)
     if args.dt_bounds is not None:
-        dt_bounds = tuple(_numbers(args.dt_bounds, "--dt-bounds"))
+        dt_bounds = tuple(numbers(args.dt_bounds, "--dt-bounds"))
         if not 0 < dt_bounds[0] <= dt_bounds[1]:
             raise usage_error("--dt-bounds must satisfy 0 < MIN <= MAX")
     if args.N < 1:

@@ -40,16 +40,12 @@ from typing import Sequence
 import numpy as np
 
 from .errors import InputError
+from .exit_codes import (EXIT_HANGUP, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK,
+                         EXIT_TERMINATED, EXIT_USAGE)
 
 __all__ = ["main", "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_USAGE", "EXIT_INTERRUPTED",
            "EXIT_TERMINATED", "EXIT_HANGUP"]
 
-EXIT_OK = 0
-EXIT_NOT_CONVERGED = 1
-EXIT_USAGE = 2
-EXIT_INTERRUPTED = 128 + signal.SIGINT   # 130, Ctrl-C
-EXIT_TERMINATED = 128 + signal.SIGTERM   # 143, kill / a job scheduler's stop
-EXIT_HANGUP = 128 + signal.SIGHUP        # 129, the terminal closed
 
 # The signals a solve treats as "stop and keep the best iterate".
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -464,7 +460,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command in ("batch", "map"):
             from ._cli_batch import run
 
-            return run(args, _UsageError)
+            return run(args, _UsageError, load_robot=_load_robot, numbers=_numbers)
         return _replay(args)
     except (_UsageError, InputError) as exc:
         message = " ".join(str(exc).split())  # one line, whatever the message holds
