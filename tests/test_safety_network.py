@@ -44,9 +44,12 @@ def test_replay_page_starts_no_process_and_opens_no_socket(mk2_result, tmp_path,
     monkeypatch.setattr(subprocess, "Popen", no_process)
     me = psutil.Process()
     before = _listening(me.pid)
+    # earlier tests may have left helpers of their own (multiprocessing's resource
+    # tracker after a Dask cluster): only new children count
+    children = {p.pid for p in me.children()}
     path = mk2_result.to_html(tmp_path / "replay.html")
     assert _listening(me.pid) == before
-    assert me.children() == []
+    assert {p.pid for p in me.children()} == children
     html = path.read_text(encoding="utf-8")
     assert html.lstrip().lower().startswith("<!doctype html>")
     # the scene and the animation are in the page: one command per message, several
