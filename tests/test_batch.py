@@ -8,6 +8,7 @@ the tables are checked against the same problems solved here, in this process.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import signal
@@ -77,7 +78,11 @@ def client():
 def test_six_tasks(client, tmp_path):
     tasks = _tasks(tmp_path)
     out = tmp_path / "run"
-    report = batch.run_batch(tasks, ROBOT, out, client=client, progress=False)
+    bar = io.StringIO()  # not a terminal: a line at the start, every 5 s and at the end
+    report = batch.run_batch(tasks, ROBOT, out, client=client, stream=bar)
+    last = bar.getvalue().splitlines()[-1]
+    assert last.startswith("tocopt batch [####") and "6/6 done, 1 failed" in last
+    assert "tasks/s" in last and "left" in last
     rows = _table(out)
     assert [r["id"] for r in rows] == [t.id for t in tasks]
     assert report.ran == 6 and report.skipped == 0 and not report.interrupted
@@ -201,6 +206,30 @@ def test_interrupted_run_resumes_without_duplicates(tmp_path):
     assert {r["id"]: r["t_f"] for r in rows if r["id"] in done} == {r["id"]: r["t_f"] for r in first}
 
 
+def test_existing_scheduler(client, tmp_path):
+    """--scheduler ADDR: the runner connects its own client to a running scheduler."""
+    tasks = _tasks(tmp_path)[:2]
+    out = tmp_path / "run"
+    report = batch.run_batch(tasks, ROBOT, out, scheduler=client.scheduler.address,
+                             progress=False)
+    assert [r["id"] for r in report.rows] == ["a", "b"]
+    assert {r["worker"] for r in report.rows} <= set(client.scheduler_info()["workers"])
+    assert [r["t_f"] for r in report.rows] == [_serial(t).t_final for t in tasks]
+
+
+def test_embedded_cluster_listens_on_loopback_only():
+    with batch.embedded_cluster(2) as c:
+        c.wait_for_workers(2, timeout=60)
+        workers = [psutil.Process(p) for p in c.run(os.getpid).values()]
+        # This process holds the scheduler (and any other cluster of the tests: loopback too).
+        listening = [conn.laddr for proc in [psutil.Process(), *workers]
+                     for conn in proc.net_connections(kind="inet")
+                     if conn.status == psutil.CONN_LISTEN]
+    assert listening and all(addr.ip == "127.0.0.1" for addr in listening), listening
+    gone, alive = psutil.wait_procs(workers, timeout=20)
+    assert not alive
+
+
 def test_bad_rows_reported_before_anything_starts(tmp_path):
     bad_csv = (
         "id,q0,qf,N,dt_min\n"
@@ -321,6 +350,12 @@ def test_map_command(tmp_path):
     assert corner["t_f"] == reference.t_final
     _, _, T = map_grid(rows, (0, 1))
     assert T.shape == (3, 3)
+    # A planar arm without gravity, from rest at (0, 0): the mirror image of a motion is a
+    # motion, so t_f(q1, q2) = t_f(-q1, -q2), which the map must show.
+    mirrored = np.rot90(T, 2)
+    both = ~np.isnan(T) & ~np.isnan(mirrored)
+    assert both.sum() >= 4
+    np.testing.assert_allclose(T[both], mirrored[both], rtol=1e-8)
     if reference.converged:
         assert T[2, 2] == reference.t_final
     else:

@@ -542,9 +542,12 @@ def embedded_cluster(workers: int | None = None, *, scheduler: str | None = None
             yield c
         return
     n = workers or os.cpu_count() or 1
-    # silence_logs: the workers' warnings about tasks cancelled at Ctrl-C are noise.
+    # silence_logs: the workers' warnings about tasks cancelled at Ctrl-C are noise. The
+    # scheduler serves its HTTP routes (health, metrics) even without a dashboard: on a
+    # free port of 127.0.0.1, not on 8787, which another cluster may hold.
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address=None, worker_dashboard_address=None,
+                      scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
                       silence_logs=logging.ERROR) as cluster:
         with Client(cluster) as c:
             c.register_plugin(_IgnoreCtrlC(), name="tocopt-ignore-ctrl-c")
