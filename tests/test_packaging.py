@@ -14,7 +14,9 @@ import pytest
 import tocopt
 from tocopt.examples import EXAMPLES, ROBOTS, ROBOTS_DIR, example_robot, robot_file
 
-REPO = Path(__file__).resolve().parents[1]
+# The clone's root: the first folder above this file with a pyproject.toml (whatever
+# sub-folder of tests/ this file sits in).
+REPO = next(p for p in Path(__file__).resolve().parents if (p / "pyproject.toml").is_file())
 
 
 def test_robot_files_are_package_resources():
