@@ -8,7 +8,7 @@ The gradient comes from Bryson's costate recursion through the exact interval Ja
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -63,7 +63,8 @@ class Objective:
         the residual does not)."""
         self.weights = weights
         dt = float(current.p[-1])
-        return Evaluation(current.p, self.value_of(dt, current.residual), current.residual)
+        # the gradient depends on Q; the iteration that follows linearises afresh
+        return replace(current, J=self.value_of(dt, current.residual), lin=None, gradient=None)
 
     def unpack(self, p: np.ndarray) -> tuple[np.ndarray, float]:
         """(controls (N, m), dt) from p (N m + 1,)."""
