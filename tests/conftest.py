@@ -1,181 +1,21 @@
-"""Shared fixtures for the tocopt test suite.
-
-Fixtures
---------
-mk2_urdf : pathlib.Path
-    ``robots/mk2.urdf``, the Eshed MK2 model of the paper.
-mk2 : tocopt.Robot
-    The MK2 loaded from that URDF (limits and friction from its tags). Session-scoped.
-ur5 : tocopt.Robot
-    The UR5 of ``example-robot-data`` (6 joints, no friction in its URDF). Session-scoped.
-panda : tocopt.Robot
-    The 7-DoF Franka Panda of ``example-robot-data`` with its two prismatic finger joints
-    locked. Session-scoped.
-random_chain_urdf : callable
-    Factory writing a random serial-chain URDF into ``tmp_path`` and returning its path;
-    see :func:`write_random_chain_urdf` for the parameters.
-random_chain : tocopt.Robot
-    A 4-joint random chain (seed 0) from that factory, with friction 0.2 N m s/rad.
-
-Robots are immutable, so the session-scoped ones can be shared by every test; each test
-that needs Pinocchio scratch memory creates its own ``Data``.
-"""
+"""pytest's entry to the fixtures of :mod:`fixtures` (from every test folder), and the
+``slow`` marker of whole solves."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
 
-import numpy as np
 import pytest
 
-import tocopt
-
-ROOT = Path(__file__).parents[1]
-MK2_URDF = ROOT / "robots" / "mk2.urdf"
-
-_AXES = {"x": "1 0 0", "y": "0 1 0", "z": "0 0 1"}
-
-
-def random_box_inertia(rng: np.random.Generator, mass: float) -> tuple[float, float, float]:
-    """Principal moments of a solid box of random size: they satisfy the triangle
-    inequality (Ixx + Iyy >= Izz, ...) by construction, so every draw is physical."""
-    a, b, c = rng.uniform(0.02, 0.3, size=3)
-    return (
-        mass * (b * b + c * c) / 12.0,
-        mass * (a * a + c * c) / 12.0,
-        mass * (a * a + b * b) / 12.0,
-    )
-
-
-def write_random_chain_urdf(
-    path: Path,
-    n_joints: int = 4,
-    seed: int = 0,
-    *,
-    effort: float | Sequence[float] = 10.0,
-    damping: float | Sequence[float] = 0.2,
-    axes: Sequence[str] | None = None,
-    name: str = "random_chain",
-) -> Path:
-    """Write a random fixed-base serial chain of revolute joints as a URDF.
-
-    Parameters
-    ----------
-    path : Path
-        The file to write.
-    n_joints : int
-        Number of revolute joints (one link each).
-    seed : int
-        Seed of the random draws (link lengths, joint origins and orientations, masses,
-        centres of mass, inertias and their orientation, axes).
-    effort, damping : float or sequence of float
-        ``<limit effort>`` [N m] and ``<dynamics damping>`` [N m s/rad], per joint or one
-        for all.
-    axes : sequence of {'x', 'y', 'z'}, optional
-        Joint axes; random among x/y/z if not given.
-    name : str
-        The robot's name.
-
-    Returns
-    -------
-    Path
-        ``path``.
-    """
-    rng = np.random.default_rng(seed)
-    efforts = np.broadcast_to(np.asarray(effort, dtype=float), (n_joints,))
-    dampings = np.broadcast_to(np.asarray(damping, dtype=float), (n_joints,))
-    if axes is None:
-        axes = [str(a) for a in rng.choice(list(_AXES), size=n_joints)]
-    lines = ['<?xml version="1.0"?>', f'<robot name="{name}">', '  <link name="base"/>']
-    parent = "base"
-    previous_length = 0.0
-    for i in range(n_joints):
-        link = f"link{i + 1}"
-        length = rng.uniform(0.1, 0.4)
-        # The joint origin sits at the end of the previous link, turned at random.
-        offset = rng.uniform(-0.05, 0.05, size=3)
-        offset[0] += previous_length
-        rpy = rng.uniform(-np.pi, np.pi, size=3)
-        mass = rng.uniform(0.2, 2.0)
-        com = np.array([length / 2, 0.0, 0.0]) + rng.uniform(-0.03, 0.03, size=3)
-        ixx, iyy, izz = random_box_inertia(rng, mass)
-        inertia_rpy = rng.uniform(-np.pi, np.pi, size=3)  # principal axes turned at random
-        lines += [
-            f'  <joint name="joint{i + 1}" type="revolute">',
-            f'    <parent link="{parent}"/>',
-            f'    <child link="{link}"/>',
-            f'    <origin xyz="{offset[0]:.17g} {offset[1]:.17g} {offset[2]:.17g}" '
-            f'rpy="{rpy[0]:.17g} {rpy[1]:.17g} {rpy[2]:.17g}"/>',
-            f'    <axis xyz="{_AXES[axes[i]]}"/>',
-            f'    <limit effort="{efforts[i]:.17g}" lower="-3.14159265" upper="3.14159265" '
-            'velocity="100"/>',
-            f'    <dynamics damping="{dampings[i]:.17g}" friction="0"/>',
-            "  </joint>",
-            f'  <link name="{link}">',
-            "    <inertial>",
-            f'      <origin xyz="{com[0]:.17g} {com[1]:.17g} {com[2]:.17g}" '
-            f'rpy="{inertia_rpy[0]:.17g} {inertia_rpy[1]:.17g} {inertia_rpy[2]:.17g}"/>',
-            f'      <mass value="{mass:.17g}"/>',
-            f'      <inertia ixx="{ixx:.17g}" ixy="0" ixz="0" iyy="{iyy:.17g}" iyz="0" '
-            f'izz="{izz:.17g}"/>',
-            "    </inertial>",
-            "  </link>",
-        ]
-        parent = link
-        previous_length = length
-    lines.append("</robot>")
-    path = Path(path)
-    path.write_text("\n".join(lines) + "\n")
-    return path
-
-
-@pytest.fixture(scope="session")
-def mk2_urdf() -> Path:
-    """Path of ``robots/mk2.urdf``."""
-    return MK2_URDF
-
-
-@pytest.fixture(scope="session")
-def mk2() -> tocopt.Robot:
-    """The MK2 robot, limits 15/10/5/5/5 N m and friction 0.5 N m s/rad from its URDF."""
-    return tocopt.Robot.from_urdf(MK2_URDF)
-
-
-@pytest.fixture(scope="session")
-def ur5() -> tocopt.Robot:
-    """The UR5 of example-robot-data (friction 0, as its URDF has no damping)."""
-    return tocopt.Robot.from_example_robot_data("ur5")
-
-
-@pytest.fixture(scope="session")
-def panda() -> tocopt.Robot:
-    """The 7-DoF Panda of example-robot-data, fingers locked."""
-    return tocopt.Robot.from_example_robot_data("panda")
-
-
-@pytest.fixture
-def random_chain_urdf(tmp_path):
-    """Factory: ``random_chain_urdf(n_joints=4, seed=0, **kw) -> Path`` in ``tmp_path``.
-
-    Keyword arguments are those of :func:`write_random_chain_urdf` (``effort``,
-    ``damping``, ``axes``, ``name``); each call writes a new file.
-    """
-    counter = iter(range(10**6))
-
-    def make(n_joints: int = 4, seed: int = 0, **kwargs) -> Path:
-        return write_random_chain_urdf(
-            tmp_path / f"chain_{next(counter)}_{n_joints}_{seed}.urdf", n_joints, seed, **kwargs
-        )
-
-    return make
-
-
-@pytest.fixture(scope="session")
-def random_chain(tmp_path_factory) -> tocopt.Robot:
-    """A 4-joint random serial chain (seed 0), effort 10 N m, friction 0.2 N m s/rad."""
-    path = write_random_chain_urdf(tmp_path_factory.mktemp("chain") / "chain.urdf", 4, 0)
-    return tocopt.Robot.from_urdf(path)
+from fixtures import (  # noqa: F401 - fixtures, registered by being imported here
+    mk2,
+    mk2_result,
+    mk2_urdf,
+    panda,
+    random_chain,
+    random_chain_urdf,
+    ur5,
+)
 
 
 def pytest_collection_modifyitems(config, items):

@@ -56,7 +56,7 @@ class Integrator:
         system [1/s] (for a robot the largest eigenvalue of ``M(q)^{-1} K``). RK4 is
         stable for ``h lambda < 2.78``; 0.5 keeps the error of the fast friction transient
         after each control switch at about 1e-7 of its size (measured on the MK2 against
-        DOP853: 7e-7 rad/s final-state error at dt = 0.023 s; ``tests/test_integration.py``).
+        DOP853: 7e-7 rad/s final-state error at dt = 0.023 s; ``tests/unit/test_integration.py``).
         The solver halves it when its DOP853 check finds the gap above tolerance.
     max_substep : float
         Upper bound on the substep [s] regardless of stiffness, for the slow dynamics

@@ -15,7 +15,7 @@ import pytest
 
 import tocopt
 from tocopt.cli import main
-from _fixtures_user import (  # noqa: F401 - fixture
+from fixtures import (  # noqa: F401 - fixture
     MK2_URDF, mk2_result, resimulated_error, run, temp_files, tocopt_command,
 )
 

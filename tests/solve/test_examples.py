@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 import tocopt
-from _fixtures_user import REPO, resimulated_error, run, temp_files
+from fixtures import ROOT, resimulated_error, run, temp_files
 
 EXPECTED = ["controls.png", "positions.png", "replay.html", "result.csv", "result.json", "velocities.png"]
 
@@ -21,9 +21,9 @@ EXPECTED = ["controls.png", "positions.png", "replay.html", "result.csv", "resul
 ])
 def test_example(script, converges, tmp_path):
     out = tmp_path / Path(script).stem
-    proc = run([sys.executable, str(REPO / "examples" / script), str(out)], cwd=tmp_path)
+    proc = run([sys.executable, str(ROOT / "examples" / script), str(out)], cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    if script == "two_link.py" and not (REPO / "robots" / "two_link.urdf").is_file():
+    if script == "two_link.py" and not (ROOT / "robots" / "two_link.urdf").is_file():
         assert "skipped" in proc.stdout
         return
     assert "status: " in proc.stdout and f"written to {out}" in proc.stdout

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from _fixtures_user import mk2_result, temp_files  # noqa: F401 - fixture
+from fixtures import mk2_result, temp_files  # noqa: F401 - fixture
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
 # CI installs Chromium (.ci/run), so there a missing browser is a failure, not a skip.

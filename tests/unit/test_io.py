@@ -13,7 +13,7 @@ import pytest
 
 import tocopt
 import tocopt.io as tio
-from _fixtures_user import MK2_QF, MK2_URDF, mk2_result, temp_files  # noqa: F401 - fixture
+from fixtures import MK2_QF, MK2_URDF, mk2_result, temp_files  # noqa: F401 - fixture
 
 
 def _assert_same(a, b):

@@ -9,7 +9,7 @@ from matplotlib.patches import StepPatch
 from PIL import Image
 
 import tocopt.viz as viz
-from _fixtures_user import mk2_result, temp_files  # noqa: F401 - fixture
+from fixtures import mk2_result, temp_files  # noqa: F401 - fixture
 
 
 def test_controls_are_steps_between_their_bounds(mk2_result):
