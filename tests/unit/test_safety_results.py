@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 import tocopt
-from _fixtures_user import REPO, run, tocopt_command
+from fixtures import TWO_LINK_URDF, run, tocopt_command
 
-TWO_LINK = REPO / "src" / "tocopt" / "robots" / "two_link.urdf"
+TWO_LINK = TWO_LINK_URDF
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 import tocopt
-from _fixtures_user import temp_files, tocopt_command
+from fixtures import temp_files, tocopt_command
 
 # N = 60 with the paper's fixed-cost line search runs for minutes: long enough to be
 # interrupted at any point

@@ -11,7 +11,9 @@ from pathlib import Path
 
 import pytest
 
-SRC = Path(__file__).resolve().parents[1] / "src" / "tocopt"
+from fixtures import ROOT
+
+SRC = ROOT / "src" / "tocopt"
 
 CORE = [
     "tocopt",

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from _fixtures_user import mk2_result  # noqa: F401 - fixture
+
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
 needs_chromium = pytest.mark.skipif(

@@ -8,9 +8,9 @@ import pytest
 
 import tocopt
 from tocopt.robot import MAX_JOINTS
-from _fixtures_user import REPO
+from fixtures import TWO_LINK_URDF
 
-TWO_LINK = (REPO / "src" / "tocopt" / "robots" / "two_link.urdf").read_text()
+TWO_LINK = TWO_LINK_URDF.read_text()
 
 
 def _edited(tmp_path, old: str, new: str):

@@ -15,7 +15,7 @@ import psutil
 import pytest
 
 import tocopt
-from _fixtures_user import mk2_result, tocopt_command  # noqa: F401 - fixture
+from fixtures import tocopt_command
 
 LOOPBACK = {"127.0.0.1", "::1"}
 

@@ -8,7 +8,7 @@ import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 import tocopt.viz
-from _fixtures_user import mk2_result  # noqa: F401 - fixture
+
 
 
 @pytest.mark.parametrize("plot", ["plot_positions", "plot_velocities"])

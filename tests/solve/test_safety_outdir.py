@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 
 from tocopt.cli import safe_folder_name
-from _fixtures_user import REPO, run, tocopt_command
+from fixtures import TWO_LINK_URDF, run, tocopt_command
 
-TWO_LINK = (REPO / "src" / "tocopt" / "robots" / "two_link.urdf").read_text()
+TWO_LINK = TWO_LINK_URDF.read_text()
 
 
 def _urdf_named(folder: Path, name: str) -> Path:
