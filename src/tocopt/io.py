@@ -247,19 +247,27 @@ def _rebuild_robot(system: dict, base_dir: Path | None, where: str):
         friction = system["friction"]
         locked = system.get("locked_joints", [])
         names = system["joint_names"]
+        # recorded since the joint-limits format; older files use the URDF's own
+        vlim = system.get("velocity_limit")
+        if vlim is not None:
+            vlim = [np.inf if v is None else v for v in vlim]
+        plim = None
+        if system.get("position_lower") is not None and system.get("position_upper") is not None:
+            plim = (system["position_lower"], system["position_upper"])
     except KeyError as exc:
         raise InputError(f"{where}: not a complete tocopt result: 'problem.system.{exc.args[0]}' is missing") from None
     try:
         if source.startswith("example-robot-data:"):
             robot = Robot.from_example_robot_data(
-                source.split(":", 1)[1], torque_bounds=bounds, friction=friction
+                source.split(":", 1)[1], torque_bounds=bounds, friction=friction,
+                velocity_limits=vlim, position_limits=plim,
             )
             origin = source
         else:
             urdf = _find_urdf(system, base_dir, where)
             robot = Robot.from_urdf(
                 urdf, torque_bounds=bounds, friction=friction, locked_joints=locked,
-                name=system.get("name"),
+                name=system.get("name"), velocity_limits=vlim, position_limits=plim,
             )
             origin = str(urdf)
     except InputError as exc:
@@ -340,6 +348,8 @@ def solution_from_dict(data: Any, *, where: str = "result", base_dir: str | os.P
             integrator=Integrator(**integ),
             jacobians=pd.get("jacobians", "analytic"),
             check_feasibility=False,
+            # files written before joint limits were enforced: the old problem
+            state_limits=bool(pd.get("state_limits", False)),
         )
     except InputError as exc:
         raise InputError(f"{where}: the recorded problem cannot be rebuilt: {exc}") from None

@@ -141,6 +141,13 @@ class TimeOptimalProblem:
     check_feasibility : bool
         For robots: refuse goals outside the joint ranges and poses the motors cannot hold
         against gravity (:class:`InfeasibleProblemError`).
+    state_limits : bool or None
+        For robots (default True): hold every joint inside its range
+        ``robot.position_lower/upper`` and below its speed limit
+        ``robot.velocity_limit`` over the whole motion (at the knots and between them;
+        see :mod:`tocopt.constraints`). ``False`` or ``None``: torque bounds only, the
+        behaviour of tocopt before joint limits were enforced. Ignored (False) for an
+        :class:`ODESystem`.
 
     Raises
     ------
@@ -159,6 +166,7 @@ class TimeOptimalProblem:
     integrator: Integrator = field(default_factory=Integrator)
     jacobians: str = "analytic"
     check_feasibility: bool = True
+    state_limits: Any = True
     x0: np.ndarray = field(init=False, repr=False)
     xf: np.ndarray = field(init=False, repr=False)
     u_lower: np.ndarray = field(init=False, repr=False)
@@ -224,6 +232,18 @@ class TimeOptimalProblem:
             listing = ", ".join(f"'{names[i]}' [{ul[i]:g}, {uu[i]:g}]" for i in bad)
             raise InputError(f"control bounds need lower < upper; {listing}")
 
+        if self.state_limits is None:
+            set_("state_limits", False)
+        elif isinstance(self.state_limits, (bool, np.bool_)):
+            set_("state_limits", bool(self.state_limits) and is_robot)
+        else:
+            raise InputError(
+                f"state_limits must be True (enforce the joint ranges and speed limits) or "
+                f"False/None (torque bounds only), got {self.state_limits!r}"
+            )
+        if self.state_limits:
+            self._check_state_limits(system, x0[:m], xf[:m], v0, vf)
+
         set_("x0", frozen(x0))
         set_("xf", frozen(xf))
         set_("u_lower", frozen(ul))
@@ -244,6 +264,28 @@ class TimeOptimalProblem:
         else:
             stiff = dyn.stiffness(np.stack((x0, xf)))
         set_("stiffness", float(stiff))
+
+    @staticmethod
+    def _check_state_limits(robot, q0, qf, v0, vf) -> None:
+        """Start and goal inside the limits that the solve will enforce (InputError)."""
+        names = robot.joint_names
+        lo, hi, vmax = robot.position_lower, robot.position_upper, robot.velocity_limit
+        for label, q in (("q0", q0), ("qf", qf)):
+            for i in range(len(q)):
+                if not (lo[i] <= q[i] <= hi[i]):
+                    raise InputError(
+                        f"{label}[{i}] = {q[i]:.6g} rad for joint '{names[i]}' is outside its "
+                        f"range [{lo[i]:.6g}, {hi[i]:.6g}] rad; move it inside, widen the "
+                        "range (position_limits=...) or pass state_limits=False"
+                    )
+        for label, v in (("v0", v0), ("vf", vf)):
+            for i in range(len(v)):
+                if abs(v[i]) > vmax[i]:
+                    raise InputError(
+                        f"{label}[{i}] = {v[i]:.6g} rad/s for joint '{names[i]}' is above its "
+                        f"speed limit {vmax[i]:.6g} rad/s; lower it, raise the limit "
+                        "(velocity_limits=...) or pass state_limits=False"
+                    )
 
     @staticmethod
     def _check_robot_feasibility(robot, q0, qf, ul, uu, v0, vf) -> None:
@@ -293,7 +335,7 @@ class TimeOptimalProblem:
             robot=self.robot, q0=self.q0, qf=self.qf, N=self.N, dt_bounds=self.dt_bounds,
             v0=self.v0, vf=self.vf, control_bounds=self.control_bounds,
             integrator=self.integrator, jacobians=self.jacobians,
-            check_feasibility=self.check_feasibility,
+            check_feasibility=self.check_feasibility, state_limits=self.state_limits,
         )
         args.update(changes)
         return TimeOptimalProblem(**args)
@@ -322,6 +364,22 @@ class TimeOptimalProblem:
     def num_variables(self) -> int:
         """N m + 1."""
         return self.N * self.m + 1
+
+    def constraints(self) -> tuple:
+        """The path-constraint kinds this problem enforces (see :mod:`tocopt.constraints`):
+        joint ranges and speed limits when ``state_limits`` is on, else none."""
+        if not self.state_limits:
+            return ()
+        from .constraints import JointRange, JointSpeed
+
+        kinds = []
+        rng = JointRange.of(self.robot)
+        if rng is not None:
+            kinds.append(rng)
+        spd = JointSpeed.of(self.robot)
+        if spd is not None:
+            kinds.append(spd)
+        return tuple(kinds)
 
     def workspace(self) -> Workspace:
         """This thread's scratch workspace (created on first use)."""
@@ -402,4 +460,5 @@ class TimeOptimalProblem:
                 "substeps_fixed": self.integrator.substeps_fixed,
             },
             "jacobians": self.jacobians,
+            "state_limits": bool(self.state_limits),
         }

@@ -114,6 +114,12 @@ def _urdf_has_continuous_or_floating(path: Path, locked: Sequence[str] = ()) -> 
                     "revolute joint needs <limit effort lower upper velocity> (effort is "
                     "its torque bound in N m)"
                 )
+            if limit.get("velocity") is None:
+                raise InputError(
+                    f"{path}: joint '{joint.get('name')}' has no <limit velocity=...>; URDF "
+                    "parsers require it (rad/s): give the joint's speed limit, or "
+                    "velocity=\"0\" for none"
+                )
             try:
                 negative = float(effort) < 0
             except ValueError:
@@ -147,7 +153,12 @@ class Robot:
     friction : ndarray, shape (m,)
         Viscous friction coefficients K [N m s/rad], >= 0.
     position_lower, position_upper : ndarray, shape (m,)
-        Joint ranges from the URDF [rad].
+        Joint ranges [rad]: the URDF's ``<limit lower upper>`` or the
+        ``position_limits`` override.
+    velocity_limit : ndarray, shape (m,)
+        Joint speed limits ``|v_i| <= velocity_limit[i]`` [rad/s]: the URDF's
+        ``<limit velocity>`` or the ``velocity_limits`` override. ``inf`` where the URDF
+        gives none (a missing or zero ``velocity`` attribute, which Pinocchio reads as 0).
     package_dirs : tuple of str
         Folders where ``package://`` meshes are found (for replay).
     """
@@ -164,6 +175,7 @@ class Robot:
     package_dirs: tuple[str, ...] = ()
     urdf_path: str | None = None
     overrides: dict = field(default_factory=dict)
+    velocity_limit: Any = None
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -177,6 +189,8 @@ class Robot:
         package_dirs: Sequence[str | os.PathLike] = (),
         locked_joints: Sequence[str] = (),
         name: str | None = None,
+        velocity_limits: Sequence[float] | None = None,
+        position_limits: tuple[Sequence[float], Sequence[float]] | None = None,
     ) -> "Robot":
         """Load a fixed-base arm from a URDF file.
 
@@ -197,6 +211,12 @@ class Robot:
             Joints frozen at their neutral position (e.g. a gripper's fingers).
         name : str, optional
             Overrides the URDF's robot name.
+        velocity_limits : sequence of float, shape (m,), optional
+            Joint speed limits [rad/s], each > 0 (``inf`` for none); default: each
+            joint's ``<limit velocity>``, where a missing or zero value means no limit.
+        position_limits : (lower, upper), each shape (m,), optional
+            Joint ranges [rad], lower <= upper; default: each joint's
+            ``<limit lower upper>``.
 
         Raises
         ------
@@ -230,6 +250,8 @@ class Robot:
             package_dirs=tuple(dirs),
             urdf_path=str(p.resolve()),
             locked_joints=tuple(locked_joints),
+            velocity_limits=velocity_limits,
+            position_limits=position_limits,
         )
 
     @classmethod
@@ -240,6 +262,8 @@ class Robot:
         torque_limits: Sequence[float] | None = None,
         torque_bounds: tuple[Sequence[float], Sequence[float]] | None = None,
         friction: Sequence[float] | float | None = None,
+        velocity_limits: Sequence[float] | None = None,
+        position_limits: tuple[Sequence[float], Sequence[float]] | None = None,
     ) -> "Robot":
         """Load a standard arm shipped by ``example-robot-data``.
 
@@ -247,9 +271,9 @@ class Robot:
         ----------
         name : {'ur3', 'ur5', 'ur10', 'panda'}
             ``panda`` is the 7-DoF arm: its two finger joints are locked.
-        torque_limits, torque_bounds, friction
+        torque_limits, torque_bounds, friction, velocity_limits, position_limits
             As in :meth:`from_urdf`. These URDFs have zero damping, so friction defaults
-            to 0 unless given.
+            to 0 unless given; their ranges and speed limits are the manufacturers'.
         """
         key = str(name).lower()
         if key not in EXAMPLE_ROBOTS:
@@ -268,6 +292,8 @@ class Robot:
             package_dirs=[str(root.parent.parent), str(root.parent), str(root)],
             locked_joints=locked,
             name=key,
+            velocity_limits=velocity_limits,
+            position_limits=position_limits,
         )
         object.__setattr__(robot, "source", f"example-robot-data:{key}")
         return robot
@@ -299,6 +325,8 @@ class Robot:
         package_dirs=(),
         urdf_path=None,
         locked_joints=(),
+        velocity_limits=None,
+        position_limits=None,
     ) -> "Robot":
         _check_joints(model, source)
         m = model.nv
@@ -350,14 +378,52 @@ class Robot:
                 f"friction must be finite and >= 0 N m s/rad on every joint, got {K.tolist()}"
             )
 
-        # Joint ranges from the URDF: lower <= upper, or no configuration is admissible.
-        lo, hi = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
+        # Joint ranges: lower <= upper, or no configuration is admissible.
+        if position_limits is not None:
+            if not hasattr(position_limits, "__len__") or len(position_limits) != 2:
+                raise InputError(
+                    "position_limits must be a pair (lower, upper) of per-joint lists [rad]"
+                )
+            lo = finite_vector(position_limits[0], m, "position_limits lower", " [rad]")
+            hi = finite_vector(position_limits[1], m, "position_limits upper", " [rad]")
+            what = "position_limits"
+        else:
+            lo, hi = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
+            what = "<limit lower> <= <limit upper>"
         reversed_ = [i for i in range(m) if not lo[i] <= hi[i]]
         if reversed_:
             listing = ", ".join(f"'{names[i]}' [{lo[i]:g}, {hi[i]:g}]" for i in reversed_)
             raise InputError(
-                f"{source}: joint ranges need <limit lower> <= <limit upper> (rad); {listing}"
+                f"{source}: joint ranges need lower <= upper ({what}, rad); {listing}"
             )
+
+        # Speed limits. A URDF without <limit velocity> (or with velocity="0") gives 0 in
+        # Pinocchio; that is read as "no limit" (inf), not as a joint that cannot move.
+        if velocity_limits is not None:
+            try:
+                vmax = np.array(velocity_limits, dtype=float)
+            except (TypeError, ValueError):
+                raise InputError(
+                    f"velocity_limits must be a list of {m} numbers [rad/s], got "
+                    f"{velocity_limits!r}"
+                ) from None
+            if vmax.ndim == 0 and m == 1:
+                vmax = vmax.reshape(1)
+            if vmax.shape != (m,):
+                raise InputError(
+                    f"velocity_limits must have {m} entries (one per joint [rad/s]), got "
+                    f"shape {vmax.shape}"
+                )
+            bad = [i for i in range(m) if not vmax[i] > 0]  # also catches NaN
+            if bad:
+                listing = ", ".join(f"'{names[i]}' = {vmax[i]:g}" for i in bad)
+                raise InputError(
+                    f"velocity_limits must be > 0 rad/s on every joint (inf for none); "
+                    f"{listing}"
+                )
+        else:
+            vmax = np.array(model.velocityLimit, dtype=float)
+            vmax[~(vmax > 0)] = np.inf
 
         # Every body's inertia must be physical: mass >= 0 and principal moments that are
         # >= 0 and satisfy the triangle inequality (I1 + I2 >= I3). Pinocchio accepts any
@@ -390,6 +456,10 @@ class Robot:
             "torque_upper": upper.tolist(),
             "friction": K.tolist(),
             "locked_joints": list(locked_joints),
+            "position_lower": lo.tolist(),
+            "position_upper": hi.tolist(),
+            # JSON has no inf: None stands for "no speed limit" on that joint
+            "velocity_limit": [float(x) if np.isfinite(x) else None for x in vmax],
         }
         return cls(
             model=model,
@@ -399,8 +469,9 @@ class Robot:
             torque_lower=frozen(lower),
             torque_upper=frozen(upper),
             friction=frozen(K),
-            position_lower=frozen(model.lowerPositionLimit),
-            position_upper=frozen(model.upperPositionLimit),
+            position_lower=frozen(lo),
+            position_upper=frozen(hi),
+            velocity_limit=frozen(vmax),
             package_dirs=tuple(package_dirs),
             urdf_path=urdf_path,
             overrides=overrides,

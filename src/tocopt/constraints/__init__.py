@@ -1,0 +1,13 @@
+"""Path constraints on the motion (joint ranges, joint speeds; clearance later).
+
+See :mod:`tocopt.constraints.base` for the concept: each kind gives values ``g(x) <= 0``
+and ``dg/dx``; :class:`ConstraintSet` samples them along the motion and turns them into
+the Gauss-Newton QP's linear inequalities.
+"""
+
+from .base import ConstraintLinearization, ConstraintSet, ConstraintValues, PathConstraint
+from .joint_range import JointRange
+from .joint_speed import JointSpeed
+
+__all__ = ["PathConstraint", "ConstraintSet", "ConstraintValues", "ConstraintLinearization",
+           "JointRange", "JointSpeed"]

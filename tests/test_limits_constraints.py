@@ -1,0 +1,144 @@
+"""Joint ranges and speed limits: data, validation and the constraint Jacobians.
+
+References: the URDF's own numbers (read with ElementTree, not Pinocchio) and central
+differences of the constraint values through the fixed-step rollout.
+"""
+
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+import tocopt
+from tocopt.constraints import ConstraintSet, JointRange, JointSpeed
+
+UR5_Q0 = np.array([0.0, -1.2, 1.2, 0.0, 0.0, 0.0])
+UR5_QF = UR5_Q0 + np.array([1.0, -0.8, 0.8, 0.0, 0.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return tocopt.Robot.from_example_robot_data("ur5", friction=0.5)
+
+
+def _urdf_limits(path):
+    root = ET.parse(path).getroot()
+    out = {}
+    for j in root.iter("joint"):
+        lim = j.find("limit")
+        if j.get("type") == "revolute" and lim is not None:
+            out[j.get("name")] = {k: float(v) for k, v in lim.attrib.items()}
+    return out
+
+
+def test_urdf_speed_limits_are_read(ur5):
+    limits = _urdf_limits(ur5.urdf_path)
+    for i, name in enumerate(ur5.joint_names):
+        assert ur5.velocity_limit[i] == limits[name]["velocity"]
+        assert ur5.position_lower[i] == limits[name]["lower"]
+        assert ur5.position_upper[i] == limits[name]["upper"]
+
+
+def test_overrides_and_record(ur5):
+    r = tocopt.Robot.from_example_robot_data(
+        "ur5", friction=0.5, velocity_limits=[2, 2, 2, 3, 3, np.inf],
+        position_limits=([-1] * 6, [1.5] * 6))
+    assert r.velocity_limit.tolist() == [2, 2, 2, 3, 3, np.inf]
+    assert r.position_upper.tolist() == [1.5] * 6
+    d = r.describe()
+    assert d["velocity_limit"] == [2, 2, 2, 3, 3, None]
+    assert d["position_lower"] == [-1] * 6
+
+
+@pytest.mark.parametrize("bad, what", [
+    ([2, 2, 0, 3, 3, 3], "'elbow_joint' = 0"),
+    ([2, 2, 2, -1, 3, 3], "'wrist_1_joint' = -1"),
+    ([2, 2, 2, 3, 3, np.nan], "'wrist_3_joint' = nan"),
+    ([2, 2, 2], "must have 6 entries"),
+])
+def test_bad_speed_limits(bad, what):
+    with pytest.raises(tocopt.InputError, match=what):
+        tocopt.Robot.from_example_robot_data("ur5", velocity_limits=bad)
+
+
+def test_bad_position_limits():
+    with pytest.raises(tocopt.InputError, match="'shoulder_pan_joint'"):
+        tocopt.Robot.from_example_robot_data("ur5", position_limits=([1] + [-1] * 5, [0] * 6))
+    with pytest.raises(tocopt.InputError, match="pair"):
+        tocopt.Robot.from_example_robot_data("ur5", position_limits=[0] * 6)
+
+
+def test_missing_urdf_speed_is_no_limit(tmp_path):
+    from pathlib import Path
+    path = Path(__file__).parents[1] / "robots" / "two_link.urdf"
+    # URDF parsers require the attribute; velocity="0" is the URDF way to say "none"
+    text = path.read_text().replace(' velocity="100"', ' velocity="0"')
+    p = tmp_path / "nospeed.urdf"
+    p.write_text(text)
+    r = tocopt.Robot.from_urdf(p)
+    assert np.all(np.isinf(r.velocity_limit))
+    assert JointSpeed.of(r) is None
+    assert r.describe()["velocity_limit"] == [None, None]
+    missing = tmp_path / "missing.urdf"
+    missing.write_text(path.read_text().replace(' velocity="100"', "", 1))
+    with pytest.raises(tocopt.InputError, match="joint 'shoulder' has no <limit velocity"):
+        tocopt.Robot.from_urdf(missing)
+
+
+def test_start_goal_outside_limits(ur5):
+    with pytest.raises(tocopt.InputError, match="v0.*'shoulder_lift_joint'.*above its speed limit"):
+        tocopt.TimeOptimalProblem(ur5, UR5_Q0, UR5_QF, v0=[0, 3.3, 0, 0, 0, 0])
+    with pytest.raises(tocopt.InputError, match="vf.*'wrist_3_joint'"):
+        tocopt.TimeOptimalProblem(ur5, UR5_Q0, UR5_QF, vf=[0, 0, 0, 0, 0, -3.5])
+    # the old behaviour on request
+    tocopt.TimeOptimalProblem(ur5, UR5_Q0, UR5_QF, v0=[0, 3.3, 0, 0, 0, 0], state_limits=False)
+    narrow = tocopt.Robot.from_example_robot_data(
+        "ur5", position_limits=([-1] * 6, [1.5] * 6))
+    with pytest.raises(tocopt.InputError, match="qf\\[1\\].*'shoulder_lift_joint'.*outside"):
+        tocopt.TimeOptimalProblem(narrow, [0, -1, 1.2, 0, 0, 0], [0, -2, 1.2, 0, 0, 0])
+    with pytest.raises(tocopt.InputError, match="state_limits must be"):
+        tocopt.TimeOptimalProblem(ur5, UR5_Q0, UR5_QF, state_limits="yes")
+
+
+def test_constraint_jacobians_match_central_differences(ur5):
+    """dg/dp at knots and at interior substep samples against central differences of
+    the same samples' g through the substep rollout."""
+    problem = tocopt.TimeOptimalProblem(ur5, UR5_Q0, UR5_QF, N=6)
+    cs = ConstraintSet(problem.constraints())
+    rng = np.random.default_rng(3)
+    U = rng.uniform(-0.6, 0.6, (6, 6)) * problem.u_upper
+    dt = 0.031
+    cv = cs.evaluate(problem, U, dt)
+    assert cv.S > 1
+    lin = problem.linearize(U, dt)
+    cl = cs.linearize(problem, U, dt, cv, lin, all_rows=True)
+    interior = (cl.samples % cv.S) != 0
+    assert interior.any() and (~interior).any()
+    p = np.concatenate((U.ravel(), [dt]))
+    S = cv.S
+
+    def g_at(pp):
+        Uq, t = pp[:-1].reshape(6, 6), pp[-1]
+        # the same substep index: hold S fixed (the map is piecewise in S)
+        from tocopt.integration import rollout
+        X = rollout(problem.workspace().dynamics, np.array(problem.x0),
+                    np.repeat(Uq, S, axis=0), t / S, 1)
+        return cs.raw_values(X[cl.samples])[np.arange(cl.rows.size), cl.rows]
+
+    G_fd = np.empty_like(cl.G)
+    for i in range(p.size):
+        h = 1e-6 * max(1.0, abs(p[i]))
+        e = np.zeros_like(p)
+        e[i] = h
+        G_fd[:, i] = (g_at(p + e) - g_at(p - e)) / (2 * h)
+    scale = np.abs(G_fd).max(axis=1, keepdims=True)
+    assert np.max(np.abs(cl.G - G_fd) / scale) < 1e-6
+    assert np.allclose(g_at(p), cl.g)
+
+
+def test_substep_rollout_is_the_rollout(ur5):
+    problem = tocopt.TimeOptimalProblem(ur5, UR5_Q0, UR5_QF, N=5)
+    cs = ConstraintSet(problem.constraints())
+    U = np.full((5, 6), 10.0)
+    cv = cs.evaluate(problem, U, 0.02)
+    assert np.array_equal(cv.X_sub[:: cv.S], problem.rollout(U, 0.02))
