@@ -186,6 +186,7 @@ def solution_to_dict(solution) -> dict:
                 "wall_time": float(solution.wall_time),
                 "weights": np.asarray(solution.weights, dtype=float),
                 "history": [rec.to_dict() for rec in solution.history],
+                "limits": None if solution.limits is None else solution.limits.to_dict(),
             },
         }
     )
@@ -311,6 +312,7 @@ def solution_from_dict(data: Any, *, where: str = "result", base_dir: str | os.P
     """
     from .integration import Integrator
     from .problem import TimeOptimalProblem
+    from .constraints.report import LimitsReport
     from .solution import FinalStateError, IterationRecord, Solution, Status
 
     if not isinstance(data, dict) or data.get("format") != FORMAT:
@@ -390,6 +392,7 @@ def solution_from_dict(data: Any, *, where: str = "result", base_dir: str | os.P
             weights=weights,
             settings=dict(_get(data, "settings", where)),
             initial_guess=dict(_get(data, "initial_guess", where)),
+            limits=None if res.get("limits") is None else LimitsReport.from_dict(res["limits"]),
         )
     except KeyError as exc:
         raise InputError(f"{where}: not a complete tocopt result: 'result.{exc.args[0]}' is missing") from None

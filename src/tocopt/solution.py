@@ -172,6 +172,10 @@ class Solution:
     weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
     settings: dict = field(default_factory=dict)
     initial_guess: dict = field(default_factory=dict)
+    #: the joint limits of the DOP853 re-simulation (20 samples per interval): a
+    #: :class:`tocopt.constraints.LimitsReport`, or None if the problem did not enforce
+    #: them (``tocopt.constraints.solution_limits(sol)`` measures them anyway)
+    limits: Any = None
 
     @property
     def t_final(self) -> float:
@@ -213,7 +217,15 @@ class Solution:
             f"{e.velocity:.2e} rad/s; integration error {e.integration:.1e}\n"
             f"iterations: {self.iterations}, rollouts: {self.rollouts}, linearisations: "
             f"{self.linearizations}, wall time: {self.wall_time:.2f} s"
+            + self._limits_summary()
         )
+
+    def _limits_summary(self) -> str:
+        if self.limits is None:
+            if getattr(self.problem, "is_robot", False):
+                return "\njoint ranges and speed limits: not enforced (state_limits=False)"
+            return ""
+        return "\njoint limits (DOP853, 20 samples per interval):\n" + "\n".join(self.limits.lines())
 
     # ------------------------------------------------------------------ user side
     def save(self, path) -> "Path":

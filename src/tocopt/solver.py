@@ -8,6 +8,14 @@ iterate. The result is checked by re-simulating the controls with DOP853: a solu
 between the fixed-step and the re-simulated final state is itself above half the
 tolerance, the RK4 substep is halved (up to three times) and the solve continues; the
 returned ``Solution.problem`` then carries the finer integrator.
+
+Path constraints (the joint ranges and speed limits of a problem with
+``state_limits=True``) are the problem's :class:`tocopt.constraints.ConstraintSet`: the
+loop hands their linearisation to the Gauss-Newton QP as rows and their violation to the
+line search's merit, never looking at a kind. ``converged`` also requires the DOP853
+re-simulation, sampled at 20 points per interval, to be within every limit; where it is
+not (an overshoot between RK4 substeps), the offending rows are tightened by a margin
+and the solve continues (up to ``max_tightenings`` times).
 """
 
 from __future__ import annotations
@@ -21,7 +29,9 @@ import numpy as np
 
 from .errors import InputError
 from .methods.conjugate import conjugate_direction
-from .methods.gauss_newton import GaussNewtonQP
+from .constraints import ConstraintSet, limits_report
+from .constraints.report import DENSE_POINTS
+from .methods.gauss_newton import GaussNewtonQP, QPRows
 from .methods.gradient import clip, projected_direction
 from .methods.linesearch import line_search, trust_region_alpha
 from .methods.objective import Evaluation, Objective
@@ -105,7 +115,12 @@ class _Solver:
         self.m = problem.m
         self.N = problem.N
         self.weights = settings.initial_weights(problem.n)
-        self.obj = Objective(problem, self.weights, settings.jacobians)
+        self.cs = ConstraintSet(problem.constraints()) if problem.is_robot else ConstraintSet(())
+        self.obj = Objective(problem, self.weights, settings.jacobians, constraints=self.cs,
+                             rho=float(self.weights.max()))
+        self.tightenings = 0
+        self.max_tightenings = 6
+        self._dense: tuple | None = None  # (p, t_dense, X_dense) of the last DOP853 check
         self.qp = GaussNewtonQP(problem.num_variables, problem.n, settings.gauss_newton)
         umax = np.maximum(np.abs(problem.u_lower), np.abs(problem.u_upper))
         self.du_max = settings.trust_region.du_fraction * umax
@@ -147,13 +162,22 @@ class _Solver:
                          min_step=self.settings.switching.tol)
         return ls, d
 
+    def _rows(self, current: Evaluation) -> QPRows | None:
+        """The path constraints' working set at ``current`` as QP rows ``G dp <= -g``."""
+        if current.clin is None or current.clin.G.shape[0] == 0:
+            return None
+        # elastic price per unit of violation left (see GaussNewtonQP): the merit's slope
+        # at the largest violation
+        viol = max(float(current.clin.g.max()), 0.0)
+        return QPRows(current.clin.G, -current.clin.g, rho=max(1.0, 2.0 * self.obj.rho * viol))
+
     def _gn_iteration(self, current: Evaluation):
         if current.lin is None:
             current = self.obj.linearize(current.p)
         S = current.lin.final_state_jacobian()
         lower, upper = self._step_box(current.p)
         d = self.qp.step(S, current.residual, self.weights, self.N, lower, upper,
-                         scale=max(1.0, abs(current.J)))
+                         scale=max(1.0, abs(current.J)), rows=self._rows(current))
         alpha_max = trust_region_alpha(d, self.du_max, self.ddt_max, self.m)
         gls = self.settings.gn_line_search
         if gls.kind == "backtracking" and gls.expand is not None:
@@ -195,10 +219,16 @@ class _Solver:
         S = current.lin.final_state_jacobian()
         lower, upper = self._step_box(current.p)
         d = self._check_qp.step(S, current.residual, self.weights, self.N, lower, upper,
-                                scale=max(1.0, abs(current.J)))
+                                scale=max(1.0, abs(current.J)), rows=self._rows(current))
         if not self._check_qp.solved:
             return np.inf  # nothing certified: do not call it an optimum
-        return self._check_qp.predicted_decrease(S, current.residual, self.weights, self.N, d)
+        gain = self._check_qp.predicted_decrease(S, current.residual, self.weights, self.N, d)
+        if current.violation > 0:
+            # the step also removes the linearised violation: the merit falls by that too
+            rows = self._rows(current)
+            left = np.square(np.maximum(current.clin.g + current.clin.G @ d, 0.0)).sum() if rows else 0.0
+            gain += self.obj.rho * (current.violation - left)
+        return gain
 
     # ------------------------------------------------------------------ one stage
     def _stage(self, current: Evaluation, stage: int, start_with_cg: bool) -> tuple[Evaluation, bool]:
@@ -275,7 +305,8 @@ class _Solver:
                         status = Status.UNREACHABLE
                         message += (f" with dt at its upper bound and the goal not reached "
                                     f"(residual {r.max():.3g}): it is likely out of reach "
-                                    f"within N * dt_max = {self.N * dt:.4g} s")
+                                    f"within N * dt_max = {self.N * dt:.4g} s"
+                                    + self._binding_limits())
                     break
                 # the re-simulated final state decides; the fixed-step one can only differ
                 # from it by the integration error
@@ -283,6 +314,15 @@ class _Solver:
                 r_ref = np.abs(err.residual_resimulated)
                 if np.all(r_ref <= self.tol):
                     status, message = self._optimality(current)
+                    if status is Status.CONVERGED and self.cs:
+                        decision = self._limits_decision(current)
+                        if decision == "tightened":
+                            current = self.obj.evaluate(current.p)
+                            self.current = current
+                            stage += 1
+                            continue
+                        if decision is not None:
+                            status, message = Status.STALLED, decision
                     break
                 r = np.abs(current.residual)
                 gap = np.abs(err.residual - err.residual_resimulated)
@@ -303,7 +343,8 @@ class _Solver:
                     if at_dt_max:
                         status = Status.UNREACHABLE
                         message = (f"goal not reached within N * dt_max = {self.N * dt:.4g} s: "
-                                   f"residual {r.max():.3g} with dt at its upper bound")
+                                   f"residual {r.max():.3g} with dt at its upper bound"
+                                   + self._binding_limits())
                     else:
                         status = Status.STALLED
                         message = (f"final-state residual {r.max():.3g} above tolerance at the "
@@ -313,8 +354,11 @@ class _Solver:
                 growth[r <= pen.target * self.tol] = 1.0
                 self.weights = np.minimum(self.weights * growth, pen.q_max)
                 self.obj.weights = self.weights
+                self.obj.rho = float(self.weights.max())
                 # J changed with Q: re-evaluate the iterate at the new weights
-                current = Evaluation(current.p, self.obj.value_of(dt, current.residual), current.residual)
+                current = Evaluation(current.p, self.obj.value_of(dt, current.residual, current.violation),
+                                     current.residual, violation=current.violation,
+                                     cvals=current.cvals)
                 self.current = current
                 stage += 1
         except KeyboardInterrupt:
@@ -323,6 +367,48 @@ class _Solver:
             current = self.current
             status, message = Status.INTERRUPTED, "interrupted by the user; best iterate so far"
         return self._solution(current, status, message)
+
+    def _limits_decision(self, current: Evaluation) -> str | None:
+        """The DOP853 check of the path constraints at a converged iterate.
+
+        None: within every limit. ``"tightened"``: a row overshoots between the samples
+        and its margin was raised (solve on). Otherwise the message of a failed check.
+        """
+        t, X = self._dense_states(current)
+        chk = self.cs.check(t, X)
+        if chk["ok"]:
+            return None
+        sampled = self.cs.raw_values(current.cvals.X_sub).max(axis=0) if current.cvals is not None \
+            else np.full(self.cs.rows, -np.inf)
+        i = int(np.argmax(chk["excess"] / self.cs.tolerance))
+        where = f"{self.cs.labels[i]} exceeded by {chk['worst'][i]:.3g} at t = {chk['time'][i]:.4f} s"
+        if self.tightenings < self.max_tightenings and self.cs.tighten(chk["worst"], sampled):
+            self.tightenings += 1
+            log.info("limit violated between samples (%s): margin raised", where)
+            return "tightened"
+        return (f"the re-simulated motion leaves a limit: {where} (after "
+                f"{self.tightenings} tightenings)")
+
+    def _binding_limits(self) -> str:
+        """', held by ...': the path-constraint rows with the largest multipliers in the
+        last Gauss-Newton QP (what keeps the goal out of reach), or ''."""
+        lam = self.qp.last_multipliers
+        cur = getattr(self, "current", None)
+        if not (self.cs and lam.size and cur is not None and cur.clin is not None
+                and cur.clin.rows.size == lam.size and lam.max() > 0):
+            return ""
+        rows = cur.clin.rows
+        per_row: dict[int, float] = {}
+        for r, l in zip(rows, lam):
+            per_row[int(r)] = per_row.get(int(r), 0.0) + float(l)
+        top = sorted(per_row.items(), key=lambda kv: -kv[1])[:2]
+        names = " and ".join(self.cs.labels[r] for r, _ in top)
+        return f"; binding: {names}"
+
+    def _dense_states(self, current: Evaluation):
+        if self._dense is None or not np.array_equal(self._dense[0], current.p):
+            self._final_state_error(current)
+        return self._dense[1], self._dense[2]
 
     def _optimality(self, current: Evaluation) -> tuple[Status, str]:
         """CONVERGED if no Gauss-Newton step still predicts a real decrease, else STALLED."""
@@ -350,7 +436,8 @@ class _Solver:
         )
         self.problem = self.problem.replace(integrator=finer)
         old = self.obj
-        self.obj = Objective(self.problem, self.weights, self.settings.jacobians)
+        self.obj = Objective(self.problem, self.weights, self.settings.jacobians,
+                             constraints=self.cs, rho=old.rho)
         self.obj.rollouts, self.obj.linearizations = old.rollouts, old.linearizations
         self.refinements += 1
         self._checked = None
@@ -361,7 +448,11 @@ class _Solver:
         if self._checked is not None and np.array_equal(self._checked[0], current.p):
             return self._checked[1]
         U, dt = self.obj.unpack(current.p)
-        X_ref, _, _ = self.problem.resimulate(U, dt, rtol=1e-10, atol=1e-12)
+        # with path constraints the same DOP853 run samples the motion for their check
+        dense = DENSE_POINTS if self.cs else 0
+        X_ref, t_d, X_d = self.problem.resimulate(U, dt, dense_points=dense, rtol=1e-10, atol=1e-12)
+        if dense:
+            self._dense = (current.p.copy(), t_d, X_d)
         xf = np.array(self.problem.xf)
         res_ref = X_ref[-1] - xf
         m = self.problem.m if self.problem.is_robot else self.problem.n
@@ -391,7 +482,16 @@ class _Solver:
             np.all(np.abs(err.residual_resimulated) <= self.tol)
         ):  # pragma: no cover - guarded in run(); kept as the last line of defence
             status, message = Status.STALLED, "re-simulated final state above tolerance"
+        limits = None
+        if self.cs:
+            t_d, X_d = self._dense_states(current)
+            margins = {self.cs.labels[i]: float(self.cs.margin[i])
+                       for i in np.flatnonzero(self.cs.margin)}
+            limits = limits_report(self.problem.robot, t_d, X_d, margins=margins)
+            if status is Status.CONVERGED and not limits.within:  # pragma: no cover - guarded
+                status, message = Status.STALLED, f"re-simulated motion leaves a limit: {limits.worst}"
         return Solution(
+            limits=limits,
             problem=self.problem,
             controls=U.copy(),
             dt=dt,

@@ -8,6 +8,8 @@ the Gauss-Newton QP's linear inequalities.
 from .base import ConstraintLinearization, ConstraintSet, ConstraintValues, PathConstraint
 from .joint_range import JointRange
 from .joint_speed import JointSpeed
+from .report import DENSE_POINTS, LimitsReport, limits_report, solution_limits
 
 __all__ = ["PathConstraint", "ConstraintSet", "ConstraintValues", "ConstraintLinearization",
-           "JointRange", "JointSpeed"]
+           "JointRange", "JointSpeed", "LimitsReport", "limits_report", "solution_limits",
+           "DENSE_POINTS"]

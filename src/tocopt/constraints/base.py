@@ -9,10 +9,11 @@ loop sees only the set, never a kind (a clearance kind plugs in the same way).
 
 Samples. The fixed-step map integrates each interval with ``S`` RK4 substeps; the states
 at every substep are evaluated (one substep rollout, the cost of a rollout). For each
-interval and each row the sample where that row's ``g`` is largest (a substep or the
-interval's end knot) is the row's sample there, so a speed that peaks between two knots
-is held at its peak, not only at the knots. Only rows whose value is within ``near`` of
-the limit enter the QP (a working set); the others cannot become active within one
+substep and each row whose value is within ``near`` of its limit enters the QP (a
+working set), so a speed that peaks between two knots, or cruises at its limit, is held
+at every substep, not only at the knots (holding one sample per interval let the
+neighbouring substeps rise above the limit after each step: the UR5's Gauss-Newton steps
+were then cut to alpha ~ 0.01). Rows farther away cannot become active within one
 trust-region step (and if they do, the line search's violation measure sees them and
 the next linearisation takes them in). Between substeps the continuous motion can still
 overshoot by ``|g''| h^2 / 8``; the solver checks the DOP853 re-simulation at 20 points
@@ -88,7 +89,8 @@ class ConstraintValues:
     worst : ndarray, shape (N, rows)
         g + margin there.
     violation : float
-        Sum of ``max(0, worst)``: the line search's violation measure.
+        Sum of ``max(0, g)^2`` over every substep and row: the line search's violation
+        measure.
     """
 
     X_sub: np.ndarray
@@ -114,7 +116,7 @@ class ConstraintLinearization:
     samples : ndarray of int, shape (k,)
         Substep index of each.
     violated_gradient : ndarray, shape (N m + 1,)
-        ``sum of dg/dp`` over the violated samples (the gradient of the violation).
+        ``sum of 2 g dg/dp`` over the violated samples (the gradient of the violation).
     """
 
     G: np.ndarray
@@ -171,13 +173,18 @@ class ConstraintSet:
         j = np.argmax(blocks, axis=1)  # (N, rows)
         sample = 1 + np.arange(N)[:, None] * S + j
         worst = np.take_along_axis(blocks, j[:, None, :], axis=1)[:, 0, :]
-        violation = float(np.maximum(worst, 0.0).sum())
+        violation = float(np.square(np.maximum(vals[1:], 0.0)).sum())
         return ConstraintValues(X_sub, S, vals, sample, worst, violation)
 
     # ------------------------------------------------------------------ Jacobians
     def linearize(self, problem, U: np.ndarray, dt: float, cv: ConstraintValues,
-                  lin, all_rows: bool = False) -> ConstraintLinearization:
-        """dg/dp of the working-set rows at their samples.
+                  lin=None, all_rows: bool = False) -> ConstraintLinearization:
+        """dg/dp of the working set: every (substep, row) with ``g > -near``.
+
+        The substep sensitivities ``dx_t/dp`` come from the exact Jacobians of every RK4
+        substep (one linearisation of the substep map: the RK4 stages of the problem's
+        own linearisation) chained forward, ``P_{t+1} = A_t P_t + B_t E_k + c_t / S e_dt``,
+        up to the last sample needed.
 
         Parameters
         ----------
@@ -185,54 +192,47 @@ class ConstraintSet:
         U : ndarray, shape (N, m); dt : float
         cv : ConstraintValues
             From :meth:`evaluate` at the same point.
-        lin : Linearization
-            Interval Jacobians A_k, B_k, c_k at the same point.
+        lin : Linearization, optional
+            Unused (the knots' sensitivities are chained from the substeps too); kept
+            so that a kind needing the interval Jacobians can have them.
         all_rows : bool
-            Every (interval, row) sample, not only those within ``near`` (for tests).
+            Every (substep, row), not only those within ``near`` (for tests).
         """
         N, m = U.shape
         S = cv.S
         nv = N * m + 1
-        if all_rows:
-            mask = np.ones_like(cv.worst, dtype=bool)
-        else:
-            mask = cv.worst > -self.near[None, :]
-        ks, rows = np.nonzero(mask)
-        samples = cv.sample[ks, rows]
-        if ks.size == 0:
-            return ConstraintLinearization(np.zeros((0, nv)), np.zeros(0), rows, samples,
+        vals = cv.values[1:]  # substeps 1 .. N S (state 0 is the given start)
+        mask = np.ones_like(vals, dtype=bool) if all_rows else vals > -self.near[None, :]
+        ts, rows = np.nonzero(mask)
+        ts = ts + 1
+        if ts.size == 0:
+            return ConstraintLinearization(np.zeros((0, nv)), np.zeros(0), rows, ts,
                                            np.zeros(nv))
-        # state sensitivities at the knots, P_k = dx_k/dp, forward: P_{k+1} = A_k P_k + ...
-        kmax = int(ks.max()) + 1
-        n = lin.A.shape[1]
-        P = np.zeros((kmax + 1, n, nv))
-        for k in range(kmax):
-            P[k + 1] = lin.A[k] @ P[k]
-            P[k + 1, :, k * m:(k + 1) * m] += lin.B[k]
-            P[k + 1, :, -1] += lin.c[k]
+        tmax = int(ts.max())
+        kmax = (tmax - 1) // S + 1  # intervals touched
         dyn = problem.workspace().dynamics
-        X = cv.X_sub[::S]
-        sens: dict[int, np.ndarray] = {}
-        for t in np.unique(samples):
-            k, j = divmod(int(t) - 1, S)
-            j += 1  # substeps into interval k: 1..S
-            if j == S:
-                sens[int(t)] = P[k + 1]
-                continue
-            # the state j substeps into interval k, as a map of (x_k, u_k, dt)
-            _, A1, B1, c1 = _linearize(dyn, X[k], U[k][None, :], dt * j / S, j)
-            Pt = A1[0] @ P[k]
-            Pt[:, k * m:(k + 1) * m] += B1[0]
-            Pt[:, -1] += (j / S) * c1[0]
-            sens[int(t)] = Pt
-        Jx = self.state_jacobian(cv.X_sub[samples])  # (k, rows_all, n)
-        G = np.empty((ks.size, nv))
-        for i, (t, r) in enumerate(zip(samples, rows)):
+        _, A, B, c = _linearize(dyn, np.array(problem.x0), np.repeat(U[:kmax], S, axis=0),
+                                dt / S, 1)
+        n = A.shape[1]
+        need = np.zeros(tmax + 1, dtype=bool)
+        need[ts] = True
+        sens = {}
+        P = np.zeros((n, nv))
+        for t in range(tmax):
+            k = t // S
+            P = A[t] @ P
+            P[:, k * m:(k + 1) * m] += B[t]
+            P[:, -1] += c[t] / S  # c_t is d/dh with h = dt / S
+            if need[t + 1]:
+                sens[t + 1] = P.copy()
+        Jx = self.state_jacobian(cv.X_sub[ts])  # (k, rows_all, n)
+        G = np.empty((ts.size, nv))
+        for i, (t, r) in enumerate(zip(ts, rows)):
             G[i] = Jx[i, r] @ sens[int(t)]
-        g = cv.worst[ks, rows]
+        g = vals[ts - 1, rows]
         violated = g > 0
-        vg = G[violated].sum(axis=0) if violated.any() else np.zeros(nv)
-        return ConstraintLinearization(G, g, rows, samples, vg)
+        vg = 2.0 * g[violated] @ G[violated] if violated.any() else np.zeros(nv)
+        return ConstraintLinearization(G, g, rows, ts, vg)
 
     # ------------------------------------------------------------------ checks
     def check(self, t_dense: np.ndarray, X_dense: np.ndarray) -> dict:

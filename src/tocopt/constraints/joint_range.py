@@ -27,7 +27,7 @@ class JointRange(PathConstraint):
 
     name = "joint range"
 
-    def __init__(self, lower, upper, names, tolerance: float = 1e-4, near: float = 0.2):
+    def __init__(self, lower, upper, names, tolerance: float = 1e-4, near: float = 0.1):
         lower = np.asarray(lower, float)
         upper = np.asarray(upper, float)
         self.m = lower.size

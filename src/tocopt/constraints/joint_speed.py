@@ -27,7 +27,7 @@ class JointSpeed(PathConstraint):
 
     name = "joint speed"
 
-    def __init__(self, vmax, names, tolerance: float = 1e-3, near: float = 0.25):
+    def __init__(self, vmax, names, tolerance: float = 1e-3, near: float = 0.4):
         vmax = np.asarray(vmax, float)
         self.m = vmax.size
         idx = np.flatnonzero(np.isfinite(vmax))

@@ -22,6 +22,15 @@ certifies its result. Where it does not reach 1e-9 |J|, proxsuite solves the QP 
 interior point's clear bounds fixed (a few dozen variables), then if that is not within
 1e-8 |J| the whole QP warm-started from the interior point; every answer is judged by
 the same certificate and the best is kept.
+
+Path constraints (joint ranges, speeds: :mod:`tocopt.constraints`) enter as linear rows
+``G dp <= h`` on the linearised states, and a later terminal condition as equality rows
+``E dp = e`` (:meth:`GaussNewtonQP.step`'s ``rows``). Such QPs go to
+:func:`tocopt.methods.interior_point.solve_qp`, certified by a duality gap from its
+multipliers; proxsuite dense (with ``C``, ``l``, ``u``) is the fallback, judged by the same
+certificate. Where the rows cannot all be met inside the trust region (a violation larger
+than one step can undo), the step minimises the model plus ``rho`` times the remaining
+violation instead (elastic rows: one slack per row). Without rows nothing changes.
 """
 
 from __future__ import annotations
@@ -32,7 +41,7 @@ import numpy as np
 import proxsuite
 
 from ..settings import GaussNewtonSettings
-from .interior_point import certificate, solve_box_qp
+from .interior_point import certificate, general_certificate, solve_box_qp, solve_qp
 
 _FREE = 1e20  # proxsuite's "no bound" for the lifted variables y
 #: A QP answer whose certificate is within this fraction of J is taken without asking
@@ -55,6 +64,31 @@ def _aligned(shape: tuple[int, ...], align: int = 64) -> np.ndarray:
     raw = np.zeros(count * 8 + align, dtype=np.uint8)
     offset = (-raw.ctypes.data) % align
     return raw[offset : offset + count * 8].view(np.float64).reshape(shape)
+
+
+class QPRows:
+    """Linear rows of the Gauss-Newton QP beside its box.
+
+    Parameters
+    ----------
+    G : ndarray, shape (k, N m + 1); h : ndarray, shape (k,)
+        Inequalities ``G dp <= h`` (linearised path constraints: ``G = dg/dp``,
+        ``h = -g``).
+    E : ndarray, shape (ne, N m + 1), optional; e : ndarray, shape (ne,), optional
+        Equalities ``E dp = e`` (e.g. a terminal condition ``x_N + S dp = x_f``).
+    rho : float
+        Price of a unit of violation where the rows cannot all be met (elastic mode).
+    """
+
+    def __init__(self, G, h, E=None, e=None, rho: float = 10.0) -> None:
+        self.G = np.asarray(G, float)
+        self.h = np.asarray(h, float)
+        self.E = None if E is None else np.asarray(E, float)
+        self.e = None if e is None else np.asarray(e, float)
+        self.rho = rho
+
+    def __bool__(self) -> bool:
+        return bool(self.G.shape[0] or (self.E is not None and self.E.shape[0]))
 
 
 class GaussNewtonQP:
@@ -90,6 +124,10 @@ class GaussNewtonQP:
         self.last_iterations = 0
         self.last_solver = None
         self._reduced: GaussNewtonQP | None = None  # see _reduced_step
+        #: multipliers of the last step's inequality rows (empty without rows)
+        self.last_multipliers = np.zeros(0)
+        #: whether the last step with rows had to relax them (elastic mode)
+        self.elastic = False
         #: QPs solved by each solver in this object's life
         self.counts = {"interior-point": 0, "proxsuite": 0}
         nz = nvar + nx
@@ -114,6 +152,7 @@ class GaussNewtonQP:
         lower: np.ndarray,
         upper: np.ndarray,
         scale: float | None = None,
+        rows: "QPRows | None" = None,
     ) -> np.ndarray:
         """The Gauss-Newton step dp, shape (N m + 1,).
 
@@ -132,7 +171,13 @@ class GaussNewtonQP:
         scale : float, optional
             Size of J at the current point; the interior-point result must be within
             ``1e-9 scale`` of the optimal QP value (default ``max(1, |r|_Q^2)``).
+        rows : QPRows, optional
+            Linear rows ``G dp <= h``, ``E dp = e`` (path constraints, terminal
+            conditions). Their multipliers are left in ``last_multipliers``.
         """
+        if rows is not None and rows:
+            return self._rows_step(S, residual, weights, N, lower, upper, scale, rows)
+        self.last_multipliers = np.zeros(0)
         if np.any(lower > upper):
             # proxsuite reports such a box as solved: refuse it here
             raise ValueError("Gauss-Newton box has lower > upper")
@@ -170,6 +215,113 @@ class GaussNewtonQP:
         if not (proxsuite_solved or bound <= _ACCEPT * scale):
             self.last_status = "not certified"
         return out
+
+    def _rows_step(self, S, residual, weights, N, lower, upper, scale, rows):
+        """The step with linear rows: interior point, elastic if infeasible, proxsuite
+        fallback; each answer judged by the duality-gap certificate."""
+        if np.any(lower > upper):
+            raise ValueError("Gauss-Newton box has lower > upper")
+        if not (np.all(np.isfinite(S)) and np.all(np.isfinite(residual))
+                and np.all(np.isfinite(rows.G)) and np.all(np.isfinite(rows.h))):
+            self.last_status, self.last_solver, self.last_iterations = "non-finite input", None, 0
+            self.last_multipliers = np.zeros(rows.G.shape[0])
+            return np.zeros(self.nvar)
+        if scale is None:
+            scale = max(1.0, float(residual @ (weights * residual)))
+        eps = self.settings.eps
+        G, h, E, e = rows.G, rows.h, rows.E, rows.e
+        res = solve_qp(S, residual, weights, N, eps, lower, upper, G, h, E, e, scale=scale)
+        feas = 1e-9 * max(1.0, float(np.abs(h).max(initial=0.0)))
+        if res.infeasibility > max(feas, 1e-7):
+            # the rows cannot be met within the box: elastic rows, one slack t_i >= 0 per
+            # inequality with cost rho t_i (an exact penalty of the violation left)
+            return self._elastic_step(S, residual, weights, N, lower, upper, scale, rows)
+        self.last_multipliers = res.lam
+        self.elastic = False
+        if res.certified:
+            return self._answer(res.x, "interior-point", res.iterations)
+        best = (res.bound + (0 if res.infeasibility <= feas else np.inf), res.x, res.lam,
+                "interior-point", res.iterations)
+        px = self._proxsuite_rows(S, residual, weights, N, lower, upper, rows, res.x)
+        if px is not None:
+            x, lam, nu, its, infeas = px
+            b = general_certificate(S, residual, weights, N, eps, lower, upper, x, G, h, lam,
+                                    E, e, nu)
+            if infeas <= feas and b < best[0]:
+                best = (b, x, lam, "proxsuite", its)
+        bound, d, lam, solver, its = best
+        self.last_multipliers = lam
+        out = self._answer(d, solver, its)
+        if not bound <= 1e-6 * scale:
+            self.last_status = "not certified"
+        return out
+
+    def _elastic_step(self, S, residual, weights, N, lower, upper, scale, rows):
+        G, h = rows.G, rows.h
+        k = G.shape[0]
+        nv = self.nvar
+        rho = float(rows.rho)
+        viol = np.maximum(-h, 0.0)
+        S_ext = np.hstack((S, np.zeros((S.shape[0], k))))
+        # the slacks sit before dt so that dt stays the last variable of the certificate
+        cost = np.zeros(nv + k)
+        cost[nv - 1] = N
+        cost[nv:] = rho
+        G_ext = np.hstack((G, -np.eye(k)))
+        lo = np.concatenate((lower, np.zeros(k)))
+        hi = np.concatenate((upper, viol + 1.0))
+        E = None if rows.E is None else np.hstack((rows.E, np.zeros((rows.E.shape[0], k))))
+        res = solve_qp(S_ext, residual, weights, N, self.settings.eps, lo, hi, G_ext, h, E,
+                       rows.e, scale=scale, cost=cost)
+        self.last_multipliers = res.lam
+        self.elastic = True
+        out = self._answer(res.x[:nv], "interior-point", res.iterations)
+        if not res.certified:
+            self.last_status = "not certified"
+        return out
+
+    def _proxsuite_rows(self, S, residual, weights, N, lower, upper, rows, start):
+        """proxsuite dense on the lifted QP with rows (a new object: the working set changes
+        size between iterations). Returns (x, lam, nu, iterations, infeasibility) or None."""
+        nv, nx = self.nvar, self.nx
+        G, h = rows.G, rows.h
+        E = rows.E if rows.E is not None else np.zeros((0, nv))
+        e = rows.e if rows.e is not None else np.zeros(0)
+        k, ne = G.shape[0], E.shape[0]
+        nz = nv + nx
+        H = np.zeros((nz, nz))
+        H[np.arange(nv), np.arange(nv)] = 2.0 * self.settings.eps
+        H[np.arange(nv, nz), np.arange(nv, nz)] = 2.0 * weights
+        g = np.zeros(nz)
+        g[nv - 1] = N
+        g[nv:] = 2.0 * weights * residual
+        A = np.zeros((nx + ne, nz))
+        A[:nx, :nv] = S
+        A[:nx, nv:] = -np.eye(nx)
+        A[nx:, :nv] = E
+        b = np.concatenate((np.zeros(nx), e))
+        C = np.zeros((k, nz))
+        C[:, :nv] = G
+        lb = np.concatenate((lower, np.full(nx, -_FREE)))
+        ub = np.concatenate((upper, np.full(nx, _FREE)))
+        try:
+            qp = proxsuite.proxqp.dense.QP(nz, nx + ne, k, True)
+            qp.settings.eps_abs = self.settings.qp_eps_abs
+            qp.settings.eps_rel = 0.0
+            qp.settings.max_iter = self.settings.qp_max_iter
+            qp.settings.verbose = False
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
+            qp.init(H, g, A, b, C, np.full(k, -_FREE), h, lb, ub)
+            y = S @ start
+            qp.solve(np.concatenate((start, y)), None, None)
+        except Exception:  # pragma: no cover - proxsuite refuses the data
+            return None
+        x = np.clip(qp.results.x[:nv], lower, upper)
+        lam = np.maximum(np.array(qp.results.z[:k]), 0.0)
+        nu = np.array(qp.results.y[nx:])
+        infeas = max(float(np.max(G @ x - h, initial=0.0)),
+                     float(np.max(np.abs(E @ x - e), initial=0.0)))
+        return x, lam, nu, int(qp.results.info.iter), infeas
 
     def _answer(self, d, solver, iterations):
         self.last_status = "solved"

@@ -35,7 +35,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BoxQPResult", "solve_box_qp", "certificate"]
+__all__ = ["BoxQPResult", "solve_box_qp", "certificate", "QPResult", "solve_qp",
+           "general_certificate"]
 
 
 @dataclass(frozen=True)
@@ -255,3 +256,289 @@ def _inverse_apply(Vt, keep, u):
     if Vt.shape[0] < Vt.shape[1]:
         out += u - Vt.T @ c
     return out
+
+
+# --------------------------------------------------------------------------- general rows
+@dataclass(frozen=True)
+class QPResult:
+    """The constrained QP's answer: x (N m + 1,), multipliers ``lam`` (k,) >= 0 of the
+    inequality rows and ``nu`` (ne,) of the equality rows, ``bound`` on
+    ``value(x) - optimal value`` (see :func:`general_certificate`), ``infeasibility``
+    ``max(max(G x - h, 0), |E x - e|)``, and whether both are within tolerance."""
+
+    x: np.ndarray
+    lam: np.ndarray
+    nu: np.ndarray
+    certified: bool
+    iterations: int
+    bound: float
+    infeasibility: float
+
+
+def general_certificate(S, residual, weights, N, eps, lower, upper, x, G=None, h=None,
+                        lam=None, E=None, e=None, nu=None, cost=None) -> float:
+    """A bound on ``value(x) - optimal value`` of the QP with rows ``G x <= h``, ``E x = e``
+    and the box, from any multipliers ``lam >= 0`` and ``nu`` (a dual-feasible point).
+
+    Weak duality on the QP's linearisation at x: for every feasible y,
+    ``f(y) >= f(x) + grad(x).(y - x)``, and the minimum of that linear function over the
+    feasible set is at least its Lagrangian dual at (lam, nu), minimised over the box in
+    closed form. The gap is
+
+        lam.(h - G x) + nu.(e - E x) + sum_j (x_j - lo_j) max(a_j, 0) + (hi_j - x_j) max(-a_j, 0)
+
+    with ``a = grad(x) + G^T lam + E^T nu``; without rows it is :func:`certificate`. For
+    x inside the box it bounds ``f(x) - f*`` whenever x is feasible (and ``f(x) - bound
+    <= f*`` always). ``cost`` (nv,) replaces the linear term ``N x_dt`` if given.
+    """
+    two_w = 2.0 * weights
+    g = _cost(S.shape[1], N, cost)
+    a = _gradient(S, residual, two_w, g, eps, x)
+    out = 0.0
+    if G is not None and G.shape[0]:
+        lam = np.maximum(lam, 0.0)
+        a = a + G.T @ lam
+        out += float(lam @ (h - G @ x))
+    if E is not None and E.shape[0]:
+        a = a + E.T @ nu
+        out += float(nu @ (e - E @ x))
+    return out + float((x - lower) @ np.maximum(a, 0.0) + (upper - x) @ np.maximum(-a, 0.0))
+
+
+def _cost(nv, N, cost):
+    if cost is not None:
+        return np.asarray(cost, float)
+    g = np.zeros(nv)
+    g[-1] = N
+    return g
+
+
+def _refit_multipliers(S, residual, weights, N, eps, lower, upper, x, G, h, lam, E, e, nu,
+                       cost=None):
+    """Multipliers that make the certificate at x tight: least squares on the stationarity
+    of the variables clear of their bounds, over the rows active at x (lam >= 0).
+
+    The interior point's own multipliers lose digits as the slacks vanish; x is usually
+    far better than they are.
+    """
+    from scipy.optimize import lsq_linear, nnls
+
+    two_w = 2.0 * weights
+    g = _cost(S.shape[1], N, cost)
+    grad = _gradient(S, residual, two_w, g, eps, x)
+    width = np.maximum(upper - lower, 1e-300)
+    free = (x - lower > 1e-6 * width) & (upper - x > 1e-6 * width)
+    k = 0 if G is None else G.shape[0]
+    ne = 0 if E is None else E.shape[0]
+    if k:
+        scale_g = np.maximum(np.abs(G).max(axis=1), 1e-300)
+        act = (h - G @ x) <= 1e-6 * scale_g * np.maximum(1.0, np.abs(x).max())
+    else:
+        act = np.zeros(0, bool)
+    cols = []
+    if act.any():
+        cols.append(G[act][:, free].T)
+    if ne:
+        cols.append(E[:, free].T)
+    if not cols or not free.any():
+        return lam, nu
+    A = np.hstack(cols)
+    na = int(act.sum())
+    try:
+        if ne == 0:
+            # Lawson-Hanson: milliseconds at these sizes (lsq_linear's BVLS took seconds
+            # on some degenerate UR5 QPs)
+            sol_x = nnls(A, -grad[free], maxiter=50 * A.shape[1])[0]
+        else:
+            lb = np.concatenate((np.zeros(na), np.full(ne, -np.inf)))
+            ub = np.full(na + ne, np.inf)
+            sol_x = lsq_linear(A, -grad[free], bounds=(lb, ub), method="trf",
+                               lsmr_tol="auto", max_iter=200).x
+    except Exception:  # pragma: no cover - a degenerate least-squares problem
+        return lam, nu
+    lam2 = np.zeros(k)
+    lam2[act] = sol_x[:na]
+    nu2 = sol_x[na:] if ne else nu
+    return lam2, nu2
+
+
+def solve_qp(
+    S: np.ndarray,
+    residual: np.ndarray,
+    weights: np.ndarray,
+    N: int,
+    eps: float,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    G: np.ndarray | None = None,
+    h: np.ndarray | None = None,
+    E: np.ndarray | None = None,
+    e: np.ndarray | None = None,
+    scale: float = 1.0,
+    tol: float = 1e-9,
+    feas_tol: float = 1e-9,
+    max_iter: int = 80,
+    cost: np.ndarray | None = None,
+) -> QPResult:
+    """The Gauss-Newton QP with general rows, by Mehrotra's predictor-corrector:
+
+        min_x  N x_dt + (r + S x)^T W (r + S x) + eps |x|^2
+        s.t.   lo <= x <= hi,   G x <= h  (k rows),   E x = e  (ne rows)
+
+    The Newton matrix is ``Dg + [S; G]^T diag(2W, z/s) [S; G]``: the same diagonal plus a
+    low-rank term as in :func:`solve_box_qp`, now of rank ``n + k``, inverted through the
+    thin SVD of the scaled ``(n + k) x (N m + 1)`` matrix; equality rows are eliminated
+    by their ``ne x ne`` Schur complement. The start is infeasible in the rows (their
+    slacks are variables); the box is kept strictly. The answer is certified by
+    :func:`general_certificate` with the interior point's multipliers, or with
+    multipliers refitted at x, whichever is tighter, and by ``infeasibility <= feas_tol *
+    max(1, |h|, |e|)``.
+
+    Shapes: S (n, nv), residual (n,), weights (n,), lower/upper (nv,), G (k, nv), h (k,),
+    E (ne, nv), e (ne,). ``cost`` (nv,) replaces the linear term ``N x_dt`` if given
+    (elastic slack variables carry their own).
+    """
+    nv = S.shape[1]
+    G = np.zeros((0, nv)) if G is None else np.asarray(G, float)
+    h = np.zeros(0) if h is None else np.asarray(h, float)
+    E = np.zeros((0, nv)) if E is None else np.asarray(E, float)
+    e = np.zeros(0) if e is None else np.asarray(e, float)
+    if np.any(lower > upper):
+        raise ValueError("QP: lower > upper")
+    arrays = (S, residual, weights, lower, upper, G, h, E, e)
+    if not all(np.all(np.isfinite(a)) for a in arrays) or not np.isfinite(eps):
+        raise ValueError("QP: non-finite input")
+    k, ne = G.shape[0], E.shape[0]
+    g_full = _cost(nv, N, cost)
+    two_w = 2.0 * weights
+    fixed = upper - lower <= 1e-14 * np.maximum(1.0, np.abs(lower))
+    x_full = np.array(lower, dtype=float)
+    free = ~fixed
+    r = residual + S[:, fixed] @ lower[fixed]
+    Sf, lo, hi, g = S[:, free], lower[free], upper[free], g_full[free]
+    Gf, hf = G[:, free], h - G[:, fixed] @ lower[fixed]
+    Ef, ef = E[:, free], e - E[:, fixed] @ lower[fixed]
+    feas_scale = feas_tol * max(1.0, float(np.abs(h).max(initial=0.0)),
+                                float(np.abs(e).max(initial=0.0)))
+
+    def finish(x, lam, nu, its):
+        x_full[free] = np.clip(x, lo, hi)
+        args = (S, residual, weights, N, eps, lower, upper, x_full)
+        b1 = general_certificate(*args, G, h, lam, E, e, nu, cost=g_full)
+        lam2, nu2 = _refit_multipliers(*args, G, h, lam, E, e, nu, cost=g_full)
+        b2 = general_certificate(*args, G, h, lam2, E, e, nu2, cost=g_full)
+        if b2 < b1:
+            b1, lam, nu = b2, lam2, nu2
+        infeas = 0.0
+        if k:
+            infeas = max(infeas, float(np.max(G @ x_full - h, initial=0.0)))
+        if ne:
+            infeas = max(infeas, float(np.abs(E @ x_full - e).max()))
+        ok = bool(b1 <= tol * scale and infeas <= feas_scale)
+        return QPResult(x_full.copy(), np.maximum(lam, 0.0), nu, ok, its, b1, infeas)
+
+    if not free.any():
+        return finish(np.zeros(0), np.zeros(k), np.zeros(ne), 0)
+
+    B0 = np.vstack((np.sqrt(two_w)[:, None] * Sf, Gf))
+    n_s = Sf.shape[0]
+
+    def gradient(x):
+        return _gradient(Sf, r, two_w, g, eps, x)
+
+    def max_step(a, v, dv):
+        neg = dv < 0
+        return min(a, float(np.min(-v[neg] / dv[neg]))) if neg.any() else a
+
+    x = 0.5 * (lo + hi)
+    s1 = 0.5 * (hi - lo)
+    s2 = s1.copy()
+    s3 = np.maximum(hf - Gf @ x, 1e-1)
+    grad = gradient(x)
+    z0 = max(1.0, float(np.abs(grad).max()))
+    z1 = np.maximum(grad, 0.0) + z0
+    z2 = np.maximum(-grad, 0.0) + z0
+    z3 = np.ones(k)
+    nu = np.zeros(ne)
+    best = None
+    count = 2 * x.size + k
+    last_it = 0
+    for it in range(max_iter + 1):
+        rg = Gf @ x + s3 - hf
+        re = Ef @ x - ef
+        infeas = max(float(np.max(np.abs(rg), initial=0.0)), float(np.max(np.abs(re), initial=0.0)))
+        # the box's convexity bound, the rows' complementarity and their infeasibility
+        a = grad + Gf.T @ z3 + Ef.T @ nu
+        bound = float(s1 @ np.maximum(a, 0.0) + s2 @ np.maximum(-a, 0.0) + s3 @ z3)
+        merit = bound + (0.0 if infeas <= feas_scale else np.inf)
+        if best is None or merit < best[0] or (not np.isfinite(best[0]) and infeas < best[5]):
+            best = (merit, x, z3, nu, it, infeas)
+        last_it = it
+        if (merit <= tol * scale or it == max_iter or not np.isfinite(bound)
+                or (np.isfinite(best[0]) and it - best[4] >= 4)):
+            break
+        gap = float(s1 @ z1 + s2 @ z2 + s3 @ z3)
+        mu = gap / count
+        D = 2.0 * eps + z1 / s1 + z2 / s2
+        Dh = 1.0 / np.sqrt(D)
+        w3 = z3 / s3
+        rowscale = np.concatenate((np.ones(n_s), np.sqrt(w3)))
+        _, sig, Vt = np.linalg.svd((rowscale[:, None] * B0) * Dh, full_matrices=False)
+        keep = 1.0 / (1.0 + sig * sig)
+
+        def minv(b):
+            return Dh * _inverse_apply(Vt, keep, Dh * b)
+
+        def op(dx):
+            return D * dx + Sf.T @ (two_w * (Sf @ dx)) + Gf.T @ (w3 * (Gf @ dx))
+
+        def msolve(b):
+            dx = minv(b)
+            for _ in range(2):
+                dx += minv(b - op(dx))
+            return dx
+
+        MinvEt = np.column_stack([msolve(col) for col in Ef]) if ne else None
+        if ne:
+            K = Ef @ MinvEt
+
+        def direction(t1, t2, t3):
+            # (the dual residual's G^T z3 cancels against the -z3 in dz3)
+            rhs = t1 / s1 - t2 / s2 - grad - Ef.T @ nu - Gf.T @ ((t3 + z3 * rg) / s3)
+            base = msolve(rhs)
+            if ne:
+                dnu = np.linalg.solve(K, Ef @ base + re)
+                dx = base - MinvEt @ dnu
+            else:
+                dnu = np.zeros(0)
+                dx = base
+            dz1 = (t1 - z1 * dx) / s1 - z1
+            dz2 = (t2 + z2 * dx) / s2 - z2
+            ds3 = -(rg + Gf @ dx)
+            dz3 = (t3 - z3 * ds3) / s3 - z3
+            return dx, dz1, dz2, ds3, dz3, dnu
+
+        def steplen(dx, dz1, dz2, ds3, dz3):
+            a = max_step(max_step(1.0, s1, dx), s2, -dx)
+            a = max_step(max_step(max_step(a, z1, dz1), z2, dz2), s3, ds3)
+            return max_step(a, z3, dz3)
+
+        dx, dz1, dz2, ds3, dz3, dnu = direction(0.0, 0.0, np.zeros(k))
+        a = steplen(dx, dz1, dz2, ds3, dz3)
+        gap_aff = float((s1 + a * dx) @ (z1 + a * dz1) + (s2 - a * dx) @ (z2 + a * dz2)
+                        + (s3 + a * ds3) @ (z3 + a * dz3))
+        sigma = (gap_aff / gap) ** 3
+        dx, dz1, dz2, ds3, dz3, dnu = direction(
+            sigma * mu - dx * dz1, sigma * mu + dx * dz2, sigma * mu - ds3 * dz3)
+        a = min(1.0, 0.995 * steplen(dx, dz1, dz2, ds3, dz3))
+        x = x + a * dx
+        s1 = s1 + a * dx
+        s2 = s2 - a * dx
+        s3 = s3 + a * ds3
+        z1 = z1 + a * dz1
+        z2 = z2 + a * dz2
+        z3 = z3 + a * dz3
+        nu = nu + a * dnu
+        grad = gradient(x)
+    _, xb, zb, nub, itb, _ = best
+    return finish(xb, zb, nub, itb)

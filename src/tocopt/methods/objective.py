@@ -4,11 +4,23 @@
 
 The gradient comes from Bryson's costate recursion through the exact interval Jacobians:
 ``lambda_N = 2 Q r``, ``dJ/du_k = B_k^T lambda_{k+1}``, ``dJ/d dt = N + sum_k c_k^T lambda_{k+1}``.
+
+With path constraints (:class:`tocopt.constraints.ConstraintSet`) the value the line
+searches compare is the merit ``J + rho V(p)``, ``V`` the summed squared violation of the
+sampled constraints (zero wherever they hold, so J itself on feasible points) and
+``rho`` the largest terminal weight: a limit is priced like the goal. This is how CG
+steps respect the limits (their direction is the merit's gradient and their line search
+the merit's). Gauss-Newton steps hold the linearised limits as hard rows of the QP; the
+quadratic price only judges their nonlinear remainder, which vanishes as the steps
+shrink. (An exact L1 price above the QP's multipliers cut the UR5's Gauss-Newton steps
+to alpha ~ 0.05 for 150 iterations: at Q = 1e4 the multipliers are ~1e4, and any
+nonlinear overshoot of a limit was priced like that.)
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -25,6 +37,9 @@ class Evaluation:
     residual: np.ndarray  # x_N - x_f, shape (n,)
     lin: Linearization | None = None
     gradient: np.ndarray | None = None  # shape (N m + 1,)
+    violation: float = 0.0  # V(p): summed path-constraint violation (see module doc)
+    cvals: Any = None  # ConstraintValues at p, if the problem has path constraints
+    clin: Any = None  # ConstraintLinearization at p (with lin)
 
 
 class Objective:
@@ -37,9 +52,17 @@ class Objective:
         Diagonal of Q.
     jacobians : str or None
         Linearisation method; default the problem's.
+    constraints : ConstraintSet, optional
+        Path constraints; their violation enters the value with price ``rho``.
+    rho : float
+        Price of the squared violation (like a terminal weight: J per rad^2, or per
+        squared share of a speed limit).
     """
 
-    def __init__(self, problem: TimeOptimalProblem, weights: np.ndarray, jacobians: str | None = None):
+    def __init__(self, problem: TimeOptimalProblem, weights: np.ndarray, jacobians: str | None = None,
+                 constraints=None, rho: float = 10.0):
+        self.constraints = constraints if constraints else None
+        self.rho = float(rho)
         self.problem = problem
         self.weights = np.array(weights, dtype=float)
         self.jacobians = jacobians or problem.jacobians
@@ -58,23 +81,36 @@ class Objective:
     def pack(self, controls: np.ndarray, dt: float) -> np.ndarray:
         return np.concatenate((np.ravel(controls), [dt]))
 
-    def value_of(self, dt: float, residual: np.ndarray) -> float:
-        return float(self.N * dt + residual @ (self.weights * residual))
+    def value_of(self, dt: float, residual: np.ndarray, violation: float = 0.0) -> float:
+        return float(self.N * dt + residual @ (self.weights * residual) + self.rho * violation)
 
     def evaluate(self, p: np.ndarray) -> Evaluation:
-        """J at p by one rollout."""
+        """J at p by one rollout (at substep resolution when there are path constraints:
+        the same arithmetic, see :meth:`ConstraintSet.evaluate`)."""
         U, dt = self.unpack(p)
         self.rollouts += 1
-        xN = self.problem.rollout(U, dt)[-1]
-        r = xN - self.xf
-        return Evaluation(p, self.value_of(dt, r), r)
+        if self.constraints is None:
+            xN = self.problem.rollout(U, dt)[-1]
+            r = xN - self.xf
+            return Evaluation(p, self.value_of(dt, r), r)
+        cv = self.constraints.evaluate(self.problem, U, dt)
+        r = cv.X_sub[-1] - self.xf
+        return Evaluation(p, self.value_of(dt, r, cv.violation), r, violation=cv.violation,
+                          cvals=cv)
 
     def linearize(self, p: np.ndarray) -> Evaluation:
-        """J, the interval Jacobians and the gradient dJ/dp at p."""
+        """J, the interval Jacobians and the gradient dJ/dp at p (with the path
+        constraints' working set and the gradient of their violation, if any)."""
         U, dt = self.unpack(p)
         self.linearizations += 1
         lin = self.problem.linearize(U, dt, self.jacobians)
         r = lin.final_state - self.xf
         gu, gdt = costate_gradient(lin.A, lin.B, lin.c, 2.0 * self.weights * r)
         grad = np.concatenate((gu.ravel(), [gdt + self.N]))
-        return Evaluation(p, self.value_of(dt, r), r, lin, grad)
+        if self.constraints is None:
+            return Evaluation(p, self.value_of(dt, r), r, lin, grad)
+        cv = self.constraints.evaluate(self.problem, U, dt)
+        clin = self.constraints.linearize(self.problem, U, dt, cv, lin)
+        grad = grad + self.rho * clin.violated_gradient
+        return Evaluation(p, self.value_of(dt, r, cv.violation), r, lin, grad,
+                          violation=cv.violation, cvals=cv, clin=clin)
