@@ -110,8 +110,8 @@ def test_constraint_jacobians_match_central_differences(ur5):
     dt = 0.031
     cv = cs.evaluate(problem, U, dt)
     assert cv.S > 1
-    lin = problem.linearize(U, dt)
-    cl = cs.linearize(problem, U, dt, cv, lin, all_rows=True)
+
+    cl = cs.linearize(problem, U, dt, cv, all_rows=True)
     interior = (cl.samples % cv.S) != 0
     assert interior.any() and (~interior).any()
     p = np.concatenate((U.ravel(), [dt]))
@@ -143,3 +143,19 @@ def test_substep_rollout_is_the_rollout(ur5):
     U = np.full((5, 6), 10.0)
     cv = cs.evaluate(problem, U, 0.02)
     assert np.array_equal(cv.X_sub[:: cv.S], problem.rollout(U, 0.02))
+
+
+def test_kept_substep_jacobians_give_the_same_rows(ur5):
+    """The substep Jacobians kept by the analytic linearisation and those of a separate
+    substep linearisation give the same constraint rows (and the same substep states)."""
+    problem = tocopt.TimeOptimalProblem(ur5, UR5_Q0, UR5_QF, N=4)
+    cs = ConstraintSet(problem.constraints())
+    rng = np.random.default_rng(5)
+    U = rng.uniform(-0.5, 0.5, (4, 6)) * problem.u_upper
+    keep = {}
+    problem.linearize(U, 0.03, keep=keep)
+    cv = cs.evaluate(problem, U, 0.03)
+    assert np.allclose(keep["X_sub"], cv.X_sub, rtol=0, atol=1e-12)
+    a = cs.linearize(problem, U, 0.03, cv, keep["G"], all_rows=True)
+    b = cs.linearize(problem, U, 0.03, cv, None, all_rows=True)
+    assert np.allclose(a.G, b.G, rtol=1e-9, atol=1e-12)

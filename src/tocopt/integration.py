@@ -123,7 +123,7 @@ def rollout(dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int) -> 
 
 
 def linearize(
-    dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int
+    dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int, keep: dict | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Roll out and differentiate the interval maps exactly.
 
@@ -133,7 +133,12 @@ def linearize(
 
     Parameters
     ----------
-    As in :func:`rollout`.
+    As in :func:`rollout`, and
+    keep : dict, optional
+        For a robot, filled with ``"X_sub"`` (N S + 1, n), the state after every RK4
+        substep, and ``"G"`` (N S, n + m + 1, n + m + 1), each substep's Jacobian of
+        ``(x, u, dt) -> (x+, u, dt)`` (dt the interval width): what path constraints
+        sampled at the substeps need (:mod:`tocopt.constraints`), at no extra cost.
 
     Returns
     -------
@@ -147,7 +152,7 @@ def linearize(
         ``dx_{k+1} / d dt``.
     """
     if isinstance(dyn, RobotDynamics):
-        return _linearize_robot(dyn, x0, U, dt, S)
+        return _linearize_robot(dyn, x0, U, dt, S, keep)
     N, m = U.shape
     n = x0.shape[0]
     T = N * S
@@ -209,7 +214,7 @@ def _rollout_robot(dyn: RobotDynamics, x0, U, dt, S):
     return X
 
 
-def _linearize_robot(dyn: RobotDynamics, x0, U, dt, S):
+def _linearize_robot(dyn: RobotDynamics, x0, U, dt, S, keep=None):
     """:func:`linearize` for a robot.
 
     The forward pass calls ``pin.computeABADerivatives(q_i, v_i, tau_i = u - K v_i)`` at
@@ -252,6 +257,12 @@ def _linearize_robot(dyn: RobotDynamics, x0, U, dt, S):
     x = Y[0, m : 3 * m]
     x[:] = x0
     k_all = Y[:, 2 * m :]
+    X_sub = None
+    if keep is not None:
+        X_sub = np.empty((T + 1, n))
+        X_sub[0] = x0
+        keep["X_sub"] = X_sub
+        keep["G"] = G
     ddq, ddq_dq, ddq_dv, Minv = _aba_derivative_views(data)
     tmp = np.empty(m)
     mul, sub, add, dot = np.multiply, np.subtract, np.add, np.dot
@@ -317,6 +328,8 @@ def _linearize_robot(dyn: RobotDynamics, x0, U, dt, S):
                 D[:, t] = M
                 add(x, dot(rk4, k_all), x)
                 t += 1
+                if X_sub is not None:
+                    X_sub[k0 * S + t] = x
             X[k + 1] = x
         chain(D[:, :t], W[:, :t, 2 * m :], G[k0 * S : k1 * S])
     A, B, c = _chain_substeps(G.reshape(N, S, nz, nz), n)

@@ -412,10 +412,12 @@ class TimeOptimalProblem:
         """x_N, shape (n,), for controls (N, m) [N m] and interval width dt [s]."""
         return self.rollout(controls, dt)[-1]
 
-    def linearize(self, controls, dt, method: str | None = None) -> Linearization:
+    def linearize(self, controls, dt, method: str | None = None, keep: dict | None = None) -> Linearization:
         """Rollout and interval Jacobians A_k, B_k, c_k (see :class:`Linearization`).
 
-        ``method`` overrides the problem's ``jacobians`` setting.
+        ``method`` overrides the problem's ``jacobians`` setting. ``keep``: for the
+        analytic Jacobians of a robot, filled with the substep states and Jacobians
+        (see :func:`tocopt.integration.linearize`).
         """
         U, t = self.check_controls(controls, dt)
         method = method or self.jacobians
@@ -423,7 +425,7 @@ class TimeOptimalProblem:
         S = self.substeps(t)
         x0 = np.array(self.x0)
         if method == "analytic":
-            X, A, B, c = linearize(dyn, x0, U, t, S)
+            X, A, B, c = linearize(dyn, x0, U, t, S, keep)
         elif method == "perturbation":
             X, A, B, c = perturbation_linearize(dyn, x0, U, t, S, "forward")
         elif method == "perturbation-central":

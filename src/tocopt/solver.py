@@ -151,7 +151,7 @@ class _Solver:
     def _cg_iteration(self, current: Evaluation, d_old: np.ndarray | None):
         lo, hi = self.obj.lower, self.obj.upper
         if current.gradient is None:
-            current = self.obj.linearize(current.p)
+            current = self.obj.linearize(current.p, current.cvals)
         d_new = projected_direction(current.p, -current.gradient, lo, hi)
         d_prev = projected_direction(current.p, d_old, lo, hi) if d_old is not None else None
         d = conjugate_direction(d_new, d_prev)
@@ -173,7 +173,7 @@ class _Solver:
 
     def _gn_iteration(self, current: Evaluation):
         if current.lin is None:
-            current = self.obj.linearize(current.p)
+            current = self.obj.linearize(current.p, current.cvals)
         S = current.lin.final_state_jacobian()
         lower, upper = self._step_box(current.p)
         d = self.qp.step(S, current.residual, self.weights, self.N, lower, upper,
@@ -210,7 +210,7 @@ class _Solver:
         proxsuite stops at its iteration limit with a meaningless step).
         """
         if current.lin is None:
-            current = self.obj.linearize(current.p)
+            current = self.obj.linearize(current.p, current.cvals)
         if self._check_qp is None:
             gn = self.settings.gauss_newton
             self._check_qp = GaussNewtonQP(
@@ -244,7 +244,7 @@ class _Solver:
             work_before = self.obj.rollouts + self.obj.linearizations
             # every iteration starts from a linearisation at the current point
             if current.lin is None:
-                current = self.obj.linearize(current.p)
+                current = self.obj.linearize(current.p, current.cvals)
             self._stationary = False
             if mode == "CG":
                 if prev_mode != "CG":

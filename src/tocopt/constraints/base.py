@@ -9,11 +9,12 @@ loop sees only the set, never a kind (a clearance kind plugs in the same way).
 
 Samples. The fixed-step map integrates each interval with ``S`` RK4 substeps; the states
 at every substep are evaluated (one substep rollout, the cost of a rollout). For each
-substep and each row whose value is within ``near`` of its limit enters the QP (a
-working set), so a speed that peaks between two knots, or cruises at its limit, is held
-at every substep, not only at the knots (holding one sample per interval let the
-neighbouring substeps rise above the limit after each step: the UR5's Gauss-Newton steps
-were then cut to alpha ~ 0.01). Rows farther away cannot become active within one
+interval, a row within ``near`` of its limit enters the QP (a working set) at the substep
+where it peaks, and at every substep where it is within ``tight`` of it, so a speed that
+peaks between two knots, or cruises at its limit, is held there, not only at the knots
+(holding only one sample per interval let the neighbouring substeps rise above the limit
+after each step: the UR5's Gauss-Newton steps were then cut to alpha ~ 0.01; holding every
+substep within ``near`` gave 700 rows and 0.3 s per QP). Rows farther away cannot become active within one
 trust-region step (and if they do, the line search's violation measure sees them and
 the next linearisation takes them in). Between substeps the continuous motion can still
 overshoot by ``|g''| h^2 / 8``; the solver checks the DOP853 re-simulation at 20 points
@@ -51,7 +52,10 @@ class PathConstraint:
     tolerance : ndarray, shape (rows,)
         Largest ``g`` accepted in the DOP853 check, in the row's units.
     near : ndarray, shape (rows,)
-        Rows with ``g > -near`` enter the QP's working set.
+        A row whose peak over an interval is above ``-near`` enters the QP's working set
+        at that peak.
+    tight : ndarray, shape (rows,)
+        ... and at every substep where it is above ``-tight``.
     """
 
     name: str = "constraint"
@@ -60,6 +64,7 @@ class PathConstraint:
     joints: np.ndarray
     tolerance: np.ndarray
     near: np.ndarray
+    tight: np.ndarray
 
     def values(self, X: np.ndarray) -> np.ndarray:
         """g at states X (k, n): shape (k, rows), in the row's units."""
@@ -141,6 +146,7 @@ class ConstraintSet:
         self.joints = np.concatenate([k.joints for k in self.kinds]) if self.kinds else np.zeros(0, int)
         self.tolerance = np.concatenate([k.tolerance for k in self.kinds]) if self.kinds else np.zeros(0)
         self.near = np.concatenate([k.near for k in self.kinds]) if self.kinds else np.zeros(0)
+        self.tight = np.concatenate([k.tight for k in self.kinds]) if self.kinds else np.zeros(0)
         #: per row: how far inside its limit the QP holds the samples (see tighten)
         self.margin = np.zeros(self.rows)
 
@@ -164,9 +170,12 @@ class ConstraintSet:
         its result.
         """
         S = problem.substeps(dt)
-        N = U.shape[0]
         X_sub = _rollout(problem.workspace().dynamics, np.array(problem.x0),
                          np.repeat(U, S, axis=0), dt / S, 1)
+        return self.values_of(X_sub, S, U.shape[0])
+
+    def values_of(self, X_sub: np.ndarray, S: int, N: int) -> ConstraintValues:
+        """:meth:`evaluate` on substep states already computed, X_sub (N S + 1, n)."""
         vals = self.raw_values(X_sub) + self.margin
         # per interval k the substeps 1 + kS .. (k+1)S (knot 0 is the given start)
         blocks = vals[1:].reshape(N, S, self.rows)
@@ -178,12 +187,13 @@ class ConstraintSet:
 
     # ------------------------------------------------------------------ Jacobians
     def linearize(self, problem, U: np.ndarray, dt: float, cv: ConstraintValues,
-                  lin=None, all_rows: bool = False) -> ConstraintLinearization:
-        """dg/dp of the working set: every (substep, row) with ``g > -near``.
+                  G_sub=None, all_rows: bool = False) -> ConstraintLinearization:
+        """dg/dp of the working set: each interval's peak of every row within ``near`` of
+        its limit, and every substep within ``tight`` of it.
 
         The substep sensitivities ``dx_t/dp`` come from the exact Jacobians of every RK4
         substep (one linearisation of the substep map: the RK4 stages of the problem's
-        own linearisation) chained forward, ``P_{t+1} = A_t P_t + B_t E_k + c_t / S e_dt``,
+        own linearisation) chained forward, ``P_{t+1} = A_t P_t + B_t E_k + c_t e_dt``,
         up to the last sample needed.
 
         Parameters
@@ -192,9 +202,9 @@ class ConstraintSet:
         U : ndarray, shape (N, m); dt : float
         cv : ConstraintValues
             From :meth:`evaluate` at the same point.
-        lin : Linearization, optional
-            Unused (the knots' sensitivities are chained from the substeps too); kept
-            so that a kind needing the interval Jacobians can have them.
+        G_sub : ndarray, shape (N S, n + m + 1, n + m + 1), optional
+            The substep Jacobians that :func:`tocopt.integration.linearize` keeps (its
+            ``keep["G"]``); computed here if not given.
         all_rows : bool
             Every (substep, row), not only those within ``near`` (for tests).
         """
@@ -202,7 +212,19 @@ class ConstraintSet:
         S = cv.S
         nv = N * m + 1
         vals = cv.values[1:]  # substeps 1 .. N S (state 0 is the given start)
-        mask = np.ones_like(vals, dtype=bool) if all_rows else vals > -self.near[None, :]
+        if all_rows:
+            mask = np.ones_like(vals, dtype=bool)
+        else:
+            # every substep within `tight` of a limit, and each interval's peak within
+            # `near` (a row approaching its limit is held where it peaks)
+            mask = vals > -self.tight[None, :]
+            peak = cv.worst > -self.near[None, :]
+            kk, rr = np.nonzero(peak)
+            t = cv.sample[kk, rr] - 1
+            mask[t, rr] = True
+            # and the substeps either side of the peak: where it moves to after a step
+            mask[np.maximum(t - 1, 0), rr] = True
+            mask[np.minimum(t + 1, vals.shape[0] - 1), rr] = True
         ts, rows = np.nonzero(mask)
         ts = ts + 1
         if ts.size == 0:
@@ -210,10 +232,15 @@ class ConstraintSet:
                                            np.zeros(nv))
         tmax = int(ts.max())
         kmax = (tmax - 1) // S + 1  # intervals touched
-        dyn = problem.workspace().dynamics
-        _, A, B, c = _linearize(dyn, np.array(problem.x0), np.repeat(U[:kmax], S, axis=0),
-                                dt / S, 1)
-        n = A.shape[1]
+        if G_sub is not None:
+            n = cv.X_sub.shape[1]
+            A, B, c = G_sub[:, :n, :n], G_sub[:, :n, n:n + m], G_sub[:, :n, -1]
+        else:
+            dyn = problem.workspace().dynamics
+            _, A, B, c = _linearize(dyn, np.array(problem.x0),
+                                    np.repeat(U[:kmax], S, axis=0), dt / S, 1)
+            c = c / S  # d/dh with h = dt / S  ->  d/d dt
+            n = A.shape[1]
         need = np.zeros(tmax + 1, dtype=bool)
         need[ts] = True
         sens = {}
@@ -222,7 +249,7 @@ class ConstraintSet:
             k = t // S
             P = A[t] @ P
             P[:, k * m:(k + 1) * m] += B[t]
-            P[:, -1] += c[t] / S  # c_t is d/dh with h = dt / S
+            P[:, -1] += c[t]
             if need[t + 1]:
                 sens[t + 1] = P.copy()
         Jx = self.state_jacobian(cv.X_sub[ts])  # (k, rows_all, n)

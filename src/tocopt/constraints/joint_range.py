@@ -22,12 +22,13 @@ class JointRange(PathConstraint):
     tolerance : float
         Largest accepted excursion in the DOP853 check [rad] (1e-4).
     near : float
-        Rows within this distance of their limit [rad] enter the QP.
+        Rows within this distance of their limit [rad] enter the QP at their peak per
+        interval; within ``tight`` at every substep.
     """
 
     name = "joint range"
 
-    def __init__(self, lower, upper, names, tolerance: float = 1e-4, near: float = 0.1):
+    def __init__(self, lower, upper, names, tolerance: float = 1e-4, near: float = 0.1, tight: float = 0.0):
         lower = np.asarray(lower, float)
         upper = np.asarray(upper, float)
         self.m = lower.size
@@ -41,6 +42,7 @@ class JointRange(PathConstraint):
                        + [f"joint '{names[i]}' lower range end {lower[i]:.6g} rad" for i in lo])
         self.tolerance = np.full(self.rows, float(tolerance))
         self.near = np.full(self.rows, float(near))
+        self.tight = np.full(self.rows, float(tight))
 
     @classmethod
     def of(cls, robot):

@@ -22,12 +22,13 @@ class JointSpeed(PathConstraint):
     tolerance : float
         Largest accepted excess in the DOP853 check, as a share of the limit (1e-3).
     near : float
-        Rows whose speed is above ``(1 - near) vmax`` enter the QP.
+        Rows whose speed is above ``(1 - near) vmax`` enter the QP at their peak per
+        interval; above ``(1 - tight) vmax`` at every substep.
     """
 
     name = "joint speed"
 
-    def __init__(self, vmax, names, tolerance: float = 1e-3, near: float = 0.4):
+    def __init__(self, vmax, names, tolerance: float = 1e-3, near: float = 0.4, tight: float = 0.0):
         vmax = np.asarray(vmax, float)
         self.m = vmax.size
         idx = np.flatnonzero(np.isfinite(vmax))
@@ -39,6 +40,7 @@ class JointSpeed(PathConstraint):
                        + [f"joint '{names[i]}' speed -{vmax[i]:.6g} rad/s" for i in idx])
         self.tolerance = np.full(self.rows, float(tolerance))
         self.near = np.full(self.rows, float(near))
+        self.tight = np.full(self.rows, float(tight))
 
     @classmethod
     def of(cls, robot):

@@ -98,19 +98,28 @@ class Objective:
         return Evaluation(p, self.value_of(dt, r, cv.violation), r, violation=cv.violation,
                           cvals=cv)
 
-    def linearize(self, p: np.ndarray) -> Evaluation:
+    def linearize(self, p: np.ndarray, cvals=None) -> Evaluation:
         """J, the interval Jacobians and the gradient dJ/dp at p (with the path
-        constraints' working set and the gradient of their violation, if any)."""
+        constraints' working set and the gradient of their violation, if any).
+
+        ``cvals``: the constraint values that :meth:`evaluate` found at this same p
+        (saves the substep rollout)."""
         U, dt = self.unpack(p)
         self.linearizations += 1
-        lin = self.problem.linearize(U, dt, self.jacobians)
+        keep = {} if self.constraints is not None else None
+        lin = self.problem.linearize(U, dt, self.jacobians, keep=keep)
         r = lin.final_state - self.xf
         gu, gdt = costate_gradient(lin.A, lin.B, lin.c, 2.0 * self.weights * r)
         grad = np.concatenate((gu.ravel(), [gdt + self.N]))
         if self.constraints is None:
             return Evaluation(p, self.value_of(dt, r), r, lin, grad)
-        cv = self.constraints.evaluate(self.problem, U, dt)
-        clin = self.constraints.linearize(self.problem, U, dt, cv, lin)
+        if "X_sub" in keep:  # the linearisation's own substeps (analytic Jacobians)
+            cv = self.constraints.values_of(keep["X_sub"], self.problem.substeps(dt), self.N)
+        elif cvals is not None:
+            cv = cvals
+        else:
+            cv = self.constraints.evaluate(self.problem, U, dt)
+        clin = self.constraints.linearize(self.problem, U, dt, cv, keep.get("G"))
         grad = grad + self.rho * clin.violated_gradient
         return Evaluation(p, self.value_of(dt, r, cv.violation), r, lin, grad,
                           violation=cv.violation, cvals=cv, clin=clin)
