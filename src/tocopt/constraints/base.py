@@ -10,7 +10,8 @@ loop sees only the set, never a kind (a clearance kind plugs in the same way).
 Samples. The fixed-step map integrates each interval with ``S`` RK4 substeps; the states
 at every substep are evaluated (one substep rollout, the cost of a rollout). For each
 interval, a row within ``near`` of its limit enters the QP (a working set) at the substep
-where it peaks, and at every substep where it is within ``tight`` of it, so a speed that
+where it peaks, the substeps either side and the interval's two knots, and at every
+substep where it is within ``tight`` of it (by default: where it is violated), so a speed that
 peaks between two knots, or cruises at its limit, is held there, not only at the knots
 (holding only one sample per interval let the neighbouring substeps rise above the limit
 after each step: the UR5's Gauss-Newton steps were then cut to alpha ~ 0.01; holding every
@@ -222,9 +223,15 @@ class ConstraintSet:
             kk, rr = np.nonzero(peak)
             t = cv.sample[kk, rr] - 1
             mask[t, rr] = True
-            # and the substeps either side of the peak: where it moves to after a step
+            # and the substeps either side of the peak (where it moves to after a step)
+            # and the interval's two knots: a row's extremes over an interval are at its
+            # ends or where it is stationary, so that a row flat at its limit (a speed
+            # cruising on it) cannot be tilted past it at the ends
             mask[np.maximum(t - 1, 0), rr] = True
             mask[np.minimum(t + 1, vals.shape[0] - 1), rr] = True
+            mask[(kk + 1) * cv.S - 1, rr] = True
+            start = kk * cv.S - 1
+            mask[start[start >= 0], rr[start >= 0]] = True
         ts, rows = np.nonzero(mask)
         ts = ts + 1
         if ts.size == 0:
