@@ -142,6 +142,7 @@ class _Solver:
         self.refinements = 0
         self._last_gn_alpha = 1.0
         self._stationary = False
+        self._last_gain = 0.0
         self._check_qp: GaussNewtonQP | None = None
         self.max_refinements = 3
         # the last DOP853 check, (p, error): re-simulation is the costliest single call
@@ -176,8 +177,11 @@ class _Solver:
             current = self.obj.linearize(current.p, current.cvals)
         S = current.lin.final_state_jacobian()
         lower, upper = self._step_box(current.p)
+        rows = self._rows(current)
         d = self.qp.step(S, current.residual, self.weights, self.N, lower, upper,
-                         scale=max(1.0, abs(current.J)), rows=self._rows(current))
+                         scale=max(1.0, abs(current.J)), rows=rows)
+        # which constraint row each multiplier of this QP belongs to (for messages)
+        self._qp_rows = current.clin.rows if rows is not None else np.zeros(0, int)
         alpha_max = trust_region_alpha(d, self.du_max, self.ddt_max, self.m)
         gls = self.settings.gn_line_search
         if gls.kind == "backtracking" and gls.expand is not None:
@@ -338,7 +342,11 @@ class _Solver:
                 r = np.maximum(r, r_ref)
                 if self.weights.max() >= pen.q_max:
                     status, message = self._optimality(current)
-                    if status is Status.STALLED:
+                    # with dt at its upper bound and the goal missed, a QP that could not
+                    # be certified (degenerate: a speed limit held at every substep) does
+                    # not make the verdict less clear
+                    unknown = at_dt_max and not np.isfinite(self._last_gain)
+                    if status is Status.STALLED and not unknown:
                         break
                     if at_dt_max:
                         status = Status.UNREACHABLE
@@ -393,11 +401,9 @@ class _Solver:
         """', held by ...': the path-constraint rows with the largest multipliers in the
         last Gauss-Newton QP (what keeps the goal out of reach), or ''."""
         lam = self.qp.last_multipliers
-        cur = getattr(self, "current", None)
-        if not (self.cs and lam.size and cur is not None and cur.clin is not None
-                and cur.clin.rows.size == lam.size and lam.max() > 0):
+        rows = getattr(self, "_qp_rows", np.zeros(0, int))
+        if not (self.cs and lam.size and rows.size == lam.size and lam.max() > 0):
             return ""
-        rows = cur.clin.rows
         per_row: dict[int, float] = {}
         for r, l in zip(rows, lam):
             per_row[int(r)] = per_row.get(int(r), 0.0) + float(l)
@@ -413,6 +419,7 @@ class _Solver:
     def _optimality(self, current: Evaluation) -> tuple[Status, str]:
         """CONVERGED if no Gauss-Newton step still predicts a real decrease, else STALLED."""
         gain = self._gauss_newton_gain(current)
+        self._last_gain = gain
         if not np.isfinite(gain):
             return Status.STALLED, (
                 f"the {self.settings.method} rule stopped on small steps, but optimality "

@@ -284,7 +284,13 @@ class GaussNewtonQP:
         """proxsuite dense on the lifted QP with rows (a new object: the working set changes
         size between iterations). Returns (x, lam, nu, iterations, infeasibility) or None."""
         nv, nx = self.nvar, self.nx
-        G, h = rows.G, rows.h
+        G_all, h_all = rows.G, rows.h
+        # proxsuite's dense KKT grows with the rows (1250 rows of a speed cruising at its
+        # limit over every substep took minutes): hand it the 2 nv rows closest to
+        # binding at the interior point's x; the answer is checked on all rows
+        slack = h_all - G_all @ start
+        keep = np.argsort(slack)[: 2 * nv]
+        G, h = G_all[keep], h_all[keep]
         E = rows.E if rows.E is not None else np.zeros((0, nv))
         e = rows.e if rows.e is not None else np.zeros(0)
         k, ne = G.shape[0], E.shape[0]
@@ -317,9 +323,10 @@ class GaussNewtonQP:
         except Exception:  # pragma: no cover - proxsuite refuses the data
             return None
         x = np.clip(qp.results.x[:nv], lower, upper)
-        lam = np.maximum(np.array(qp.results.z[:k]), 0.0)
+        lam = np.zeros(G_all.shape[0])
+        lam[keep] = np.maximum(np.array(qp.results.z[:k]), 0.0)
         nu = np.array(qp.results.y[nx:])
-        infeas = max(float(np.max(G @ x - h, initial=0.0)),
+        infeas = max(float(np.max(G_all @ x - h_all, initial=0.0)),
                      float(np.max(np.abs(E @ x - e), initial=0.0)))
         return x, lam, nu, int(qp.results.info.iter), infeas
 
