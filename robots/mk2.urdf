@@ -25,8 +25,13 @@
   * Torque limits (Table 3): 15, 10, 5, 5, 5 N m, symmetric, as <limit effort>.
   * Viscous friction (Table 3): K = 0.5 N m s/rad on every joint, as <dynamics damping>;
     it opposes motion (tau_joint = u - K v).
-  * Joint ranges are not given by the paper: +-pi on every joint. Velocity limits are not
-    part of the problem and are set high (100 rad/s).
+  * Joint limits. tocopt enforces <limit lower upper> and <limit velocity> over the whole
+    motion (state_limits=True, the default), but the paper has neither: its problem bounds
+    only the torques. So the limits here must not bind, and they do not: ranges +-pi on
+    every joint (the paper's optimum passes q2 at about -134 deg and q4 at +118 deg, at
+    least 0.79 rad from an end) and speeds 100 rad/s (its peak speed is 13.2 rad/s, on
+    q2). t_f stays 0.457456 s with or without them. For ranges that forbid overshoot,
+    pass position_limits=... (the mk2.md case: 0.4862 s).
   Visual shapes are cylinders along each link, for replay only; they carry no inertia.
 -->
 <robot name="mk2">

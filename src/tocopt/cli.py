@@ -94,6 +94,12 @@ def _build_parser() -> _Parser:
     s.add_argument("--friction", nargs="+", metavar="K", default=None,
                    help="viscous friction [N m s/rad], one value for all joints or one per joint "
                    "(default: the URDF's <dynamics damping>)")
+    s.add_argument("--no-limits", action="store_true",
+                   help="do not enforce the joint ranges and speed limits (torque bounds only: "
+                   "the behaviour before joint limits were enforced)")
+    s.add_argument("--velocity-limits", nargs="+", metavar="V", default=None,
+                   help="joint speed limits [rad/s], one value for all joints or one per joint "
+                   "(default: the URDF's <limit velocity>)")
     s.add_argument("--max-iterations", type=int, default=None, metavar="K",
                    help="iteration limit (default 500)")
     s.add_argument("--out", metavar="DIR", default=None,
@@ -111,16 +117,36 @@ def _build_parser() -> _Parser:
 
 
 # --------------------------------------------------------------------------- solve
-def _load_robot(spec: str, friction):
+def _with_speed_limits(robot, load, speeds):
+    """``robot`` reloaded with --velocity-limits (one value for all joints, or one each)."""
+    if speeds is None:
+        return robot
+    if len(speeds) == 1:
+        speeds = speeds * robot.nq
+    if len(speeds) != robot.nq:
+        raise _UsageError(
+            f"--velocity-limits has {len(speeds)} values; robot {robot.name!r} has "
+            f"{robot.nq} joints ({', '.join(robot.joint_names)}): give one, or one per joint"
+        )
+    return load(velocity_limits=speeds)
+
+
+def _load_robot(spec: str, friction, speeds=None):
     from .robot import EXAMPLE_ROBOTS, Robot
 
     path = Path(spec)
     if path.is_file():
-        return Robot.from_urdf(path, friction=friction)
+        def load(**kw):
+            return Robot.from_urdf(path, friction=friction, **kw)
+
+        return _with_speed_limits(load(), load, speeds)
     if path.is_dir():
         raise InputError(f"ROBOT {spec!r} is a folder; give a .urdf file")
     if spec.lower() in EXAMPLE_ROBOTS:
-        return Robot.from_example_robot_data(spec.lower(), friction=friction)
+        def load(**kw):
+            return Robot.from_example_robot_data(spec.lower(), friction=friction, **kw)
+
+        return _with_speed_limits(load(), load, speeds)
     if spec.lower().endswith(".urdf") or os.sep in spec:
         raise InputError(f"URDF file not found: {spec!r}")
     raise InputError(
@@ -144,6 +170,12 @@ def _setup(args) -> tuple:
             raise _UsageError(f"--dt-bounds must satisfy 0 < MIN <= MAX, got {dt_bounds[0]:g} {dt_bounds[1]:g}")
     if args.N is not None and args.N < 1:
         raise _UsageError(f"-N must be a positive number of control intervals, got {args.N}")
+    speeds = _numbers(args.velocity_limits, "--velocity-limits")
+    if speeds is not None and min(speeds) <= 0:
+        raise _UsageError(f"--velocity-limits must be > 0 rad/s, got {min(speeds):g}")
+    if speeds is not None and args.no_limits:
+        raise _UsageError("--velocity-limits has no effect with --no-limits; give one of them")
+    state_limits = not args.no_limits
 
     if args.example is not None:
         from .examples import EXAMPLES, ROBOTS_DIR, example_problem
@@ -158,14 +190,19 @@ def _setup(args) -> tuple:
         urdf = ROBOTS_DIR / EXAMPLES[args.example]["urdf"]
         if not urdf.is_file():
             raise InputError(f"example {args.example!r} needs {urdf}, which does not exist")
-        robot = Robot.from_urdf(urdf, friction=friction)
+        def load(**kw):
+            return Robot.from_urdf(urdf, friction=friction, **kw)
+
+        robot = _with_speed_limits(load(), load, speeds)
         problem = example_problem(args.example, N=args.N, dt_bounds=dt_bounds, robot=robot)
+        if not state_limits:
+            problem = problem.replace(state_limits=False)
         out = Path(args.out) if args.out else Path("results") / args.example
         return problem, out
 
     if args.robot is None:
         raise _UsageError("give a ROBOT (URDF file or ur3/ur5/ur10/panda) or --example NAME")
-    robot = _load_robot(args.robot, friction)
+    robot = _load_robot(args.robot, friction, speeds)
     m = robot.nq
     q = {}
     for name in ("q0", "qf"):
@@ -181,6 +218,7 @@ def _setup(args) -> tuple:
     problem = TimeOptimalProblem(
         robot, q["q0"], q["qf"], N=20 if args.N is None else args.N,
         dt_bounds=(0.005, 0.25) if dt_bounds is None else tuple(dt_bounds),
+        state_limits=state_limits,
     )
     out = Path(args.out) if args.out else Path("results") / robot.name
     return problem, out

@@ -241,9 +241,6 @@ class TimeOptimalProblem:
                 f"state_limits must be True (enforce the joint ranges and speed limits) or "
                 f"False/None (torque bounds only), got {self.state_limits!r}"
             )
-        if self.state_limits:
-            self._check_state_limits(system, x0[:m], xf[:m], v0, vf)
-
         set_("x0", frozen(x0))
         set_("xf", frozen(xf))
         set_("u_lower", frozen(ul))
@@ -252,6 +249,8 @@ class TimeOptimalProblem:
 
         if is_robot and self.check_feasibility:
             self._check_robot_feasibility(system, x0[:m], xf[:m], ul, uu, v0, vf)
+        if self.state_limits:
+            self._check_state_limits(system, x0[:m], xf[:m], v0, vf)
 
         # Stiffness: the fastest friction time constant over the start, the goal and the
         # straight line between them (for arms it barely depends on q: the distal links
