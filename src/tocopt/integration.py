@@ -21,17 +21,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from .dynamics import Dynamics, RobotDynamics
+if TYPE_CHECKING:  # the dynamics call these kernels; they only read its attributes
+    from .dynamics import Dynamics, RobotDynamics
 
 __all__ = [
     "Integrator",
     "rollout",
     "linearize",
+    "rk4_rollout",
+    "rk4_linearize",
+    "robot_rollout",
+    "robot_linearize",
     "final_state_jacobian",
     "costate_gradient",
     "perturbation_linearize",
@@ -83,7 +89,8 @@ class Integrator:
 
 # --------------------------------------------------------------------------- rollout
 def rollout(dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int) -> np.ndarray:
-    """Integrate piecewise-constant controls with fixed-step RK4.
+    """Integrate piecewise-constant controls with fixed-step RK4: ``dyn.rollout``, which
+    is :func:`rk4_rollout` or the dynamics' own faster kernel of the same arithmetic.
 
     Parameters
     ----------
@@ -101,8 +108,11 @@ def rollout(dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int) -> 
     ndarray, shape (N + 1, n)
         States at the interval boundaries ``t_k = k dt``.
     """
-    if isinstance(dyn, RobotDynamics):
-        return _rollout_robot(dyn, x0, U, dt, S)
+    return dyn.rollout(x0, U, dt, S)
+
+
+def rk4_rollout(dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int) -> np.ndarray:
+    """:func:`rollout` for any :class:`Dynamics`, through ``dyn.f``."""
     N = U.shape[0]
     X = np.empty((N + 1, x0.shape[0]))
     X[0] = x0
@@ -125,7 +135,8 @@ def rollout(dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int) -> 
 def linearize(
     dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int, keep: dict | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Roll out and differentiate the interval maps exactly.
+    """Roll out and differentiate the interval maps exactly: ``dyn.linearize``, which is
+    :func:`rk4_linearize` or the dynamics' own faster kernel of the same arithmetic.
 
     The forward pass evaluates ``f`` and its Jacobians at every RK4 stage; the chain rule
     through the stages is then applied to all substeps at once (batched matrix products),
@@ -138,7 +149,8 @@ def linearize(
         For a robot, filled with ``"X_sub"`` (N S + 1, n), the state after every RK4
         substep, and ``"G"`` (N S, n + m + 1, n + m + 1), each substep's Jacobian of
         ``(x, u, dt) -> (x+, u, dt)`` (dt the interval width): what path constraints
-        sampled at the substeps need (:mod:`tocopt.constraints`), at no extra cost.
+        sampled at the substeps need (:mod:`tocopt.constraints`), at no extra cost
+        (:func:`robot_linearize`; other dynamics ignore it).
 
     Returns
     -------
@@ -151,8 +163,15 @@ def linearize(
     c : ndarray, shape (N,, n)
         ``dx_{k+1} / d dt``.
     """
-    if isinstance(dyn, RobotDynamics):
-        return _linearize_robot(dyn, x0, U, dt, S, keep)
+    if keep is not None and isinstance(dyn, RobotDynamics):
+        return robot_linearize(dyn, x0, U, dt, S, keep)
+    return dyn.linearize(x0, U, dt, S)
+
+
+def rk4_linearize(
+    dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`linearize` for any :class:`Dynamics`, through ``dyn.derivatives``."""
     N, m = U.shape
     n = x0.shape[0]
     T = N * S
@@ -182,7 +201,7 @@ def linearize(
     return X, A, B, c
 
 
-def _rollout_robot(dyn: RobotDynamics, x0, U, dt, S):
+def robot_rollout(dyn: RobotDynamics, x0, U, dt, S):
     """:func:`rollout` for a robot, on q and v separately.
 
     The same RK4 arithmetic as the generic loop (x = [q, v], f = [v, a]); splitting the
@@ -214,7 +233,7 @@ def _rollout_robot(dyn: RobotDynamics, x0, U, dt, S):
     return X
 
 
-def _linearize_robot(dyn: RobotDynamics, x0, U, dt, S, keep=None):
+def robot_linearize(dyn: RobotDynamics, x0, U, dt, S, keep=None):
     """:func:`linearize` for a robot.
 
     The forward pass calls ``pin.computeABADerivatives(q_i, v_i, tau_i = u - K v_i)`` at
@@ -279,9 +298,9 @@ def _linearize_robot(dyn: RobotDynamics, x0, U, dt, S, keep=None):
     ]
     # Stages 1-3: [tau_i, q_i, v_i] = [tau_0, q_0, v_0] + c_i [-K a_{i-1}, v_{i-1}, a_{i-1}]
     # is linear in the substep's rows so far, Y[:i] (flattened): z_i = E_i rows_i, one
-    # product per stage instead of four ufuncs (x + c k, its slices, u - K v), 1.5 ms less
-    # on the MK2. Same arithmetic for q_i and v_i; tau_i = tau_0 - c_i K a_{i-1} rounds
-    # differently from u - K v_i, by an ulp.
+    # product per stage instead of four ufuncs (x + c k, its slices, u - K v), each a
+    # call's overhead. Same arithmetic for q_i and v_i; tau_i = tau_0 - c_i K a_{i-1}
+    # rounds differently from u - K v_i, by an ulp.
     products = []
     for i, c in ((1, h2), (2, h2), (3, h)):
         E = np.zeros((3 * m, 4 * m * i))
@@ -291,8 +310,8 @@ def _linearize_robot(dyn: RobotDynamics, x0, U, dt, S, keep=None):
         E[m:, prev + 2 * m : prev + 4 * m] += c * np.eye(n)
         products.append((E, Y.reshape(-1)[: 4 * m * i], Y[i, : 3 * m]))
     (E1, rows1, z1), (E2, rows2, z2), (E3, rows3, z3) = products
-    # The four stages are written out: a loop over them costs 0.6 ms more on the MK2,
-    # mostly in unpacking its tuples of views.
+    # The four stages are written out: a loop over them would spend its time unpacking
+    # tuples of views.
     for k0 in range(0, N, per_block):
         k1 = min(k0 + per_block, N)
         t = 0  # substep within the block
@@ -350,12 +369,11 @@ def _aba_derivative_views(data):
     return views
 
 
-# Substeps per block of _linearize_robot: the working arrays of its forward pass and of
+# Substeps per block of robot_linearize: the working arrays of its forward pass and of
 # the stage chain (1.5 MB for the MK2) stay in the L2 cache and are reused from block to
 # block, instead of 7 MB of fresh memory per call for all substeps at once (N = 20),
-# with its first-touch page faults. Linearisation of the MK2 at N = 20 (33 substeps per
-# interval) with blocks of 66, 132, 198, 330 and all 660 substeps: 17.1, 16.5, 17.2,
-# 18.4 and 19.9 ms; the UR5 and the Panda (13 substeps) hardly depend on it.
+# with its first-touch page faults; a few intervals' worth was the fastest block size
+# on the MK2, and the UR5 and the Panda hardly depend on it.
 _STAGE_BLOCK = 150
 
 
@@ -381,8 +399,8 @@ def _robot_stage_chain(K, S, dt, b):
         ``dtau_i = [0, 0, I, 0] - K dv_i``,  ``dk_i = [dv_i; D_i dz_i]``,
     one product per stage and no assembly of ``[[0, I], [da/dq, da/dv - Minv K]]``.
     The working arrays are row-major, ``Z[row, t, column]``, so that the elementwise
-    operations on blocks of rows run over contiguous memory (1.7 -> 1.2 ms on the MK2;
-    the products take the transposed views as they are).
+    operations on blocks of rows run over contiguous memory (the products take the
+    transposed views as they are).
     """
     m = K.shape[0]
     n = 2 * m
@@ -485,8 +503,8 @@ def _chain_substeps(G, n):
 
     ``G`` (N, S, nz, nz) holds each substep's map ``z -> (x+, u, dt)`` with the rows of
     ``u`` and ``dt`` ``[0, I]``, so that the interval's Jacobian is the plain product
-    ``G_{S-1} ... G_0``: one batched product per substep (0.33 ms for the MK2 at N = 20,
-    against 0.55 ms for a product and a separate sum of the u and dt columns).
+    ``G_{S-1} ... G_0``: one batched product per substep, cheaper than a product and a
+    separate sum of the u and dt columns.
     Returns A (N, n, n), B (N, n, m), c (N, n).
     """
     P = G[:, 0]

@@ -1,21 +1,22 @@
 """``tocopt.solve``: the paper's optimiser with a continuation on the penalty weight.
 
-Each penalty stage runs the switching rule (CG / Gauss-Newton) to its termination at
-fixed weights Q. If the final-state residual is then above tolerance, the weights grow
-(see :class:`tocopt.settings.PenaltySettings`) and the next stage starts from the current
-iterate. The result is checked by re-simulating the controls with DOP853: a solution is
-``converged`` only if that re-simulated final state is within tolerance. When the gap
-between the fixed-step and the re-simulated final state is itself above half the
-tolerance, the RK4 substep is halved (up to three times) and the solve continues; the
-returned ``Solution.problem`` then carries the finer integrator.
+The solve is a sequence of penalty stages. Each stage runs the switching rule
+(:mod:`tocopt.methods.switching`: CG / Gauss-Newton iterations) to its termination at
+fixed weights Q. Then the stopping rules (:mod:`tocopt.methods.stopping`) decide from the
+stage's outcome: grow Q (:mod:`tocopt.methods.continuation`) and run another stage from
+the current iterate, halve the RK4 substep and run another stage, or stop with a status.
+A solution is ``converged`` only if the final state re-simulated with DOP853 is within
+tolerance; when a refinement happened, the returned ``Solution.problem`` carries the
+finer integrator.
 
 Path constraints (the joint ranges and speed limits of a problem with
 ``state_limits=True``) are the problem's :class:`tocopt.constraints.ConstraintSet`: the
 loop hands their linearisation to the Gauss-Newton QP as rows and their violation to the
 line search's merit, never looking at a kind. ``converged`` also requires the DOP853
-re-simulation, sampled at 20 points per interval, to be within every limit; where it is
-not (an overshoot between RK4 substeps), the offending rows are tightened by a margin
-and the solve continues (up to ``max_tightenings`` times).
+re-simulation, sampled at 20 points per interval, to be within every limit (the stopping
+rule :func:`tocopt.methods.stopping.within_limits`); where it is not (an overshoot
+between RK4 substeps), the offending rows are tightened by a margin and the solve
+continues (``Action.TIGHTEN``, up to ``_Solver.max_tightenings`` times).
 """
 
 from __future__ import annotations
@@ -27,14 +28,18 @@ from typing import Any
 
 import numpy as np
 
+from .choices import LineSearchKind
 from .errors import InputError
+from .methods import stopping
 from .methods.conjugate import conjugate_direction
+from .methods.continuation import PenaltyContinuation
 from .constraints import ConstraintSet, limits_report
 from .constraints.report import DENSE_POINTS
 from .methods.gauss_newton import GaussNewtonQP, QPRows
 from .methods.gradient import clip, projected_direction
 from .methods.linesearch import line_search, trust_region_alpha
 from .methods.objective import Evaluation, Objective
+from .methods.stopping import Action, Decision, StageState
 from .methods.switching import SwitchingRule
 from .problem import TimeOptimalProblem
 from .settings import SolverSettings
@@ -107,20 +112,26 @@ def solve(
 
 
 class _Solver:
-    """The run of one solve: scratch state, counters, history."""
+    """The run of one solve: scratch state, counters, history.
+
+    ``self.current`` is the last accepted iterate (what an interrupt returns); only
+    :meth:`_accept` sets it.
+    """
 
     def __init__(self, problem: TimeOptimalProblem, settings: SolverSettings) -> None:
         self.problem = problem
         self.settings = settings
         self.m = problem.m
         self.N = problem.N
-        self.weights = settings.initial_weights(problem.n)
+        self.penalty = PenaltyContinuation(settings.penalty, problem.n)
         self.cs = ConstraintSet(problem.constraints()) if problem.is_robot else ConstraintSet(())
-        self.obj = Objective(problem, self.weights, settings.jacobians, constraints=self.cs,
-                             rho=float(self.weights.max()))
+        # the limits' violation is priced like the goal (see methods/objective.py)
+        self.obj = Objective(problem, self.penalty.weights, settings.jacobians,
+                             constraints=self.cs, rho=float(np.max(self.penalty.weights)))
         self.tightenings = 0
         self.max_tightenings = 6
         self._dense: tuple | None = None  # (p, t_dense, X_dense) of the last DOP853 check
+        self._qp_rows = np.zeros(0, int)
         self.qp = GaussNewtonQP(problem.num_variables, problem.n, settings.gauss_newton)
         umax = np.maximum(np.abs(problem.u_lower), np.abs(problem.u_upper))
         self.du_max = settings.trust_region.du_fraction * umax
@@ -142,11 +153,28 @@ class _Solver:
         self.refinements = 0
         self._last_gn_alpha = 1.0
         self._stationary = False
-        self._last_gain = 0.0
         self._check_qp: GaussNewtonQP | None = None
-        self.max_refinements = 3
         # the last DOP853 check, (p, error): re-simulation is the costliest single call
         self._checked: tuple[np.ndarray, FinalStateError] | None = None
+        # the stopping rules, and the measurements they may ask for (Decision.needs ->
+        # a function of the iterate): a new rule goes into the one, its data into the other
+        self.rules = stopping.RULES
+        self._measures = {
+            stopping.RESIMULATED_RESIDUAL:
+                lambda ev: self._final_state_error(ev).residual_resimulated,
+            stopping.GAUSS_NEWTON_GAIN: self._gauss_newton_gain,
+            stopping.PATH_LIMITS: self._path_limits,
+        }
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Diagonal of Q in force, shape (n,)."""
+        return self.penalty.weights
+
+    def _accept(self, current: Evaluation) -> Evaluation:
+        """Make ``current`` the iterate an interrupt returns."""
+        self.current = current
+        return current
 
     # ------------------------------------------------------------------ one iteration
     def _cg_iteration(self, current: Evaluation, d_old: np.ndarray | None):
@@ -163,15 +191,6 @@ class _Solver:
                          min_step=self.settings.switching.tol)
         return ls, d
 
-    def _rows(self, current: Evaluation) -> QPRows | None:
-        """The path constraints' working set at ``current`` as QP rows ``G dp <= -g``."""
-        if current.clin is None or current.clin.G.shape[0] == 0:
-            return None
-        # elastic price per unit of violation left (see GaussNewtonQP): the merit's slope
-        # at the largest violation
-        viol = max(float(current.clin.g.max()), 0.0)
-        return QPRows(current.clin.G, -current.clin.g, rho=max(1.0, 2.0 * self.obj.rho * viol))
-
     def _gn_iteration(self, current: Evaluation):
         if current.lin is None:
             current = self.obj.linearize(current.p, current.cvals)
@@ -184,7 +203,7 @@ class _Solver:
         self._qp_rows = current.clin.rows if rows is not None else np.zeros(0, int)
         alpha_max = trust_region_alpha(d, self.du_max, self.ddt_max, self.m)
         gls = self.settings.gn_line_search
-        if gls.kind == "backtracking" and gls.expand is not None:
+        if gls.kind == LineSearchKind.BACKTRACKING and gls.expand is not None:
             # start near the last accepted step (see LineSearchSettings.expand): the
             # first trial is then usually accepted, so it carries the Jacobians
             alpha_max = min(alpha_max, gls.expand * self._last_gn_alpha)
@@ -200,6 +219,15 @@ class _Solver:
         self._stationary = gain <= self.settings.switching.ftol * max(1.0, abs(current.J))
         return ls, d
 
+    def _rows(self, current: Evaluation) -> QPRows | None:
+        """The path constraints' working set at ``current`` as QP rows ``G dp <= -g``."""
+        if current.clin is None or current.clin.G.shape[0] == 0:
+            return None
+        # elastic price per unit of violation left (see GaussNewtonQP): the merit's slope
+        # at the largest violation
+        viol = max(float(current.clin.g.max()), 0.0)
+        return QPRows(current.clin.G, -current.clin.g, rho=max(1.0, 2.0 * self.obj.rho * viol))
+
     def _step_box(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bounds on dp at p: the variable bounds and the trust region (eq. 13) combined."""
         return (np.maximum(self.obj.lower - p, -self.tr_box),
@@ -208,31 +236,68 @@ class _Solver:
     def _gauss_newton_gain(self, current: Evaluation) -> float:
         """Decrease of J that one more Gauss-Newton step predicts at ``current``.
 
-        Solved with the paper's eps = 1e-3 (or the solve's, if larger) in a QP of its own:
-        any eps > 0 gives a descent step wherever one exists, and a large one keeps the QP
-        well conditioned even at the largest penalty weights (at Q = 1e9 and eps = 1e-8
-        proxsuite stops at its iteration limit with a meaningless step).
+        Solved in a QP of its own with eps at least ``SwitchingSettings.stationarity_eps``
+        (the paper's 1e-3; see there why).
         """
         if current.lin is None:
             current = self.obj.linearize(current.p, current.cvals)
         if self._check_qp is None:
             gn = self.settings.gauss_newton
+            eps = max(gn.eps, self.settings.switching.stationarity_eps)
             self._check_qp = GaussNewtonQP(
-                self.problem.num_variables, self.problem.n, replace(gn, eps=max(gn.eps, 1e-3))
+                self.problem.num_variables, self.problem.n, replace(gn, eps=eps)
             )
         S = current.lin.final_state_jacobian()
         lower, upper = self._step_box(current.p)
+        rows = self._rows(current)
         d = self._check_qp.step(S, current.residual, self.weights, self.N, lower, upper,
-                                scale=max(1.0, abs(current.J)), rows=self._rows(current))
+                                scale=max(1.0, abs(current.J)), rows=rows)
         if not self._check_qp.solved:
             return np.inf  # nothing certified: do not call it an optimum
         gain = self._check_qp.predicted_decrease(S, current.residual, self.weights, self.N, d)
-        if current.violation > 0:
+        if current.violation > 0 and rows is not None:
             # the step also removes the linearised violation: the merit falls by that too
-            rows = self._rows(current)
-            left = np.square(np.maximum(current.clin.g + current.clin.G @ d, 0.0)).sum() if rows else 0.0
+            left = np.square(np.maximum(current.clin.g + current.clin.G @ d, 0.0)).sum()
             gain += self.obj.rho * (current.violation - left)
         return gain
+
+    def _path_limits(self, current: Evaluation) -> dict:
+        """The PATH_LIMITS measurement: the DOP853 check of the path constraints."""
+        t, X = self._dense_states(current)
+        chk = self.cs.check(t, X)
+        i = int(np.argmax(chk["excess"] / self.cs.tolerance))
+        where = (f"{self.cs.labels[i]} exceeded by {chk['worst'][i]:.3g} at "
+                 f"t = {chk['time'][i]:.4f} s (after {self.tightenings} tightenings)")
+        return {"ok": chk["ok"], "where": where, "worst": chk["worst"],
+                "tightenable": self.tightenings < self.max_tightenings}
+
+    def _tighten(self, current: Evaluation, check: dict) -> Evaluation:
+        """Raise the margins of the rows the dense check found violated; re-value."""
+        sampled = (self.cs.raw_values(current.cvals.X_sub).max(axis=0)
+                   if current.cvals is not None else np.full(self.cs.rows, -np.inf))
+        self.cs.tighten(check["worst"], sampled)
+        self.tightenings += 1
+        log.info("limit violated between samples (%s): margin raised", check["where"])
+        return self.obj.evaluate(current.p)
+
+    def _binding_limits(self) -> str:
+        """The path-constraint rows with the largest multipliers in the last
+        Gauss-Newton QP (what holds the motion back), or ''."""
+        lam = self.qp.last_multipliers
+        rows = self._qp_rows
+        if not (self.cs and lam.size and rows.size == lam.size and lam.max() > 0):
+            return ""
+        per_row: dict[int, float] = {}
+        for r, l in zip(rows, lam):
+            per_row[int(r)] = per_row.get(int(r), 0.0) + float(l)
+        top = sorted(per_row.items(), key=lambda kv: -kv[1])[:2]
+        return " and ".join(self.cs.labels[r] for r, _ in top)
+
+    def _dense_states(self, current: Evaluation):
+        if self._dense is None or not np.array_equal(self._dense[0], current.p):
+            self._checked = None
+            self._final_state_error(current)
+        return self._dense[1], self._dense[2]
 
     # ------------------------------------------------------------------ one stage
     def _stage(self, current: Evaluation, stage: int, start_with_cg: bool) -> tuple[Evaluation, bool]:
@@ -259,8 +324,7 @@ class _Solver:
                 ls, d = self._gn_iteration(current)
             new = ls.point
             step = float(np.linalg.norm(new.p - current.p))
-            current = new
-            self.current = current  # what an interrupt returns
+            current = self._accept(new)
             rule.report(step, self._stationary)
             prev_mode = mode
             self.iteration += 1
@@ -289,148 +353,69 @@ class _Solver:
         self.t_start = time.perf_counter()
         self.guess = {"controls": U0.tolist(), "dt": float(dt0)}
         p0 = clip(self.obj.pack(U0, dt0), self.obj.lower, self.obj.upper)
-        current = self.obj.evaluate(p0)
-        self.current = current
-        status, message = Status.MAX_ITERATIONS, "iteration limit reached"
-        pen = self.settings.penalty
+        current = self._accept(self.obj.evaluate(p0))
         stage = 0
         try:
             while True:
                 start_cg = stage == 0 or self.settings.restart_with_cg
                 current, terminated = self._stage(current, stage, start_cg)
-                self.current = current
-                dt = current.p[-1]
-                at_dt_max = dt >= self.problem.dt_bounds[1] * (1 - 1e-9)
-                if not terminated:
-                    status = Status.MAX_ITERATIONS
-                    message = f"iteration limit ({self.settings.max_iterations}) reached"
-                    r = np.abs(current.residual)
-                    if at_dt_max and np.any(r > self.tol):
-                        status = Status.UNREACHABLE
-                        message += (f" with dt at its upper bound and the goal not reached "
-                                    f"(residual {r.max():.3g}): it is likely out of reach "
-                                    f"within N * dt_max = {self.N * dt:.4g} s"
-                                    + self._binding_limits())
+                current = self._accept(current)
+                decision, state = self._decide(current, terminated)
+                if decision.action is Action.STOP:
                     break
-                # the re-simulated final state decides; the fixed-step one can only differ
-                # from it by the integration error
-                err = self._final_state_error(current)
-                r_ref = np.abs(err.residual_resimulated)
-                if np.all(r_ref <= self.tol):
-                    status, message = self._optimality(current)
-                    if status is Status.CONVERGED and self.cs:
-                        decision = self._limits_decision(current)
-                        if decision == "tightened":
-                            current = self.obj.evaluate(current.p)
-                            self.current = current
-                            stage += 1
-                            continue
-                        if decision is not None:
-                            status, message = Status.STALLED, decision
-                    break
-                r = np.abs(current.residual)
-                gap = np.abs(err.residual - err.residual_resimulated)
-                if (np.all(r <= self.tol) and np.any(gap > 0.5 * self.tol)
-                        and self.refinements < self.max_refinements):
-                    # The fixed-step map itself is off by a share of the tolerance
-                    # (fast friction transients of large amplitude): no weight can fix
-                    # that. Halve the substep and carry on from here.
-                    current = self._refine_integrator(current)
-                    self.current = current
-                    stage += 1
-                    continue
-                r = np.maximum(r, r_ref)
-                if self.weights.max() >= pen.q_max:
-                    status, message = self._optimality(current)
-                    # with dt at its upper bound and the goal missed, a QP that could not
-                    # be certified (degenerate: a speed limit held at every substep) does
-                    # not make the verdict less clear
-                    unknown = at_dt_max and not np.isfinite(self._last_gain)
-                    if status is Status.STALLED and not unknown:
-                        break
-                    if at_dt_max:
-                        status = Status.UNREACHABLE
-                        message = (f"goal not reached within N * dt_max = {self.N * dt:.4g} s: "
-                                   f"residual {r.max():.3g} with dt at its upper bound"
-                                   + self._binding_limits())
-                    else:
-                        status = Status.STALLED
-                        message = (f"final-state residual {r.max():.3g} above tolerance at the "
-                                   f"largest penalty weight {pen.q_max:g}")
-                    break
-                growth = np.clip(r / (pen.target * self.tol), pen.growth_min, pen.growth_max)
-                growth[r <= pen.target * self.tol] = 1.0
-                self.weights = np.minimum(self.weights * growth, pen.q_max)
-                self.obj.weights = self.weights
-                self.obj.rho = float(self.weights.max())
-                # J changed with Q: re-evaluate the iterate at the new weights
-                current = Evaluation(current.p, self.obj.value_of(dt, current.residual, current.violation),
-                                     current.residual, violation=current.violation,
-                                     cvals=current.cvals)
-                self.current = current
+                if decision.action is Action.REFINE:
+                    current = self._accept(self._refine_integrator(current))
+                elif decision.action is Action.TIGHTEN:
+                    check = state.measurements[stopping.PATH_LIMITS]
+                    current = self._accept(self._tighten(current, check))
+                elif decision.action is Action.GROW:
+                    # the larger of the fixed-step and the re-simulated residual
+                    r_ref = state.measurements.get(stopping.RESIMULATED_RESIDUAL, current.residual)
+                    r = np.maximum(np.abs(current.residual), np.abs(r_ref))
+                    weights = self.penalty.grow(r, self.tol)
+                    current = self._accept(self.obj.reweight(weights, current))
+                else:  # pragma: no cover - decide() answers only the actions above
+                    raise AssertionError(f"unhandled stopping decision {decision}")
                 stage += 1
         except KeyboardInterrupt:
             # the last accepted iterate: every accepted step lowered J at the weights then
             # in force, so it is the best point of the current stage
             current = self.current
-            status, message = Status.INTERRUPTED, "interrupted by the user; best iterate so far"
-        return self._solution(current, status, message)
+            decision = stopping.interrupted()
+        return self._solution(current, decision)
 
-    def _limits_decision(self, current: Evaluation) -> str | None:
-        """The DOP853 check of the path constraints at a converged iterate.
-
-        None: within every limit. ``"tightened"``: a row overshoots between the samples
-        and its margin was raised (solve on). Otherwise the message of a failed check.
-        """
-        t, X = self._dense_states(current)
-        chk = self.cs.check(t, X)
-        if chk["ok"]:
-            return None
-        sampled = self.cs.raw_values(current.cvals.X_sub).max(axis=0) if current.cvals is not None \
-            else np.full(self.cs.rows, -np.inf)
-        i = int(np.argmax(chk["excess"] / self.cs.tolerance))
-        where = f"{self.cs.labels[i]} exceeded by {chk['worst'][i]:.3g} at t = {chk['time'][i]:.4f} s"
-        if self.tightenings < self.max_tightenings and self.cs.tighten(chk["worst"], sampled):
-            self.tightenings += 1
-            log.info("limit violated between samples (%s): margin raised", where)
-            return "tightened"
-        return (f"the re-simulated motion leaves a limit: {where} (after "
-                f"{self.tightenings} tightenings)")
-
-    def _binding_limits(self) -> str:
-        """', held by ...': the path-constraint rows with the largest multipliers in the
-        last Gauss-Newton QP (what keeps the goal out of reach), or ''."""
-        lam = self.qp.last_multipliers
-        rows = getattr(self, "_qp_rows", np.zeros(0, int))
-        if not (self.cs and lam.size and rows.size == lam.size and lam.max() > 0):
-            return ""
-        per_row: dict[int, float] = {}
-        for r, l in zip(rows, lam):
-            per_row[int(r)] = per_row.get(int(r), 0.0) + float(l)
-        top = sorted(per_row.items(), key=lambda kv: -kv[1])[:2]
-        names = " and ".join(self.cs.labels[r] for r, _ in top)
-        return f"; binding: {names}"
-
-    def _dense_states(self, current: Evaluation):
-        if self._dense is None or not np.array_equal(self._dense[0], current.p):
-            self._final_state_error(current)
-        return self._dense[1], self._dense[2]
-
-    def _optimality(self, current: Evaluation) -> tuple[Status, str]:
-        """CONVERGED if no Gauss-Newton step still predicts a real decrease, else STALLED."""
-        gain = self._gauss_newton_gain(current)
-        self._last_gain = gain
-        if not np.isfinite(gain):
-            return Status.STALLED, (
-                f"the {self.settings.method} rule stopped on small steps, but optimality "
-                "could not be checked (the Gauss-Newton QP did not converge)"
-            )
-        if gain > self.settings.switching.stationarity_tol * max(1.0, abs(current.J)):
-            return Status.STALLED, (
-                f"the {self.settings.method} rule stopped on small steps, but a Gauss-Newton "
-                f"step still predicts J lower by {gain:.3g}: not an optimum"
-            )
-        return Status.CONVERGED, "switching rule terminated; final state within tolerance"
+    def _decide(self, current: Evaluation, terminated: bool) -> tuple[Decision, StageState]:
+        """The stopping rules' decision at the end of a stage, with the state it was made
+        on; the measurements the rules ask for are made here, each at most once."""
+        dt = float(current.p[-1])
+        st = self.settings.stopping
+        state = StageState(
+            terminated=terminated,
+            residual=current.residual,
+            tol=self.tol,
+            J=current.J,
+            horizon=self.N * dt,
+            at_dt_max=dt >= self.problem.dt_bounds[1] * (1 - st.dt_max_rtol),
+            weight=self.penalty.largest,
+            weight_limit=self.settings.penalty.q_max,
+            refinements=self.refinements,
+            max_refinements=st.max_refinements,
+            refine_gap=st.refine_gap,
+            stationarity_tol=self.settings.switching.stationarity_tol,
+            method=self.settings.method,
+            max_iterations=self.settings.max_iterations,
+            path_constraints=bool(self.cs),
+            binding=self._binding_limits(),
+        )
+        for _ in range(len(self._measures) + 1):
+            decision = stopping.decide(state, self.rules)
+            if decision.action is not Action.MEASURE:
+                return decision, state
+            if decision.needs in state.measurements or decision.needs not in self._measures:
+                break
+            state = state.with_measurement(decision.needs, self._measures[decision.needs](current))
+        raise RuntimeError(f"stopping rules asked for an unknown or repeated measurement "
+                           f"{decision.needs!r}")
 
     def _refine_integrator(self, current: Evaluation) -> Evaluation:
         """Continue on the same problem with half the RK4 substep."""
@@ -442,10 +427,7 @@ class _Solver:
             substeps_fixed=None if integ.substeps_fixed is None else 2 * integ.substeps_fixed,
         )
         self.problem = self.problem.replace(integrator=finer)
-        old = self.obj
-        self.obj = Objective(self.problem, self.weights, self.settings.jacobians,
-                             constraints=self.cs, rho=old.rho)
-        self.obj.rollouts, self.obj.linearizations = old.rollouts, old.linearizations
+        self.obj = self.obj.for_problem(self.problem)
         self.refinements += 1
         self._checked = None
         log.info("integration error above tolerance: RK4 substep halved (%d)", self.refinements)
@@ -455,9 +437,11 @@ class _Solver:
         if self._checked is not None and np.array_equal(self._checked[0], current.p):
             return self._checked[1]
         U, dt = self.obj.unpack(current.p)
+        st = self.settings.stopping
         # with path constraints the same DOP853 run samples the motion for their check
         dense = DENSE_POINTS if self.cs else 0
-        X_ref, t_d, X_d = self.problem.resimulate(U, dt, dense_points=dense, rtol=1e-10, atol=1e-12)
+        X_ref, t_d, X_d = self.problem.resimulate(U, dt, dense_points=dense,
+                                                  rtol=st.check_rtol, atol=st.check_atol)
         if dense:
             self._dense = (current.p.copy(), t_d, X_d)
         xf = np.array(self.problem.xf)
@@ -480,15 +464,16 @@ class _Solver:
                 counts[k] += v
         return counts
 
-    def _solution(self, current: Evaluation, status: Status, message: str) -> Solution:
+    def _solution(self, current: Evaluation, decision: Decision) -> Solution:
         U, dt = self.obj.unpack(current.p)
         # the plain rollout, so that sol.states is exactly what problem.rollout gives
         states = self.problem.rollout(U, dt)
         err = self._final_state_error(current)
-        if status is Status.CONVERGED and not (
+        if decision.status is Status.CONVERGED and not (
             np.all(np.abs(err.residual_resimulated) <= self.tol)
-        ):  # pragma: no cover - guarded in run(); kept as the last line of defence
-            status, message = Status.STALLED, "re-simulated final state above tolerance"
+        ):  # pragma: no cover - guarded by the stopping rules; the last line of defence
+            decision = stopping.not_verified()
+        status, message = decision.status, decision.message
         limits = None
         if self.cs:
             t_d, X_d = self._dense_states(current)
