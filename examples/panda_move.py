@@ -4,7 +4,8 @@ of its URDF (87 N m on these joints).
 
 The example-robot-data URDFs have no damping; a viscous friction of 0.1 N m s/rad on
 every joint is added (``friction=0.1``): the Panda's light wrist makes larger values stiff
-for the fixed-step integrator.
+for the fixed-step integrator. The URDF's joint ranges and speed limits (2.175-2.61
+rad/s) are enforced, as by default (``state_limits=False`` for torque bounds only).
 
     python examples/panda_move.py [OUTPUT_FOLDER]
 """

@@ -3,6 +3,10 @@ rest to rest, with the torque limits of its URDF (150 N m on these joints).
 
 The example-robot-data URDFs have no damping; a viscous friction of 0.5 N m s/rad on
 every joint is added here (``friction=0.5``) so that the case has the paper's ingredients.
+The URDF's joint ranges and speed limits (3.15-3.2 rad/s) are enforced, as by default:
+t_f = 0.3535 s, every joint cruising on its speed limit (0.195 s with
+``state_limits=False``, whipping the wrists to 44 rad/s). The solve is capped at 150
+iterations to stay short; it converges at about 175 (same t_f to 1e-5 s).
 
     python examples/ur5_move.py [OUTPUT_FOLDER]
 """

@@ -39,6 +39,7 @@ def _other_values(problem):
         "integrator": Integrator(step_rate=0.4, max_substep=0.003, min_substeps=3),
         "jacobians": "perturbation",
         "check_feasibility": False,
+        "state_limits": False,
     }
 
 
