@@ -34,6 +34,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import cho_factor, cho_solve
 
 __all__ = ["BoxQPResult", "solve_box_qp", "certificate", "QPResult", "solve_qp",
            "general_certificate"]
@@ -362,7 +363,7 @@ def _refit_multipliers(S, residual, weights, N, eps, lower, upper, x, G, h, lam,
     return lam2, nu2
 
 
-def solve_qp(
+def _solve_qp(
     S: np.ndarray,
     residual: np.ndarray,
     weights: np.ndarray,
@@ -380,6 +381,7 @@ def solve_qp(
     max_iter: int = 80,
     cost: np.ndarray | None = None,
 ) -> QPResult:
+    """:func:`solve_qp` itself."""
     """The Gauss-Newton QP with general rows, by Mehrotra's predictor-corrector:
 
         min_x  N x_dt + (r + S x)^T W (r + S x) + eps |x|^2
@@ -483,11 +485,30 @@ def solve_qp(
         Dh = 1.0 / np.sqrt(D)
         w3 = z3 / s3
         rowscale = np.concatenate((np.ones(n_s), np.sqrt(w3)))
-        _, sig, Vt = np.linalg.svd((rowscale[:, None] * B0) * Dh, full_matrices=False)
-        keep = 1.0 / (1.0 + sig * sig)
+        C = (rowscale[:, None] * B0) * Dh
+        chol = None
+        if C.shape[0] > x.size // 2:
+            # Many rows (a speed held at many substeps): a Cholesky factor of the
+            # nv x nv matrix I + C^T C costs a tenth of the SVD of the tall C. It loses
+            # the digits the SVD keeps where C's singular values exceed ~1e8; the two
+            # refinement steps against the full operator below recover them, and the
+            # certificate judges the answer either way.
+            if np.all(np.isfinite(C)):
+                try:
+                    chol = cho_factor(np.eye(x.size) + C.T @ C, lower=True, check_finite=False)
+                except np.linalg.LinAlgError:
+                    chol = None
+                if chol is not None and not np.all(np.isfinite(chol[0])):
+                    chol = None
+        if chol is None:
+            _, sig, Vt = np.linalg.svd(C, full_matrices=False)
+            keep = 1.0 / (1.0 + sig * sig)
 
-        def minv(b):
-            return Dh * _inverse_apply(Vt, keep, Dh * b)
+            def minv(b):
+                return Dh * _inverse_apply(Vt, keep, Dh * b)
+        else:
+            def minv(b):
+                return Dh * cho_solve(chol, Dh * b, check_finite=False)
 
         def op(dx):
             return D * dx + Sf.T @ (two_w * (Sf @ dx)) + Gf.T @ (w3 * (Gf @ dx))
@@ -542,3 +563,19 @@ def solve_qp(
         grad = gradient(x)
     _, xb, zb, nub, itb, _ = best
     return finish(xb, zb, nub, itb)
+
+
+def solve_qp(S, residual, weights, N, eps, lower, upper, G=None, h=None, E=None, e=None,
+             scale=1.0, tol=1e-9, feas_tol=1e-9, max_iter=80, cost=None) -> QPResult:
+    """The Gauss-Newton QP with general rows, by Mehrotra's predictor-corrector:
+
+        min_x  N x_dt + (r + S x)^T W (r + S x) + eps |x|^2
+        s.t.   lo <= x <= hi,   G x <= h  (k rows),   E x = e  (ne rows)
+
+    See :func:`_solve_qp` for the method. Slacks that vanish overflow ``z / s`` in the
+    last iterations; the iteration keeps its best iterate by the certificate, so those
+    floating-point warnings are silenced here.
+    """
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        return _solve_qp(S, residual, weights, N, eps, lower, upper, G, h, E, e, scale=scale,
+                         tol=tol, feas_tol=feas_tol, max_iter=max_iter, cost=cost)
