@@ -168,7 +168,7 @@ def rk4_rollout(dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int)
 
 
 def linearize(
-    dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int
+    dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int, keep: dict | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Roll out and differentiate the interval maps exactly: ``dyn.linearize``, which is
     :func:`rk4_linearize` or the dynamics' own faster kernel of the same arithmetic.
@@ -179,7 +179,13 @@ def linearize(
 
     Parameters
     ----------
-    As in :func:`rollout`.
+    As in :func:`rollout`, and
+    keep : dict, optional
+        For a robot, filled with ``"X_sub"`` (N S + 1, n), the state after every RK4
+        substep, and ``"G"`` (N S, n + m + 1, n + m + 1), each substep's Jacobian of
+        ``(x, u, dt) -> (x+, u, dt)`` (dt the interval width): what path constraints
+        sampled at the substeps need (:mod:`tocopt.constraints`), at no extra cost
+        (:func:`robot_linearize`; other dynamics ignore it).
 
     Returns
     -------
@@ -192,6 +198,8 @@ def linearize(
     c : ndarray, shape (N,, n)
         ``dx_{k+1} / d dt``.
     """
+    if keep is not None and isinstance(dyn, RobotDynamics):
+        return robot_linearize(dyn, x0, U, dt, S, keep)
     return dyn.linearize(x0, U, dt, S)
 
 
@@ -260,7 +268,7 @@ def robot_rollout(dyn: RobotDynamics, x0, U, dt, S):
     return X
 
 
-def robot_linearize(dyn: RobotDynamics, x0, U, dt, S):
+def robot_linearize(dyn: RobotDynamics, x0, U, dt, S, keep=None):
     """:func:`linearize` for a robot.
 
     The forward pass calls ``pin.computeABADerivatives(q_i, v_i, tau_i = u - K v_i)`` at
@@ -303,6 +311,12 @@ def robot_linearize(dyn: RobotDynamics, x0, U, dt, S):
     x = Y[0, m : 3 * m]
     x[:] = x0
     k_all = Y[:, 2 * m :]
+    X_sub = None
+    if keep is not None:
+        X_sub = np.empty((T + 1, n))
+        X_sub[0] = x0
+        keep["X_sub"] = X_sub
+        keep["G"] = G
     ddq, ddq_dq, ddq_dv, Minv = _aba_derivative_views(data)
     tmp = np.empty(m)
     mul, sub, add, dot = np.multiply, np.subtract, np.add, np.dot
@@ -368,6 +382,8 @@ def robot_linearize(dyn: RobotDynamics, x0, U, dt, S):
                 D[:, t] = M
                 add(x, dot(rk4, k_all), x)
                 t += 1
+                if X_sub is not None:
+                    X_sub[k0 * S + t] = x
             X[k + 1] = x
         chain(D[:, :t], W[:, :t, 2 * m :], G[k0 * S : k1 * S])
     A, B, c = _chain_substeps(G.reshape(N, S, nz, nz), n)

@@ -127,6 +127,7 @@ def solution_to_dict(solution) -> dict:
                 "wall_time": float(solution.wall_time),
                 "weights": np.asarray(solution.weights, dtype=float),
                 "history": [rec.to_dict() for rec in solution.history],
+                "limits": None if solution.limits is None else solution.limits.to_dict(),
             },
         }
     )
@@ -188,6 +189,13 @@ def _rebuild_robot(system: dict, base_dir: Path | None, where: str):
         friction = system["friction"]
         locked = system.get("locked_joints", [])
         names = system["joint_names"]
+        # recorded since the joint-limits format; older files use the URDF's own
+        vlim = system.get("velocity_limit")
+        if vlim is not None:
+            vlim = [np.inf if v is None else v for v in vlim]
+        plim = None
+        if system.get("position_lower") is not None and system.get("position_upper") is not None:
+            plim = (system["position_lower"], system["position_upper"])
     except KeyError as exc:
         raise InputError(f"{where}: not a complete tocopt result: 'problem.system.{exc.args[0]}' is missing") from None
     for label, value in (("joint_names", names), ("locked_joints", locked)):
@@ -202,14 +210,15 @@ def _rebuild_robot(system: dict, base_dir: Path | None, where: str):
     try:
         if source.startswith("example-robot-data:"):
             robot = Robot.from_example_robot_data(
-                source.split(":", 1)[1], torque_bounds=bounds, friction=friction
+                source.split(":", 1)[1], torque_bounds=bounds, friction=friction,
+                velocity_limits=vlim, position_limits=plim,
             )
             origin = source
         else:
             urdf = _find_urdf(system, base_dir, where)
             robot = Robot.from_urdf(
                 urdf, torque_bounds=bounds, friction=friction, locked_joints=locked,
-                name=system.get("name"),
+                name=system.get("name"), velocity_limits=vlim, position_limits=plim,
             )
             origin = str(urdf)
     except InputError as exc:
@@ -293,6 +302,7 @@ def _solution_from_dict(data: Any, *, where: str, base_dir, check: bool):
     """
     from .integration import Integrator
     from .problem import TimeOptimalProblem
+    from .constraints.report import LimitsReport
     from .solution import FinalStateError, IterationRecord, Solution, Status
 
     if not isinstance(data, dict) or data.get("format") != FORMAT:
@@ -336,6 +346,8 @@ def _solution_from_dict(data: Any, *, where: str, base_dir, check: bool):
             integrator=Integrator(**integ),
             jacobians=pd.get("jacobians", "analytic"),
             check_feasibility=False,
+            # files written before joint limits were enforced: the old problem
+            state_limits=bool(pd.get("state_limits", False)),
         )
     except InputError as exc:
         raise InputError(f"{where}: the recorded problem cannot be rebuilt: {exc}") from None
@@ -376,6 +388,7 @@ def _solution_from_dict(data: Any, *, where: str, base_dir, check: bool):
             weights=weights,
             settings=dict(_get(data, "settings", where)),
             initial_guess=dict(_get(data, "initial_guess", where)),
+            limits=None if res.get("limits") is None else LimitsReport.from_dict(res["limits"]),
         )
     except KeyError as exc:
         raise InputError(f"{where}: not a complete tocopt result: 'result.{exc.args[0]}' is missing") from None

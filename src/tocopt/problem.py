@@ -23,7 +23,7 @@ import numpy as np
 
 from ._validate import finite_array, finite_scalar, finite_vector, frozen, positive_int
 from .choices import JacobianMethod
-from .dynamics import Dynamics, ODEDynamics
+from .dynamics import Dynamics, ODEDynamics, RobotDynamics
 from .errors import InfeasibleProblemError, InputError
 from .integration import (
     HARD_MAX_SUBSTEPS,
@@ -32,6 +32,7 @@ from .integration import (
     final_state_jacobian,
     perturbation_linearize,
     resimulate,
+    robot_linearize,
 )
 
 def _available_memory() -> int | None:
@@ -181,6 +182,13 @@ class TimeOptimalProblem:
     check_feasibility : bool
         For robots: refuse goals outside the joint ranges and poses the motors cannot hold
         against gravity (:class:`InfeasibleProblemError`).
+    state_limits : bool or None
+        For robots (default True): hold every joint inside its range
+        ``robot.position_lower/upper`` and below its speed limit
+        ``robot.velocity_limit`` over the whole motion (at the knots and between them;
+        see :mod:`tocopt.constraints`). ``False`` or ``None``: torque bounds only, the
+        behaviour of tocopt before joint limits were enforced. Ignored (False) for an
+        :class:`ODESystem`.
 
     Raises
     ------
@@ -200,6 +208,7 @@ class TimeOptimalProblem:
     jacobians: str = JacobianMethod.ANALYTIC.value
     check_feasibility: bool = field(default=True, metadata={
         _SKIP: "a check made when the problem is built; a recorded problem was feasible"})
+    state_limits: Any = True
     x0: np.ndarray = field(init=False, repr=False)
     xf: np.ndarray = field(init=False, repr=False)
     u_lower: np.ndarray = field(init=False, repr=False)
@@ -266,6 +275,15 @@ class TimeOptimalProblem:
             listing = ", ".join(f"'{names[i]}' [{ul[i]:g}, {uu[i]:g}]" for i in bad)
             raise InputError(f"control bounds need lower < upper; {listing}")
 
+        if self.state_limits is None:
+            set_("state_limits", False)
+        elif isinstance(self.state_limits, (bool, np.bool_)):
+            set_("state_limits", bool(self.state_limits) and is_robot)
+        else:
+            raise InputError(
+                f"state_limits must be True (enforce the joint ranges and speed limits) or "
+                f"False/None (torque bounds only), got {self.state_limits!r}"
+            )
         set_("x0", frozen(x0))
         set_("xf", frozen(xf))
         set_("u_lower", frozen(ul))
@@ -276,6 +294,8 @@ class TimeOptimalProblem:
             self._check_robot_feasibility(system, x0[:m], xf[:m], ul, uu, v0, vf)
         if is_robot:
             self._check_scales(system, x0[:m], xf[:m], ul, uu, v0, vf)
+        if self.state_limits:
+            self._check_state_limits(system, x0[:m], xf[:m], v0, vf)
 
         # Stiffness: the fastest friction time constant over the start, the goal and the
         # straight line between them (for arms it barely depends on q: the distal links
@@ -388,6 +408,28 @@ class TimeOptimalProblem:
                 )
 
     @staticmethod
+    def _check_state_limits(robot, q0, qf, v0, vf) -> None:
+        """Start and goal inside the limits that the solve will enforce (InputError)."""
+        names = robot.joint_names
+        lo, hi, vmax = robot.position_lower, robot.position_upper, robot.velocity_limit
+        for label, q in (("q0", q0), ("qf", qf)):
+            for i in range(len(q)):
+                if not (lo[i] <= q[i] <= hi[i]):
+                    raise InputError(
+                        f"{label}[{i}] = {q[i]:.6g} rad for joint '{names[i]}' is outside its "
+                        f"range [{lo[i]:.6g}, {hi[i]:.6g}] rad; move it inside, widen the "
+                        "range (position_limits=...) or pass state_limits=False"
+                    )
+        for label, v in (("v0", v0), ("vf", vf)):
+            for i in range(len(v)):
+                if abs(v[i]) > vmax[i]:
+                    raise InputError(
+                        f"{label}[{i}] = {v[i]:.6g} rad/s for joint '{names[i]}' is above its "
+                        f"speed limit {vmax[i]:.6g} rad/s; lower it, raise the limit "
+                        "(velocity_limits=...) or pass state_limits=False"
+                    )
+
+    @staticmethod
     def _check_robot_feasibility(robot, q0, qf, ul, uu, v0, vf) -> None:
         names = robot.joint_names
         for label, q in (("q0", q0), ("qf", qf)):
@@ -476,6 +518,22 @@ class TimeOptimalProblem:
         self.__dict__.update(state)  # frozen dataclass: no __setattr__
         self.__dict__["_local"] = threading.local()
 
+    def constraints(self) -> tuple:
+        """The path-constraint kinds this problem enforces (see :mod:`tocopt.constraints`):
+        joint ranges and speed limits when ``state_limits`` is on, else none."""
+        if not self.state_limits:
+            return ()
+        from .constraints import JointRange, JointSpeed
+
+        kinds = []
+        rng = JointRange.of(self.robot)
+        if rng is not None:
+            kinds.append(rng)
+        spd = JointSpeed.of(self.robot)
+        if spd is not None:
+            kinds.append(spd)
+        return tuple(kinds)
+
     def workspace(self) -> Workspace:
         """This thread's scratch workspace (created on first use)."""
         ws = getattr(self._local, "ws", None)
@@ -507,17 +565,21 @@ class TimeOptimalProblem:
         """x_N, shape (n,), for controls (N, m) [N m] and interval width dt [s]."""
         return self.rollout(controls, dt)[-1]
 
-    def linearize(self, controls, dt, method: str | None = None) -> Linearization:
+    def linearize(self, controls, dt, method: str | None = None, keep: dict | None = None) -> Linearization:
         """Rollout and interval Jacobians A_k, B_k, c_k (see :class:`Linearization`).
 
-        ``method`` overrides the problem's ``jacobians`` setting.
+        ``method`` overrides the problem's ``jacobians`` setting. ``keep``: for the
+        analytic Jacobians of a robot, filled with the substep states and Jacobians
+        (see :func:`tocopt.integration.linearize`).
         """
         U, t = self.check_controls(controls, dt)
         method = JacobianMethod.parse(method or self.jacobians, "method")
         dyn = self.workspace().dynamics
         S = self.substeps(t)
         x0 = np.array(self.x0)
-        if method is JacobianMethod.ANALYTIC:
+        if keep is not None and isinstance(dyn, RobotDynamics) and method is JacobianMethod.ANALYTIC:
+            X, A, B, c = robot_linearize(dyn, x0, U, t, S, keep)
+        elif method is JacobianMethod.ANALYTIC:
             X, A, B, c = dyn.linearize(x0, U, t, S)
         elif method is JacobianMethod.PERTURBATION:
             X, A, B, c = perturbation_linearize(dyn, x0, U, t, S, "forward")

@@ -8,6 +8,15 @@ the current iterate, halve the RK4 substep and run another stage, or stop with a
 A solution is ``converged`` only if the final state re-simulated with DOP853 is within
 tolerance; when a refinement happened, the returned ``Solution.problem`` carries the
 finer integrator.
+
+Path constraints (the joint ranges and speed limits of a problem with
+``state_limits=True``) are the problem's :class:`tocopt.constraints.ConstraintSet`: the
+loop hands their linearisation to the Gauss-Newton QP as rows and their violation to the
+line search's merit, never looking at a kind. ``converged`` also requires the DOP853
+re-simulation, sampled at 20 points per interval, to be within every limit (the stopping
+rule :func:`tocopt.methods.stopping.within_limits`); where it is not (an overshoot
+between RK4 substeps), the offending rows are tightened by a margin and the solve
+continues (``Action.TIGHTEN``, up to ``_Solver.max_tightenings`` times).
 """
 
 from __future__ import annotations
@@ -24,7 +33,9 @@ from .errors import InputError
 from .methods import stopping
 from .methods.conjugate import conjugate_direction
 from .methods.continuation import PenaltyContinuation
-from .methods.gauss_newton import GaussNewtonQP
+from .constraints import ConstraintSet, limits_report
+from .constraints.report import DENSE_POINTS
+from .methods.gauss_newton import GaussNewtonQP, QPRows
 from .methods.gradient import clip, projected_direction
 from .methods.linesearch import line_search, trust_region_alpha
 from .methods.objective import Evaluation, Objective
@@ -113,7 +124,14 @@ class _Solver:
         self.m = problem.m
         self.N = problem.N
         self.penalty = PenaltyContinuation(settings.penalty, problem.n)
-        self.obj = Objective(problem, self.penalty.weights, settings.jacobians)
+        self.cs = ConstraintSet(problem.constraints()) if problem.is_robot else ConstraintSet(())
+        # the limits' violation is priced like the goal (see methods/objective.py)
+        self.obj = Objective(problem, self.penalty.weights, settings.jacobians,
+                             constraints=self.cs, rho=float(np.max(self.penalty.weights)))
+        self.tightenings = 0
+        self.max_tightenings = 6
+        self._dense: tuple | None = None  # (p, t_dense, X_dense) of the last DOP853 check
+        self._qp_rows = np.zeros(0, int)
         self.qp = GaussNewtonQP(problem.num_variables, problem.n, settings.gauss_newton)
         umax = np.maximum(np.abs(problem.u_lower), np.abs(problem.u_upper))
         self.du_max = settings.trust_region.du_fraction * umax
@@ -145,6 +163,7 @@ class _Solver:
             stopping.RESIMULATED_RESIDUAL:
                 lambda ev: self._final_state_error(ev).residual_resimulated,
             stopping.GAUSS_NEWTON_GAIN: self._gauss_newton_gain,
+            stopping.PATH_LIMITS: self._path_limits,
         }
 
     @property
@@ -161,7 +180,7 @@ class _Solver:
     def _cg_iteration(self, current: Evaluation, d_old: np.ndarray | None):
         lo, hi = self.obj.lower, self.obj.upper
         if current.gradient is None:
-            current = self.obj.linearize(current.p)
+            current = self.obj.linearize(current.p, current.cvals)
         d_new = projected_direction(current.p, -current.gradient, lo, hi)
         d_prev = projected_direction(current.p, d_old, lo, hi) if d_old is not None else None
         d = conjugate_direction(d_new, d_prev)
@@ -174,11 +193,14 @@ class _Solver:
 
     def _gn_iteration(self, current: Evaluation):
         if current.lin is None:
-            current = self.obj.linearize(current.p)
+            current = self.obj.linearize(current.p, current.cvals)
         S = current.lin.final_state_jacobian()
         lower, upper = self._step_box(current.p)
+        rows = self._rows(current)
         d = self.qp.step(S, current.residual, self.weights, self.N, lower, upper,
-                         scale=max(1.0, abs(current.J)))
+                         scale=max(1.0, abs(current.J)), rows=rows)
+        # which constraint row each multiplier of this QP belongs to (for messages)
+        self._qp_rows = current.clin.rows if rows is not None else np.zeros(0, int)
         alpha_max = trust_region_alpha(d, self.du_max, self.ddt_max, self.m)
         gls = self.settings.gn_line_search
         if gls.kind == LineSearchKind.BACKTRACKING and gls.expand is not None:
@@ -197,6 +219,15 @@ class _Solver:
         self._stationary = gain <= self.settings.switching.ftol * max(1.0, abs(current.J))
         return ls, d
 
+    def _rows(self, current: Evaluation) -> QPRows | None:
+        """The path constraints' working set at ``current`` as QP rows ``G dp <= -g``."""
+        if current.clin is None or current.clin.G.shape[0] == 0:
+            return None
+        # elastic price per unit of violation left (see GaussNewtonQP): the merit's slope
+        # at the largest violation
+        viol = max(float(current.clin.g.max()), 0.0)
+        return QPRows(current.clin.G, -current.clin.g, rho=max(1.0, 2.0 * self.obj.rho * viol))
+
     def _step_box(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bounds on dp at p: the variable bounds and the trust region (eq. 13) combined."""
         return (np.maximum(self.obj.lower - p, -self.tr_box),
@@ -209,7 +240,7 @@ class _Solver:
         (the paper's 1e-3; see there why).
         """
         if current.lin is None:
-            current = self.obj.linearize(current.p)
+            current = self.obj.linearize(current.p, current.cvals)
         if self._check_qp is None:
             gn = self.settings.gauss_newton
             eps = max(gn.eps, self.settings.switching.stationarity_eps)
@@ -218,11 +249,55 @@ class _Solver:
             )
         S = current.lin.final_state_jacobian()
         lower, upper = self._step_box(current.p)
+        rows = self._rows(current)
         d = self._check_qp.step(S, current.residual, self.weights, self.N, lower, upper,
-                                scale=max(1.0, abs(current.J)))
+                                scale=max(1.0, abs(current.J)), rows=rows)
         if not self._check_qp.solved:
             return np.inf  # nothing certified: do not call it an optimum
-        return self._check_qp.predicted_decrease(S, current.residual, self.weights, self.N, d)
+        gain = self._check_qp.predicted_decrease(S, current.residual, self.weights, self.N, d)
+        if current.violation > 0 and rows is not None:
+            # the step also removes the linearised violation: the merit falls by that too
+            left = np.square(np.maximum(current.clin.g + current.clin.G @ d, 0.0)).sum()
+            gain += self.obj.rho * (current.violation - left)
+        return gain
+
+    def _path_limits(self, current: Evaluation) -> dict:
+        """The PATH_LIMITS measurement: the DOP853 check of the path constraints."""
+        t, X = self._dense_states(current)
+        chk = self.cs.check(t, X)
+        i = int(np.argmax(chk["excess"] / self.cs.tolerance))
+        where = (f"{self.cs.labels[i]} exceeded by {chk['worst'][i]:.3g} at "
+                 f"t = {chk['time'][i]:.4f} s (after {self.tightenings} tightenings)")
+        return {"ok": chk["ok"], "where": where, "worst": chk["worst"],
+                "tightenable": self.tightenings < self.max_tightenings}
+
+    def _tighten(self, current: Evaluation, check: dict) -> Evaluation:
+        """Raise the margins of the rows the dense check found violated; re-value."""
+        sampled = (self.cs.raw_values(current.cvals.X_sub).max(axis=0)
+                   if current.cvals is not None else np.full(self.cs.rows, -np.inf))
+        self.cs.tighten(check["worst"], sampled)
+        self.tightenings += 1
+        log.info("limit violated between samples (%s): margin raised", check["where"])
+        return self.obj.evaluate(current.p)
+
+    def _binding_limits(self) -> str:
+        """The path-constraint rows with the largest multipliers in the last
+        Gauss-Newton QP (what holds the motion back), or ''."""
+        lam = self.qp.last_multipliers
+        rows = self._qp_rows
+        if not (self.cs and lam.size and rows.size == lam.size and lam.max() > 0):
+            return ""
+        per_row: dict[int, float] = {}
+        for r, l in zip(rows, lam):
+            per_row[int(r)] = per_row.get(int(r), 0.0) + float(l)
+        top = sorted(per_row.items(), key=lambda kv: -kv[1])[:2]
+        return " and ".join(self.cs.labels[r] for r, _ in top)
+
+    def _dense_states(self, current: Evaluation):
+        if self._dense is None or not np.array_equal(self._dense[0], current.p):
+            self._checked = None
+            self._final_state_error(current)
+        return self._dense[1], self._dense[2]
 
     # ------------------------------------------------------------------ one stage
     def _stage(self, current: Evaluation, stage: int, start_with_cg: bool) -> tuple[Evaluation, bool]:
@@ -238,7 +313,7 @@ class _Solver:
             work_before = self.obj.rollouts + self.obj.linearizations
             # every iteration starts from a linearisation at the current point
             if current.lin is None:
-                current = self.obj.linearize(current.p)
+                current = self.obj.linearize(current.p, current.cvals)
             self._stationary = False
             if mode == "CG":
                 if prev_mode != "CG":
@@ -290,6 +365,9 @@ class _Solver:
                     break
                 if decision.action is Action.REFINE:
                     current = self._accept(self._refine_integrator(current))
+                elif decision.action is Action.TIGHTEN:
+                    check = state.measurements[stopping.PATH_LIMITS]
+                    current = self._accept(self._tighten(current, check))
                 elif decision.action is Action.GROW:
                     # the larger of the fixed-step and the re-simulated residual
                     r_ref = state.measurements.get(stopping.RESIMULATED_RESIDUAL, current.residual)
@@ -326,6 +404,8 @@ class _Solver:
             stationarity_tol=self.settings.switching.stationarity_tol,
             method=self.settings.method,
             max_iterations=self.settings.max_iterations,
+            path_constraints=bool(self.cs),
+            binding=self._binding_limits(),
         )
         for _ in range(len(self._measures) + 1):
             decision = stopping.decide(state, self.rules)
@@ -358,7 +438,12 @@ class _Solver:
             return self._checked[1]
         U, dt = self.obj.unpack(current.p)
         st = self.settings.stopping
-        X_ref, _, _ = self.problem.resimulate(U, dt, rtol=st.check_rtol, atol=st.check_atol)
+        # with path constraints the same DOP853 run samples the motion for their check
+        dense = DENSE_POINTS if self.cs else 0
+        X_ref, t_d, X_d = self.problem.resimulate(U, dt, dense_points=dense,
+                                                  rtol=st.check_rtol, atol=st.check_atol)
+        if dense:
+            self._dense = (current.p.copy(), t_d, X_d)
         xf = np.array(self.problem.xf)
         res_ref = X_ref[-1] - xf
         m = self.problem.m if self.problem.is_robot else self.problem.n
@@ -389,7 +474,16 @@ class _Solver:
         ):  # pragma: no cover - guarded by the stopping rules; the last line of defence
             decision = stopping.not_verified()
         status, message = decision.status, decision.message
+        limits = None
+        if self.cs:
+            t_d, X_d = self._dense_states(current)
+            margins = {self.cs.labels[i]: float(self.cs.margin[i])
+                       for i in np.flatnonzero(self.cs.margin)}
+            limits = limits_report(self.problem.robot, t_d, X_d, margins=margins)
+            if status is Status.CONVERGED and not limits.within:  # pragma: no cover - guarded
+                status, message = Status.STALLED, f"re-simulated motion leaves a limit: {limits.worst}"
         return Solution(
+            limits=limits,
             problem=self.problem,
             controls=U.copy(),
             dt=dt,

@@ -38,6 +38,7 @@ __all__ = [
     "decide",
     "RESIMULATED_RESIDUAL",
     "GAUSS_NEWTON_GAIN",
+    "PATH_LIMITS",
     "interrupted",
     "not_verified",
 ]
@@ -47,6 +48,11 @@ RESIMULATED_RESIDUAL = "resimulated_residual"
 #: measurement: the decrease of J one more Gauss-Newton step predicts (inf: the QP was
 #: not solved, so nothing is certified)
 GAUSS_NEWTON_GAIN = "gauss_newton_gain"
+#: measurement: the path constraints (joint ranges, speeds; :mod:`tocopt.constraints`)
+#: over the DOP853 re-simulation sampled at 20 points per interval: a dict with ``ok``
+#: (every row within its tolerance), ``where`` (the worst row, by how much, when) and
+#: ``tightenable`` (a margin can still be raised)
+PATH_LIMITS = "path_limits"
 
 
 class Action(Enum):
@@ -60,6 +66,9 @@ class Action(Enum):
     """End the solve with ``Decision.status``."""
     MEASURE = "measure"
     """Measure ``Decision.needs`` at the current iterate and decide again."""
+    TIGHTEN = "tighten"
+    """Hold the path constraints that the re-simulation found violated between their
+    samples further inside their limits (a margin), and run the next stage."""
 
 
 @dataclass(frozen=True)
@@ -116,6 +125,11 @@ class StageState:
         ``SolverSettings.method`` (for the messages).
     max_iterations : int
         ``SolverSettings.max_iterations`` (for the messages).
+    path_constraints : bool
+        The problem has path constraints (joint ranges, speed limits) to check.
+    binding : str
+        The path-constraint rows with the largest multipliers in the last Gauss-Newton
+        QP, for the messages ("" if none).
     measurements : mapping str -> value
         The measurements made so far at this iterate (:data:`RESIMULATED_RESIDUAL`,
         :data:`GAUSS_NEWTON_GAIN`, and whatever added rules ask for).
@@ -135,6 +149,8 @@ class StageState:
     stationarity_tol: float = 1e-6
     method: str = "switching"
     max_iterations: int = 500
+    path_constraints: bool = False
+    binding: str = ""
     measurements: Mapping[str, Any] = field(default_factory=dict)
 
     def with_measurement(self, name: str, value: Any) -> "StageState":
@@ -158,7 +174,7 @@ def iteration_limit(state: StageState) -> Decision | None:
             Status.UNREACHABLE,
             message + (f" with dt at its upper bound and the goal not reached "
                        f"(residual {r.max():.3g}): it is likely out of reach "
-                       f"within N * dt_max = {state.horizon:.4g} s"),
+                       f"within N * dt_max = {state.horizon:.4g} s" + _binding(state)),
         )
     return Decision.stop(Status.MAX_ITERATIONS, message)
 
@@ -210,13 +226,58 @@ def largest_weight(state: StageState) -> Decision | None:
         return Decision.stop(
             Status.UNREACHABLE,
             f"goal not reached within N * dt_max = {state.horizon:.4g} s: "
-            f"residual {r.max():.3g} with dt at its upper bound",
+            f"residual {r.max():.3g} with dt at its upper bound" + _binding(state),
         )
     return Decision.stop(
         Status.STALLED,
         f"final-state residual {r.max():.3g} above tolerance at the "
         f"largest penalty weight {state.weight_limit:g}",
     )
+
+
+def within_limits(state: StageState) -> Decision | None:
+    """Where the goal is reached at an optimum, the path constraints must hold over the
+    re-simulated motion too: tighten the rows that overshoot between their samples, or
+    stop as stalled if no margin can be raised any more. (None: no path constraints, not
+    at a converged point, or within the limits; then :func:`goal_reached` answers.)"""
+    if not state.path_constraints:
+        return None
+    verdict = goal_reached(state)
+    if verdict is None or verdict.status is not Status.CONVERGED:
+        return verdict if verdict is not None and verdict.action is Action.MEASURE else None
+    check = state.measurements.get(PATH_LIMITS)
+    if check is None:
+        return Decision.measure(PATH_LIMITS)
+    if check["ok"]:
+        return None
+    if check["tightenable"]:
+        return Decision(Action.TIGHTEN, message=check["where"])
+    return Decision.stop(Status.STALLED,
+                         f"the re-simulated motion leaves a limit: {check['where']}")
+
+
+def unreachable_uncertified(state: StageState) -> Decision | None:
+    """At the largest weight with dt pinned at dt_max and the goal missed, an optimality
+    QP that could not be certified (degenerate: a speed limit held at every substep of a
+    cruise) leaves the verdict as clear as it was: unreachable."""
+    if not state.path_constraints or state.weight < state.weight_limit or not state.at_dt_max:
+        return None
+    gain = state.measurements.get(GAUSS_NEWTON_GAIN)
+    r_ref = state.measurements.get(RESIMULATED_RESIDUAL)
+    if gain is None or r_ref is None or np.isfinite(gain):
+        return None
+    r = np.maximum(np.abs(state.residual), np.abs(r_ref))
+    if np.all(r <= state.tol):
+        return None
+    return Decision.stop(
+        Status.UNREACHABLE,
+        f"goal not reached within N * dt_max = {state.horizon:.4g} s: residual "
+        f"{r.max():.3g} with dt at its upper bound" + _binding(state),
+    )
+
+
+def _binding(state: StageState) -> str:
+    return f"; binding: {state.binding}" if state.binding else ""
 
 
 def grow_weights(state: StageState) -> Decision:
@@ -244,8 +305,8 @@ def _optimality(state: StageState) -> Decision | None:
 
 
 #: The stopping rules in the order they are asked; the last always answers.
-RULES: tuple[Rule, ...] = (iteration_limit, goal_reached, integration_gap, largest_weight,
-                           grow_weights)
+RULES: tuple[Rule, ...] = (iteration_limit, within_limits, goal_reached, integration_gap,
+                           unreachable_uncertified, largest_weight, grow_weights)
 
 
 def decide(state: StageState, rules: Sequence[Rule] = RULES) -> Decision:

@@ -1,0 +1,297 @@
+"""The constraint concept: path constraints ``g(x(t)) <= 0`` on the motion.
+
+Each kind (one module per kind, as in TOPP-RA) is a :class:`PathConstraint`: a few rows
+``g(x)`` of a state and their state Jacobian ``dg/dx``. It knows nothing of the control
+grid. :class:`ConstraintSet` samples every kind along the motion and chains ``dg/dx``
+with the state sensitivities ``dx/dp`` at the samples, so that the Gauss-Newton QP gets
+linear inequalities ``G dp <= h`` and the line search a violation measure; the solver
+loop sees only the set, never a kind (a clearance kind plugs in the same way).
+
+Samples. The fixed-step map integrates each interval with ``S`` RK4 substeps; the states
+at every substep are evaluated (one substep rollout, the cost of a rollout). For each
+interval, a row within ``near`` of its limit enters the QP (a working set) at the substep
+where it peaks, the substeps either side and the interval's two knots, and at every
+substep where it is within ``tight`` of it (by default: where it is violated), so a speed that
+peaks between two knots, or cruises at its limit, is held there, not only at the knots
+(holding only one sample per interval let the neighbouring substeps rise above the limit
+after each step: the UR5's Gauss-Newton steps were then cut to alpha ~ 0.01; holding every
+substep within ``near`` gave 700 rows and 0.3 s per QP). Rows farther away cannot become active within one
+trust-region step (and if they do, the line search's violation measure sees them and
+the next linearisation takes them in). Between substeps the continuous motion can still
+overshoot by ``|g''| h^2 / 8``; the solver checks the DOP853 re-simulation at 20 points
+per interval and, where it finds a violation, tightens that row by a margin
+(:meth:`ConstraintSet.tighten`) and continues.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..integration import linearize as _linearize
+from ..integration import rollout as _rollout
+
+__all__ = ["PathConstraint", "ConstraintSet", "ConstraintLinearization", "ConstraintValues"]
+
+
+class PathConstraint:
+    """One kind of path constraint: ``rows`` functions ``g_i(x) <= 0`` of the state.
+
+    Subclasses set the attributes and implement :meth:`values` and :meth:`state_jacobian`.
+
+    Attributes
+    ----------
+    name : str
+        The kind, e.g. ``"joint range"``.
+    rows : int
+        Number of rows.
+    labels : list of str, length rows
+        What each row means, for messages ("joint 'elbow' upper range").
+    joints : ndarray of int, shape (rows,)
+        The joint each row belongs to (-1 if none).
+    tolerance : ndarray, shape (rows,)
+        Largest ``g`` accepted in the DOP853 check, in the row's units.
+    near : ndarray, shape (rows,)
+        A row whose peak over an interval is above ``-near`` enters the QP's working set
+        at that peak.
+    tight : ndarray, shape (rows,)
+        ... and at every substep where it is above ``-tight``.
+    """
+
+    name: str = "constraint"
+    rows: int = 0
+    labels: list
+    joints: np.ndarray
+    tolerance: np.ndarray
+    near: np.ndarray
+    tight: np.ndarray
+
+    def values(self, X: np.ndarray) -> np.ndarray:
+        """g at states X (k, n): shape (k, rows), in the row's units."""
+        raise NotImplementedError
+
+    def state_jacobian(self, X: np.ndarray) -> np.ndarray:
+        """dg/dx at states X (k, n): shape (k, rows, n)."""
+        raise NotImplementedError
+
+    def describe(self) -> dict:
+        return {"kind": self.name, "rows": list(self.labels)}
+
+
+@dataclass
+class ConstraintValues:
+    """g over a motion's substeps.
+
+    Attributes
+    ----------
+    X_sub : ndarray, shape (N S + 1, n)
+        States at every RK4 substep (``X_sub[k S]`` is knot k).
+    values : ndarray, shape (N S + 1, rows)
+        g + margin at each of them.
+    sample : ndarray of int, shape (N, rows)
+        Per interval and row, the substep index where g is largest (in ``1 + k S ..
+        (k + 1) S``).
+    worst : ndarray, shape (N, rows)
+        g + margin there.
+    violation : float
+        Sum of ``max(0, g)^2`` over every substep and row: the line search's violation
+        measure.
+    """
+
+    X_sub: np.ndarray
+    S: int
+    values: np.ndarray
+    sample: np.ndarray
+    worst: np.ndarray
+    violation: float
+
+
+@dataclass
+class ConstraintLinearization:
+    """The working set at one point: ``g + G dp <= 0`` to first order.
+
+    Attributes
+    ----------
+    G : ndarray, shape (k, N m + 1)
+        dg/dp of the working-set rows.
+    g : ndarray, shape (k,)
+        Their values (with margin).
+    rows : ndarray of int, shape (k,)
+        Which row of the set each one is.
+    samples : ndarray of int, shape (k,)
+        Substep index of each.
+    violated_gradient : ndarray, shape (N m + 1,)
+        ``sum of 2 g dg/dp`` over the violated samples (the gradient of the violation).
+    """
+
+    G: np.ndarray
+    g: np.ndarray
+    rows: np.ndarray
+    samples: np.ndarray
+    violated_gradient: np.ndarray
+
+
+class ConstraintSet:
+    """All path constraints of one solve, with their margins.
+
+    Parameters
+    ----------
+    kinds : sequence of PathConstraint
+    """
+
+    def __init__(self, kinds) -> None:
+        self.kinds = tuple(kinds)
+        self.rows = int(sum(k.rows for k in self.kinds))
+        self.labels = [lab for k in self.kinds for lab in k.labels]
+        self.joints = np.concatenate([k.joints for k in self.kinds]) if self.kinds else np.zeros(0, int)
+        self.tolerance = np.concatenate([k.tolerance for k in self.kinds]) if self.kinds else np.zeros(0)
+        self.near = np.concatenate([k.near for k in self.kinds]) if self.kinds else np.zeros(0)
+        self.tight = np.concatenate([k.tight for k in self.kinds]) if self.kinds else np.zeros(0)
+        #: per row: how far inside its limit the QP holds the samples (see tighten)
+        self.margin = np.zeros(self.rows)
+
+    def __bool__(self) -> bool:
+        return self.rows > 0
+
+    # ------------------------------------------------------------------ values
+    def raw_values(self, X: np.ndarray) -> np.ndarray:
+        """g of every row at states X (k, n), without margin: shape (k, rows)."""
+        return np.concatenate([k.values(X) for k in self.kinds], axis=1)
+
+    def state_jacobian(self, X: np.ndarray) -> np.ndarray:
+        """dg/dx of every row at X (k, n): shape (k, rows, n)."""
+        return np.concatenate([k.state_jacobian(X) for k in self.kinds], axis=1)
+
+    def evaluate(self, problem, U: np.ndarray, dt: float) -> ConstraintValues:
+        """Roll out at substep resolution and evaluate every row at every substep.
+
+        The substep rollout repeats each control S times over intervals of dt / S: the
+        same RK4 arithmetic as :meth:`TimeOptimalProblem.rollout`, so ``X_sub[::S]`` is
+        its result.
+        """
+        S = problem.substeps(dt)
+        X_sub = _rollout(problem.workspace().dynamics, np.array(problem.x0),
+                         np.repeat(U, S, axis=0), dt / S, 1)
+        return self.values_of(X_sub, S, U.shape[0])
+
+    def values_of(self, X_sub: np.ndarray, S: int, N: int) -> ConstraintValues:
+        """:meth:`evaluate` on substep states already computed, X_sub (N S + 1, n)."""
+        vals = self.raw_values(X_sub) + self.margin
+        # per interval k the substeps 1 + kS .. (k+1)S (knot 0 is the given start)
+        blocks = vals[1:].reshape(N, S, self.rows)
+        j = np.argmax(blocks, axis=1)  # (N, rows)
+        sample = 1 + np.arange(N)[:, None] * S + j
+        worst = np.take_along_axis(blocks, j[:, None, :], axis=1)[:, 0, :]
+        violation = float(np.square(np.maximum(vals[1:], 0.0)).sum())
+        return ConstraintValues(X_sub, S, vals, sample, worst, violation)
+
+    # ------------------------------------------------------------------ Jacobians
+    def linearize(self, problem, U: np.ndarray, dt: float, cv: ConstraintValues,
+                  G_sub=None, all_rows: bool = False) -> ConstraintLinearization:
+        """dg/dp of the working set: each interval's peak of every row within ``near`` of
+        its limit, and every substep within ``tight`` of it.
+
+        The substep sensitivities ``dx_t/dp`` come from the exact Jacobians of every RK4
+        substep (one linearisation of the substep map: the RK4 stages of the problem's
+        own linearisation) chained forward, ``P_{t+1} = A_t P_t + B_t E_k + c_t e_dt``,
+        up to the last sample needed.
+
+        Parameters
+        ----------
+        problem : TimeOptimalProblem
+        U : ndarray, shape (N, m); dt : float
+        cv : ConstraintValues
+            From :meth:`evaluate` at the same point.
+        G_sub : ndarray, shape (N S, n + m + 1, n + m + 1), optional
+            The substep Jacobians that :func:`tocopt.integration.linearize` keeps (its
+            ``keep["G"]``); computed here if not given.
+        all_rows : bool
+            Every (substep, row), not only those within ``near`` (for tests).
+        """
+        N, m = U.shape
+        S = cv.S
+        nv = N * m + 1
+        vals = cv.values[1:]  # substeps 1 .. N S (state 0 is the given start)
+        if all_rows:
+            mask = np.ones_like(vals, dtype=bool)
+        else:
+            # every substep within `tight` of a limit, and each interval's peak within
+            # `near` (a row approaching its limit is held where it peaks)
+            mask = vals > -self.tight[None, :]
+            peak = cv.worst > -self.near[None, :]
+            kk, rr = np.nonzero(peak)
+            t = cv.sample[kk, rr] - 1
+            mask[t, rr] = True
+            # and the substeps either side of the peak (where it moves to after a step)
+            # and the interval's two knots: a row's extremes over an interval are at its
+            # ends or where it is stationary, so that a row flat at its limit (a speed
+            # cruising on it) cannot be tilted past it at the ends
+            mask[np.maximum(t - 1, 0), rr] = True
+            mask[np.minimum(t + 1, vals.shape[0] - 1), rr] = True
+            mask[(kk + 1) * cv.S - 1, rr] = True
+            start = kk * cv.S - 1
+            mask[start[start >= 0], rr[start >= 0]] = True
+        ts, rows = np.nonzero(mask)
+        ts = ts + 1
+        if ts.size == 0:
+            return ConstraintLinearization(np.zeros((0, nv)), np.zeros(0), rows, ts,
+                                           np.zeros(nv))
+        tmax = int(ts.max())
+        kmax = (tmax - 1) // S + 1  # intervals touched
+        if G_sub is not None:
+            n = cv.X_sub.shape[1]
+            A, B, c = G_sub[:, :n, :n], G_sub[:, :n, n:n + m], G_sub[:, :n, -1]
+        else:
+            dyn = problem.workspace().dynamics
+            _, A, B, c = _linearize(dyn, np.array(problem.x0),
+                                    np.repeat(U[:kmax], S, axis=0), dt / S, 1)
+            c = c / S  # d/dh with h = dt / S  ->  d/d dt
+            n = A.shape[1]
+        need = np.zeros(tmax + 1, dtype=bool)
+        need[ts] = True
+        sens = {}
+        P = np.zeros((n, nv))
+        for t in range(tmax):
+            k = t // S
+            P = A[t] @ P
+            P[:, k * m:(k + 1) * m] += B[t]
+            P[:, -1] += c[t]
+            if need[t + 1]:
+                sens[t + 1] = P.copy()
+        Jx = self.state_jacobian(cv.X_sub[ts])  # (k, rows_all, n)
+        G = np.empty((ts.size, nv))
+        for i, (t, r) in enumerate(zip(ts, rows)):
+            G[i] = Jx[i, r] @ sens[int(t)]
+        g = vals[ts - 1, rows]
+        violated = g > 0
+        vg = 2.0 * g[violated] @ G[violated] if violated.any() else np.zeros(nv)
+        return ConstraintLinearization(G, g, rows, ts, vg)
+
+    # ------------------------------------------------------------------ checks
+    def check(self, t_dense: np.ndarray, X_dense: np.ndarray) -> dict:
+        """Worst raw g of every row over a dense (re-simulated) motion.
+
+        Returns ``{"worst": (rows,), "time": (rows,), "ok": bool, "excess": (rows,)}``
+        where excess is ``max(0, worst - tolerance)``.
+        """
+        vals = self.raw_values(X_dense)
+        idx = np.argmax(vals, axis=0)
+        worst = vals[idx, np.arange(self.rows)]
+        excess = np.maximum(worst - self.tolerance, 0.0)
+        return {"worst": worst, "time": t_dense[idx], "ok": bool(np.all(excess <= 0)),
+                "excess": excess}
+
+    def tighten(self, worst_dense: np.ndarray, worst_sampled: np.ndarray) -> bool:
+        """Hold the rows that the dense check found violated further inside.
+
+        ``worst_dense`` is the DOP853 maximum of each row, ``worst_sampled`` the maximum
+        over the substep samples (both without margin). The margin grows by the gap
+        between them plus half the row's tolerance. Returns whether any margin changed.
+        """
+        bad = worst_dense > self.tolerance
+        if not bad.any():
+            return False
+        gap = np.maximum(worst_dense - np.minimum(worst_sampled, 0.0), 0.0)
+        self.margin[bad] += gap[bad] + 0.5 * self.tolerance[bad]
+        return True
