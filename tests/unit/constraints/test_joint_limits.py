@@ -12,6 +12,8 @@ import pytest
 import tocopt
 from tocopt.constraints import ConstraintSet, JointRange, JointSpeed
 
+from fixtures import TWO_LINK_URDF
+
 UR5_Q0 = np.array([0.0, -1.2, 1.2, 0.0, 0.0, 0.0])
 UR5_QF = UR5_Q0 + np.array([1.0, -0.8, 0.8, 0.0, 0.0, 0.0])
 
@@ -70,7 +72,7 @@ def test_bad_position_limits():
 
 def test_missing_urdf_speed_is_no_limit(tmp_path):
     from pathlib import Path
-    path = Path(__file__).parents[1] / "robots" / "two_link.urdf"
+    path = TWO_LINK_URDF
     # URDF parsers require the attribute; velocity="0" is the URDF way to say "none"
     text = path.read_text().replace(' velocity="100"', ' velocity="0"')
     p = tmp_path / "nospeed.urdf"
