@@ -71,7 +71,6 @@ def test_bad_position_limits():
 
 
 def test_missing_urdf_speed_is_no_limit(tmp_path):
-    from pathlib import Path
     path = TWO_LINK_URDF
     # URDF parsers require the attribute; velocity="0" is the URDF way to say "none"
     text = path.read_text().replace(' velocity="100"', ' velocity="0"')
