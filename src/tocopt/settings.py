@@ -188,6 +188,11 @@ class PenaltySettings:
     growth_min: float = 3.0
     growth_max: float = 1000.0
 
+    def initial_weights(self, n: int) -> np.ndarray:
+        """The starting diagonal of Q, shape (n,)."""
+        q = np.array(self.q_initial, dtype=float)
+        return np.full(n, float(q)) if q.ndim == 0 else q.copy()
+
 
 @dataclass(frozen=True)
 class StoppingSettings:
@@ -369,8 +374,8 @@ class SolverSettings:
             JacobianMethod.parse(self.jacobians, "jacobians (None: the problem's)")
 
     def initial_weights(self, n: int) -> np.ndarray:
-        q = np.array(self.penalty.q_initial, dtype=float)
-        return np.full(n, float(q)) if q.ndim == 0 else q.copy()
+        """The starting diagonal of Q, shape (n,) (:meth:`PenaltySettings.initial_weights`)."""
+        return self.penalty.initial_weights(n)
 
     def describe(self) -> dict:
         """JSON-ready description (the callback left out)."""

@@ -50,9 +50,8 @@ class PenaltyContinuation:
 
     def __init__(self, settings: PenaltySettings, n: int) -> None:
         self.settings = settings
-        q = np.array(settings.q_initial, dtype=float)
         #: diagonal of Q in force, shape (n,)
-        self.weights = np.full(n, float(q)) if q.ndim == 0 else q.copy()
+        self.weights = settings.initial_weights(n)
 
     @property
     def largest(self) -> float:
