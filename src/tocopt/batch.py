@@ -89,7 +89,8 @@ ROW_COLUMNS = (
     "warm_start_from", "result", "q0", "qf",
 )
 
-# The statuses after which a task is finished for good (a rerun skips it).
+# The one status a rerun retries: an unexpected exception, or a task that killed its
+# workers. Every other row marks its task finished for good.
 _RETRIED = "error"
 
 _ID = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}$")
