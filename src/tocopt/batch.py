@@ -15,7 +15,7 @@ Two entry points:
       DIR/tasks/ID/row.json        its table row; written last, it marks the task done
 
 The client writes every file (workers need no shared file system), each atomically
-(:func:`tocopt.io.atomic_write`), the moment the task's result arrives. So an
+(:func:`tocopt.atomic.atomic_write`), the moment the task's result arrives. So an
 interruption (Ctrl-C, a crash) leaves every finished task on disk; running the same
 command again skips the tasks that have a ``row.json`` (except rows with status
 ``error``, which are retried) and rebuilds ``results.parquet`` from the ``row.json``
@@ -421,7 +421,7 @@ def map_tasks(robot, joints: tuple[int, int], grid: int, q0: Sequence[float],
 
 def write_tasks(tasks: Sequence[Task], path: str | os.PathLike) -> Path:
     """The tasks as a JSONL table (:func:`read_tasks` reads it back), written atomically."""
-    from .io import atomic_write
+    from .atomic import atomic_write
 
     def write(f) -> None:
         for t in tasks:
@@ -651,7 +651,8 @@ def _task_dir(out: Path, task_id: str) -> Path:
 
 def _write_task(out: Path, task: Task, row: dict, solution) -> None:
     """result.json first, then row.json: a row on disk means its result is complete."""
-    from .io import atomic_write, save
+    from .atomic import atomic_write
+    from .io import save
 
     folder = _task_dir(out, task.id)
     if solution is not None:
@@ -688,7 +689,7 @@ def write_table(rows: Sequence[dict], path: str | os.PathLike) -> Path:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from .io import atomic_write
+    from .atomic import atomic_write
 
     schema = pa.schema([
         ("id", pa.string()), ("row", pa.int64()), ("status", pa.string()),

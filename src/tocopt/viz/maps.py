@@ -15,7 +15,7 @@ from typing import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..io import atomic_write
+from ..atomic import atomic_write
 
 __all__ = ["map_grid", "plot_map", "save_map"]
 
