@@ -23,12 +23,14 @@ class JointSpeed(PathConstraint):
         Largest accepted excess in the DOP853 check, as a share of the limit (1e-3).
     near : float
         Rows whose speed is above ``(1 - near) vmax`` enter the QP at their peak per
-        interval; above ``(1 - tight) vmax`` at every substep.
+        interval; above ``(1 - tight) vmax`` at every substep (0.2 %: the substeps of a
+        cruise on the limit, which the peak alone does not hold flat; UR5 move of
+        ``examples/ur5_move.py``: 159 iterations instead of 173).
     """
 
     name = "joint speed"
 
-    def __init__(self, vmax, names, tolerance: float = 1e-3, near: float = 0.4, tight: float = 0.0):
+    def __init__(self, vmax, names, tolerance: float = 1e-3, near: float = 0.4, tight: float = 0.002):
         vmax = np.asarray(vmax, float)
         self.m = vmax.size
         idx = np.flatnonzero(np.isfinite(vmax))
