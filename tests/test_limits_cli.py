@@ -8,6 +8,9 @@ import tocopt
 from tocopt.cli import main
 from test_bang_bang import single_joint_urdf
 
+# whole solves (see tests/conftest.py: `pytest -m 'not slow'` is the quick loop)
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def urdf(tmp_path_factory):

@@ -19,6 +19,9 @@ from tocopt.constraints import solution_limits
 from tocopt.examples import example_problem, example_robot
 from test_bang_bang import single_joint_urdf
 
+# whole solves (see tests/conftest.py: `pytest -m 'not slow'` is the quick loop)
+pytestmark = pytest.mark.slow
+
 
 def _dense_states(sol, points=40):
     _, t, X = sol.problem.resimulate(sol.controls, sol.dt, dense_points=points,

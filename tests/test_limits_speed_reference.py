@@ -24,6 +24,9 @@ from scipy.optimize import brentq, linprog
 import tocopt
 from test_bang_bang import single_joint_urdf, zoh_map
 
+# whole solves (see tests/conftest.py: `pytest -m 'not slow'` is the quick loop)
+pytestmark = pytest.mark.slow
+
 INERTIA = 0.05  # kg m^2
 U_MAX = 1.0  # N m
 DISTANCE = 1.0  # rad
