@@ -27,7 +27,7 @@ from .settings import (
     SwitchingSettings,
     TrustRegionSettings,
 )
-from .solution import FinalStateError, IterationRecord, Solution, Status
+from .solution import FinalStateError, IterationRecord, Solution, StartRecord, Status
 from .solver import solve
 
 __all__ = [
@@ -41,6 +41,7 @@ __all__ = [
     "Status",
     "IterationRecord",
     "FinalStateError",
+    "StartRecord",
     "SolverSettings",
     "LineSearchSettings",
     "TrustRegionSettings",

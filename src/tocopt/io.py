@@ -186,6 +186,7 @@ def solution_to_dict(solution) -> dict:
                 "wall_time": float(solution.wall_time),
                 "weights": np.asarray(solution.weights, dtype=float),
                 "history": [rec.to_dict() for rec in solution.history],
+                "starts": [rec.to_dict() for rec in solution.starts],
             },
         }
     )
@@ -303,7 +304,7 @@ def solution_from_dict(data: Any, *, where: str = "result", base_dir: str | os.P
     """
     from .integration import Integrator
     from .problem import TimeOptimalProblem
-    from .solution import FinalStateError, IterationRecord, Solution, Status
+    from .solution import FinalStateError, IterationRecord, Solution, StartRecord, Status
 
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise InputError(
@@ -380,6 +381,7 @@ def solution_from_dict(data: Any, *, where: str = "result", base_dir: str | os.P
             weights=weights,
             settings=dict(_get(data, "settings", where)),
             initial_guess=dict(_get(data, "initial_guess", where)),
+            starts=tuple(StartRecord.from_dict(r) for r in res.get("starts", ())),
         )
     except KeyError as exc:
         raise InputError(f"{where}: not a complete tocopt result: 'result.{exc.args[0]}' is missing") from None

@@ -205,6 +205,11 @@ class SolverSettings:
         Called after every iteration (progress display, logging).
     jacobians : str or None
         Overrides the problem's Jacobian method ('analytic', 'perturbation').
+    starts : int or tuple of str
+        Initial guesses to solve from (:mod:`tocopt.starts`), the best converged result
+        kept: a count k takes the first k of ``paper, interpolated, bang-bang, random:1,
+        random:2, ...``; or names. 1 (default): the paper's start only. Every extra
+        start is one more whole solve.
     """
 
     method: Literal["switching", "cg", "gn"] = "switching"
@@ -222,6 +227,7 @@ class SolverSettings:
     restart_with_cg: bool = False
     callback: Callable | None = field(default=None, compare=False)
     jacobians: str | None = None
+    starts: Any = 1
 
     @classmethod
     def paper(cls, **changes) -> "SolverSettings":
@@ -330,6 +336,9 @@ class SolverSettings:
         whole(self.max_iterations, "max_iterations", 1)
         if self.callback is not None and not callable(self.callback):
             raise InputError(f"callback must be callable (called with each IterationRecord), got {self.callback!r}")
+        from .starts import check_spec
+
+        check_spec(self.starts)
         if self.jacobians is not None and self.jacobians not in ("analytic", "perturbation", "perturbation-central"):
             raise InputError(
                 "jacobians must be None, 'analytic', 'perturbation' or 'perturbation-central', "
@@ -344,6 +353,8 @@ class SolverSettings:
         """JSON-ready description (the callback left out)."""
         d = asdict(self)
         d.pop("callback", None)
+        st = d["starts"]
+        d["starts"] = int(st) if isinstance(st, (int, np.integer)) else [str(x) for x in st]
         q = d["penalty"]["q_initial"]
         if isinstance(q, np.ndarray):
             d["penalty"]["q_initial"] = q.tolist()

@@ -8,7 +8,10 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Status", "IterationRecord", "FinalStateError", "Solution"]
+__all__ = ["Status", "IterationRecord", "FinalStateError", "StartRecord", "Solution"]
+
+#: Two converged starts agree when their t_f differ by at most this share of the smaller.
+AGREE_RTOL = 1e-4
 
 
 class Status(Enum):
@@ -118,6 +121,53 @@ class FinalStateError:
         }
 
 
+@dataclass(frozen=True)
+class StartRecord:
+    """How one start of a multi-start solve ended (see ``SolverSettings.starts``).
+
+    Attributes
+    ----------
+    name : str
+        The start (``'paper'``, ``'interpolated'``, ``'bang-bang'``, ``'random:SEED'``,
+        ``'given'`` for a user's initial guess).
+    status : Status
+    t_final : float
+        ``N dt`` that this start ended at [s].
+    iterations : int
+    wall_time : float
+        [s].
+    """
+
+    name: str
+    status: Status
+    t_final: float
+    iterations: int
+    wall_time: float
+
+    @property
+    def converged(self) -> bool:
+        return self.status is Status.CONVERGED
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "status": self.status.value, "t_final": float(self.t_final),
+                "iterations": int(self.iterations), "wall_time": float(self.wall_time)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "StartRecord":
+        return cls(str(d["name"]), Status(d["status"]), float(d["t_final"]),
+                   int(d["iterations"]), float(d["wall_time"]))
+
+
+def distinct_optima(times, rtol: float = AGREE_RTOL) -> tuple[float, ...]:
+    """The distinct values of ``times`` [s], ascending: values within ``rtol`` (relative
+    to the smaller) of the previous distinct one count as the same optimum."""
+    out: list[float] = []
+    for t in sorted(float(x) for x in times):
+        if not out or t - out[-1] > rtol * out[-1]:
+            out.append(t)
+    return tuple(out)
+
+
 @dataclass(frozen=True, eq=False)
 class Solution:
     """A time-optimal motion.
@@ -153,7 +203,14 @@ class Solution:
     settings : dict
         The solver settings used (JSON-ready).
     initial_guess : dict
-        ``{'controls': (N, m) list, 'dt': float}`` the solve started from.
+        ``{'controls': (N, m) list, 'dt': float}`` the solve started from (with
+        ``'start'``, the start's name, when several starts ran).
+    starts : tuple of StartRecord
+        One record per start when several ran (``SolverSettings.starts``), in the order
+        they ran; empty for a single-start solve. The solution is the best of them: the
+        converged start with the smallest t_f (else the one nearest the goal).
+        ``iterations``, ``history``, ``rollouts``, ``linearizations`` and ``qp_counts``
+        are that start's run; ``wall_time`` is the whole solve, every start included.
     """
 
     problem: Any
@@ -172,6 +229,29 @@ class Solution:
     weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
     settings: dict = field(default_factory=dict)
     initial_guess: dict = field(default_factory=dict)
+    starts: tuple = ()
+
+    @property
+    def starts_run(self) -> int:
+        """How many starts ran (1 for a single-start solve)."""
+        return max(1, len(self.starts))
+
+    @property
+    def local_optima(self) -> tuple[float, ...]:
+        """The distinct t_f [s] of the converged starts, ascending (each a verified local
+        optimum; values within 1e-4 relative count as one)."""
+        if not self.starts:
+            return (self.t_final,) if self.converged else ()
+        return distinct_optima(r.t_final for r in self.starts if r.converged)
+
+    @property
+    def starts_agreed(self) -> int:
+        """How many converged starts ended within 1e-4 relative of this solution's t_f."""
+        if not self.starts:
+            return int(self.converged)
+        t = self.t_final
+        return sum(1 for r in self.starts
+                   if r.converged and abs(r.t_final - t) <= AGREE_RTOL * min(t, r.t_final))
 
     @property
     def t_final(self) -> float:
@@ -213,7 +293,24 @@ class Solution:
             f"{e.velocity:.2e} rad/s; integration error {e.integration:.1e}\n"
             f"iterations: {self.iterations}, rollouts: {self.rollouts}, linearisations: "
             f"{self.linearizations}, wall time: {self.wall_time:.2f} s"
-        )
+        ) + self._starts_summary()
+
+    def _starts_summary(self) -> str:
+        if len(self.starts) < 2:
+            return ""
+        optima = self.local_optima
+        k = len(optima)
+        listing = ", ".join(f"{t:.4f} s" for t in optima)
+        text = (f"\nbest of {len(self.starts)} starts; "
+                + (f"{k} distinct local optim{'um' if k == 1 else 'a'}: {listing}" if k
+                   else "none converged"))
+        failed = sum(1 for r in self.starts if not r.converged)
+        chosen = self.initial_guess.get("start")
+        text += (f"\n{self.starts_agreed} of {len(self.starts)} starts agree on the best"
+                 + (f" (kept: {chosen})" if chosen else "")
+                 + (f"; {failed} did not converge" if failed else "")
+                 + f"; iterations over all starts: {sum(r.iterations for r in self.starts)}")
+        return text
 
     # ------------------------------------------------------------------ user side
     def save(self, path) -> "Path":

@@ -31,7 +31,8 @@ from .methods.stopping import Action, Decision, StageState
 from .methods.switching import SwitchingRule
 from .problem import TimeOptimalProblem
 from .settings import SolverSettings
-from .solution import FinalStateError, IterationRecord, Solution, Status
+from .solution import FinalStateError, IterationRecord, Solution, StartRecord, Status
+from . import starts as _starts
 
 __all__ = ["solve", "initial_guess"]
 
@@ -41,8 +42,7 @@ log.addHandler(logging.NullHandler())
 
 def initial_guess(problem: TimeOptimalProblem) -> tuple[np.ndarray, float]:
     """The paper's start: ``u = 0`` (clipped into the bounds) and ``dt = dt_min``."""
-    U = np.clip(np.zeros((problem.N, problem.m)), problem.u_lower, problem.u_upper)
-    return U, float(problem.dt_bounds[0])
+    return _starts.paper_start(problem)
 
 
 def _check_guess(problem, guess) -> tuple[np.ndarray, float]:
@@ -64,6 +64,7 @@ def solve(
     problem: TimeOptimalProblem,
     settings: SolverSettings | str | None = None,
     initial_guess: Any = None,
+    starts: Any = None,
 ) -> Solution:
     """Find the time-optimal piecewise-constant controls of ``problem``.
 
@@ -73,7 +74,13 @@ def solve(
     settings : SolverSettings or {'default', 'paper'}, optional
         ``'paper'`` reproduces section 3 of the paper exactly.
     initial_guess : (controls (N, m), dt) or Solution, optional
-        Default: the paper's ``u = 0``, ``dt = dt_min``.
+        Default: the paper's ``u = 0``, ``dt = dt_min``. With several starts it runs
+        first (as ``'given'``), in place of the ``'paper'`` start.
+    starts : int or sequence of str, optional
+        Overrides ``settings.starts``: how many starts, or which (:mod:`tocopt.starts`:
+        ``'paper'``, ``'interpolated'``, ``'bang-bang'``, ``'random:SEED'``). Each runs
+        the whole solve; the converged one with the smallest t_f is returned, and
+        ``Solution.starts`` records every start's outcome.
 
     Returns
     -------
@@ -95,8 +102,47 @@ def solve(
     elif not isinstance(settings, SolverSettings):
         raise InputError("settings must be a tocopt.SolverSettings or 'default' / 'paper'")
     settings.validate(problem.n)
-    U0, dt0 = _check_guess(problem, initial_guess)
-    return _Solver(problem, settings).run(U0, dt0)
+    spec = settings.starts if starts is None else starts
+    names = _starts.resolve(spec, problem)
+    if len(names) == 1 and (names[0] == "paper" or initial_guess is not None):
+        U0, dt0 = _check_guess(problem, initial_guess)
+        return _Solver(problem, settings).run(U0, dt0)
+    # every start built before any work, so that a bad one is refused up front
+    guesses = []
+    if initial_guess is not None:
+        guesses.append(("given", _check_guess(problem, initial_guess)))
+        names = tuple(n for n in names if n != "paper") or names[1:]
+    guesses += [(name, _check_guess(problem, _starts.make_start(problem, name)))
+                for name in names]
+    return _portfolio(problem, settings, guesses)
+
+
+def _portfolio(problem, settings: SolverSettings, guesses) -> Solution:
+    """Run one whole solve from each ``(name, (U, dt))`` in turn; keep the best.
+
+    Best: the converged start with the smallest t_f; if none converged, the one whose
+    re-simulated final state is nearest the goal. Sequential: each solve keeps both cores'
+    worth of BLAS busy in its QPs and rollouts, and an interrupt ends the remaining starts.
+    """
+    t0 = time.perf_counter()
+    runs: list[tuple[str, Solution]] = []
+    for name, (U0, dt0) in guesses:
+        sol = _Solver(problem, settings).run(U0, dt0)
+        runs.append((name, sol))
+        log.info("start %s: %s, t_f %.6f s, %d iterations", name, sol.status.value,
+                 sol.t_final, sol.iterations)
+        if sol.status is Status.INTERRUPTED:
+            break
+    records = tuple(StartRecord(name, s.status, s.t_final, s.iterations, s.wall_time)
+                    for name, s in runs)
+
+    def key(item):
+        _, s = item
+        return (0, s.t_final) if s.converged else (1, s.final_state_error.max, s.t_final)
+
+    name, best = min(runs, key=key)
+    return replace(best, starts=records, wall_time=time.perf_counter() - t0,
+                   initial_guess={**best.initial_guess, "start": name})
 
 
 class _Solver:
