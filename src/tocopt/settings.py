@@ -147,6 +147,14 @@ class SwitchingSettings:
     still predicts a decrease of J above ``stationarity_tol * max(1, |J|)`` the point is
     not optimal and the status is ``stalled``, whatever the step sizes said (CG alone
     stops on small steps far from the optimum in badly scaled problems)."""
+    stall_window: int = 10
+    stall_rtol: float = 1e-5
+    """End a stage whose fixed-step final state is within tolerance once J fell by at most
+    ``stall_rtol * max(1, |J|)`` over the last ``stall_window`` iterations
+    (:func:`tocopt.methods.stopping.stage_stalled`; ``stall_window = 0``: off, as in the
+    paper preset). The MK2 move to (0.5, 0.5, 0.5, 0, 0) rad meets the tolerance at
+    iteration 19 and then creeps to the iteration limit with J falling ~1e-7 an
+    iteration."""
 
 
 @dataclass(frozen=True)
@@ -236,7 +244,7 @@ class SolverSettings:
             cg_line_search=LineSearchSettings(kind="grid"),
             gn_line_search=LineSearchSettings(kind="grid"),
             gauss_newton=GaussNewtonSettings(eps=1e-3),
-            switching=SwitchingSettings(ftol=0.0),
+            switching=SwitchingSettings(ftol=0.0, stall_window=0),
             restart_with_cg=True,
         )
         return replace(base, **changes)
@@ -333,6 +341,8 @@ class SolverSettings:
         number(sw.tol, "switching.tol")
         number(sw.ftol, "switching.ftol", strict=False)
         number(sw.stationarity_tol, "switching.stationarity_tol")
+        whole(sw.stall_window, "switching.stall_window", 0)
+        number(sw.stall_rtol, "switching.stall_rtol", strict=False)
         whole(self.max_iterations, "max_iterations", 1)
         if self.callback is not None and not callable(self.callback):
             raise InputError(f"callback must be callable (called with each IterationRecord), got {self.callback!r}")

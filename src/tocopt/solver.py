@@ -180,6 +180,7 @@ class _Solver:
         self.refinements = 0
         self._last_gn_alpha = 1.0
         self._stationary = False
+        self._stalled = False  # the last stage was ended by stopping.stage_stalled
         self._check_qp: GaussNewtonQP | None = None
         self.max_refinements = 3
         # the last DOP853 check, (p, error): re-simulation is the costliest single call
@@ -276,6 +277,8 @@ class _Solver:
         rule = SwitchingRule(self.settings.method, sw.n_cg, sw.tol, start_with_cg)
         d_old = None
         prev_mode = None
+        J_stage = [current.J]
+        self._stalled = False
         while not rule.terminated:
             if self.iteration >= self.settings.max_iterations:
                 return current, False
@@ -316,6 +319,12 @@ class _Solver:
             log.debug("%s", rec)
             if self.settings.callback is not None:
                 self.settings.callback(rec)
+            J_stage.append(current.J)
+            if stopping.stage_stalled(J_stage, current.residual, self.tol,
+                                      sw.stall_window, sw.stall_rtol):
+                log.info("stage %d: goal met and J stalled; ending the stage", stage)
+                self._stalled = True
+                break
         return current, True
 
     # ------------------------------------------------------------------ the solve
@@ -369,6 +378,7 @@ class _Solver:
             stationarity_tol=self.settings.switching.stationarity_tol,
             method=self.settings.method,
             max_iterations=self.settings.max_iterations,
+            stalled=self._stalled,
         )
         for _ in range(len(self._measures) + 1):
             decision = stopping.decide(state)

@@ -40,6 +40,7 @@ __all__ = [
     "GAUSS_NEWTON_GAIN",
     "interrupted",
     "not_verified",
+    "stage_stalled",
 ]
 
 #: measurement: ``x_N - x_f`` of the DOP853 re-simulation, shape (n,)
@@ -136,6 +137,9 @@ class StageState:
     method: str = "switching"
     max_iterations: int = 500
     measurements: Mapping[str, Any] = field(default_factory=dict)
+    stalled: bool = False
+    """The stage was ended by :func:`stage_stalled` (goal met, J no longer falling)
+    rather than by the switching rule."""
 
     def with_measurement(self, name: str, value: Any) -> "StageState":
         """A copy with one more measurement."""
@@ -173,8 +177,10 @@ def goal_reached(state: StageState) -> Decision | None:
         return Decision.measure(RESIMULATED_RESIDUAL)
     if not np.all(np.abs(r_ref) <= state.tol):
         return None
+    how = ("J stopped improving (optimality checked)" if state.stalled
+           else "switching rule terminated")
     return _optimality(state) or Decision.stop(
-        Status.CONVERGED, "switching rule terminated; final state within tolerance"
+        Status.CONVERGED, f"{how}; final state within tolerance"
     )
 
 
@@ -255,6 +261,27 @@ def decide(state: StageState, rules: Sequence[Rule] = RULES) -> Decision:
         if decision is not None:
             return decision
     raise ValueError("no stopping rule answered (the last rule must always answer)")
+
+
+# ------------------------------------------------------------------ inside a stage
+def stage_stalled(J_history: Sequence[float], residual: np.ndarray, tol: np.ndarray,
+                  window: int, rtol: float) -> bool:
+    """End the stage early: the goal is met and J stopped improving.
+
+    True when the fixed-step final state is within tolerance and J fell by at most
+    ``rtol * max(1, |J|)`` over the last ``window`` iterations (``J_history``: J after
+    each iteration of the stage, oldest first). Near a bang-bang optimum at large Q the
+    Gauss-Newton steps can stay above the step tolerance while J creeps by 1e-7 an
+    iteration, to the iteration limit; the stage's end then hands the point to the
+    rules above (the DOP853 check and the optimality QP decide converged or stalled).
+    ``window = 0`` switches the rule off.
+    """
+    if window <= 0 or len(J_history) <= window:
+        return False
+    if not np.all(np.abs(residual) <= tol):
+        return False
+    J = float(J_history[-1])
+    return float(J_history[-1 - window]) - J <= rtol * max(1.0, abs(J))
 
 
 # ------------------------------------------------------------------ other endings
