@@ -3,7 +3,8 @@
 ::
 
     tocopt solve ROBOT --q0 A B ... --qf A B ... [--deg] [-N 20] [--dt-bounds MIN MAX]
-                 [--preset default|paper] [--friction K] [--out DIR] [--no-replay]
+                 [--preset default|paper] [--friction K] [--starts K|NAME ...]
+                 [--out DIR] [--no-replay]
     tocopt solve --example mk2|2dof|mk2-narrow|2dof-narrow [-N ...] [--out DIR]
     tocopt replay RESULT.json [--html FILE]
 
@@ -96,6 +97,10 @@ def _build_parser() -> _Parser:
                    "(default: the URDF's <dynamics damping>)")
     s.add_argument("--max-iterations", type=int, default=None, metavar="K",
                    help="iteration limit (default 500)")
+    s.add_argument("--starts", nargs="+", metavar="K|NAME", default=None,
+                   help="solve from several initial guesses and keep the best: a count, or "
+                   "names among paper, interpolated, bang-bang, random:SEED (default 1: the "
+                   "paper's start only; each extra start is one more whole solve)")
     s.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default results/<example> or results/<robot name>)")
     s.add_argument("--no-replay", action="store_true", help="do not write replay.html")
@@ -210,6 +215,14 @@ def _solve(args) -> int:
         if args.max_iterations < 1:
             raise _UsageError(f"--max-iterations must be >= 1, got {args.max_iterations}")
         changes["max_iterations"] = args.max_iterations
+    if args.starts is not None:
+        from .starts import check_spec
+
+        spec = args.starts
+        if len(spec) == 1 and spec[0].isdigit():
+            spec = int(spec[0])
+        check_spec(spec)
+        changes["starts"] = spec if isinstance(spec, int) else tuple(spec)
     settings = settings.replace(**changes)
     robot = problem.robot
     print(

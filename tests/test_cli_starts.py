@@ -1,0 +1,35 @@
+"""``tocopt solve --starts``: several initial guesses from the command line."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import tocopt
+from tocopt.cli import main
+
+
+def test_two_starts_from_the_command_line(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["solve", "--example", "2dof", "--starts", "paper", "bang-bang",
+                 "--out", str(out), "--no-replay"])
+    printed = capsys.readouterr().out
+    assert code == 0
+    assert "best of 2 starts" in printed
+    data = json.loads((out / "result.json").read_text())
+    assert [r["name"] for r in data["result"]["starts"]] == ["paper", "bang-bang"]
+    assert data["settings"]["starts"] == ["paper", "bang-bang"]
+    back = tocopt.load(out / "result.json")
+    assert back.starts_run == 2
+    assert back.t_final == pytest.approx(min(r["t_final"] for r in data["result"]["starts"]
+                                             if r["status"] == "converged"), rel=1e-12)
+
+
+@pytest.mark.parametrize("bad", [["0"], ["paper", "nope"], ["random:x"]])
+def test_bad_starts_exit_2_before_solving(tmp_path, capsys, bad):
+    code = main(["solve", "--example", "2dof", "--starts", *bad, "--out", str(tmp_path / "x")])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "start" in err
+    assert not (tmp_path / "x").exists()
