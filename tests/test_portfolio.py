@@ -1,7 +1,7 @@
 """Several starts: the best converged one is kept and every start is reported.
 
 The case: a frictionless planar two-link arm moving from rest at (0, 0) to rest at
-qf = (-1.22, -1.13) rad (the fifth seeded goal of benchmarks/starts_eval.py). From the
+qf = (1.585, 1.433) rad (the fifth seeded goal of benchmarks/starts_eval.py). From the
 paper's start (u = 0, dt = dt_min) the solver converges to a local optimum 8.8 % slower
 than the one the seeded random start reaches. Both are checked with SLSQP on the same
 discrete problem with the terminal state as a hard equality (tests/_reference.py): from

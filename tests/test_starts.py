@@ -91,8 +91,9 @@ def test_bang_bang_start_on_the_distal_joint_is_the_double_integrator_closed_for
 
 def test_resolve_counts_and_names(mk2_problem):
     assert starts.resolve(1, mk2_problem) == ("paper",)
-    assert starts.resolve(5, mk2_problem) == ("paper", "interpolated", "bang-bang",
-                                              "random:1", "random:2")
+    assert starts.resolve(2, mk2_problem) == ("paper", "random:1")
+    assert starts.resolve(5, mk2_problem) == ("paper", "random:1", "bang-bang",
+                                              "random:2", "random:3")
     assert starts.resolve(("random", "random:1", "random"), mk2_problem) == (
         "random:2", "random:1", "random:3")
 
@@ -115,6 +116,7 @@ def test_robot_starts_are_refused_for_an_ode_system():
     problem = tocopt.TimeOptimalProblem.from_states(system, [0.0, 0.0], [1.0, 0.0], N=10,
                                                     dt_bounds=(0.01, 1.0))
     assert starts.resolve(3, problem) == ("paper", "random:1", "random:2")
+    assert starts.resolve(1, problem) == ("paper",)
     _within(problem, *starts.make_start(problem, "random:1"))
     with pytest.raises(tocopt.InputError, match="needs a robot"):
         starts.make_start(problem, "interpolated")

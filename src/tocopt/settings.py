@@ -215,8 +215,8 @@ class SolverSettings:
         Overrides the problem's Jacobian method ('analytic', 'perturbation').
     starts : int or tuple of str
         Initial guesses to solve from (:mod:`tocopt.starts`), the best converged result
-        kept: a count k takes the first k of ``paper, interpolated, bang-bang, random:1,
-        random:2, ...``; or names. 1 (default): the paper's start only. Every extra
+        kept: a count k takes the first k of ``paper, random:1, bang-bang, random:2,
+        ...``; or names (``interpolated`` only by name). 1 (default): the paper's start only. Every extra
         start is one more whole solve.
     """
 

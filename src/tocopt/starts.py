@@ -213,15 +213,19 @@ def check_spec(spec) -> None:
 def resolve(spec, problem) -> tuple[str, ...]:
     """The start names that ``spec`` (``SolverSettings.starts``) means for ``problem``.
 
-    A count k takes the first k of ``paper, interpolated, bang-bang, random:1,
-    random:2, ...`` (for an ODESystem: ``paper, random:1, ...``). Names are kept in
-    order; a ``"random"`` without a seed gets the next unused one (1, 2, ...).
+    A count k takes the first k of ``paper, random:1, bang-bang, random:2, random:3,
+    ...`` (for an ODESystem: ``paper, random:1, random:2, ...``), the order of what they
+    bought in ``benchmarks/starts_eval.py``. ``interpolated`` runs only when named: from
+    that feasible but slow start the penalty method creeps at Q = 1e4 (no frictionless
+    two-link move converged within 300 iterations). Names are kept in order; a
+    ``"random"`` without a seed gets the next unused one (1, 2, ...).
     """
     check_spec(spec)
     if isinstance(spec, (int, np.integer)):
-        fixed = ["paper", "interpolated", "bang-bang"] if problem.is_robot else ["paper"]
-        names = fixed[: int(spec)]
-        names += [f"random:{i}" for i in range(1, int(spec) - len(names) + 1)]
+        k = int(spec)
+        order = ["paper", "random:1", "bang-bang"] if problem.is_robot else ["paper", "random:1"]
+        names = order[:k]
+        names += [f"random:{i}" for i in range(2, k - len(names) + 2)]
         return tuple(names)
     parsed = [_parse(name) for name in spec]
     used = {seed for base, seed in parsed if seed is not None}
