@@ -121,8 +121,9 @@ def _portfolio(problem, settings: SolverSettings, guesses) -> Solution:
     """Run one whole solve from each ``(name, (U, dt))`` in turn; keep the best.
 
     Best: the converged start with the smallest t_f; if none converged, the one whose
-    re-simulated final state is nearest the goal. Sequential: each solve keeps both cores'
-    worth of BLAS busy in its QPs and rollouts, and an interrupt ends the remaining starts.
+    re-simulated final state is nearest the goal. The starts run one after another (a
+    process pool would need the problem to pickle); an interrupt ends the remaining ones,
+    and the best of those that ran is returned.
     """
     t0 = time.perf_counter()
     runs: list[tuple[str, Solution]] = []
