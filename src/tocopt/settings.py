@@ -150,7 +150,8 @@ class SwitchingSettings:
     stall_window: int = 10
     stall_rtol: float = 1e-5
     """End a stage whose fixed-step final state is within tolerance once J fell by at most
-    ``stall_rtol * max(1, |J|)`` over the last ``stall_window`` iterations
+    ``stall_rtol * max(1, |J|)`` over the last ``stall_window`` iterations and the
+    optimality QP (``stationarity_tol``) finds no real decrease there
     (:func:`tocopt.methods.stopping.stage_stalled`; ``stall_window = 0``: off, as in the
     paper preset). The MK2 move to (0.5, 0.5, 0.5, 0, 0) rad meets the tolerance at
     iteration 19 and then creeps to the iteration limit with J falling ~1e-7 an

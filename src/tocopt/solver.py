@@ -323,9 +323,14 @@ class _Solver:
             J_stage.append(current.J)
             if stopping.stage_stalled(J_stage, current.residual, self.tol,
                                       sw.stall_window, sw.stall_rtol):
-                log.info("stage %d: goal met and J stalled; ending the stage", stage)
-                self._stalled = True
-                break
+                # end the stage only at a point the optimality QP accepts: a stalled
+                # status is reserved for residuals above tolerance
+                gain = self._gauss_newton_gain(current)
+                if gain <= sw.stationarity_tol * max(1.0, abs(current.J)):
+                    log.info("stage %d: goal met and J stalled; ending the stage", stage)
+                    self._stalled = True
+                    break
+                J_stage = [current.J]  # not an optimum yet: judge after another window
         return current, True
 
     # ------------------------------------------------------------------ the solve

@@ -272,8 +272,9 @@ def stage_stalled(J_history: Sequence[float], residual: np.ndarray, tol: np.ndar
     ``rtol * max(1, |J|)`` over the last ``window`` iterations (``J_history``: J after
     each iteration of the stage, oldest first). Near a bang-bang optimum at large Q the
     Gauss-Newton steps can stay above the step tolerance while J creeps by 1e-7 an
-    iteration, to the iteration limit; the stage's end then hands the point to the
-    rules above (the DOP853 check and the optimality QP decide converged or stalled).
+    iteration, to the iteration limit. The solver ends the stage only if the optimality
+    QP also finds no real decrease there (else it judges again after another window), and
+    the rules above then decide on the point (the DOP853 check, the optimality QP).
     ``window = 0`` switches the rule off.
     """
     if window <= 0 or len(J_history) <= window:
