@@ -30,7 +30,7 @@ from .settings import (
     SwitchingSettings,
     TrustRegionSettings,
 )
-from .solution import FinalStateError, IterationRecord, Solution, Status
+from .solution import FinalStateError, IterationRecord, Solution, StartRecord, Status
 from .solver import solve
 from .batch import solve_many  # Dask is imported only when it is called
 
@@ -46,6 +46,7 @@ __all__ = [
     "Status",
     "IterationRecord",
     "FinalStateError",
+    "StartRecord",
     "SolverSettings",
     "LineSearchSettings",
     "TrustRegionSettings",

@@ -128,6 +128,7 @@ def solution_to_dict(solution) -> dict:
                 "weights": np.asarray(solution.weights, dtype=float),
                 "history": [rec.to_dict() for rec in solution.history],
                 "limits": None if solution.limits is None else solution.limits.to_dict(),
+                "starts": [rec.to_dict() for rec in solution.starts],
             },
         }
     )
@@ -303,7 +304,7 @@ def _solution_from_dict(data: Any, *, where: str, base_dir, check: bool):
     from .integration import Integrator
     from .problem import TimeOptimalProblem
     from .constraints.report import LimitsReport
-    from .solution import FinalStateError, IterationRecord, Solution, Status
+    from .solution import FinalStateError, IterationRecord, Solution, StartRecord, Status
 
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise InputError(
@@ -389,6 +390,7 @@ def _solution_from_dict(data: Any, *, where: str, base_dir, check: bool):
             settings=dict(_get(data, "settings", where)),
             initial_guess=dict(_get(data, "initial_guess", where)),
             limits=None if res.get("limits") is None else LimitsReport.from_dict(res["limits"]),
+            starts=tuple(StartRecord.from_dict(r) for r in res.get("starts", ())),
         )
     except KeyError as exc:
         raise InputError(f"{where}: not a complete tocopt result: 'result.{exc.args[0]}' is missing") from None

@@ -152,6 +152,15 @@ class SwitchingSettings:
     """That QP's ``eps`` is at least this (the paper's value): any eps > 0 gives a descent
     step wherever one exists, and a large one keeps the QP well conditioned at the largest
     weights (at Q = 1e9 and eps = 1e-8 proxsuite stops at its iteration limit)."""
+    stall_window: int = 10
+    stall_rtol: float = 1e-5
+    """End a stage whose fixed-step final state is within tolerance once J fell by at most
+    ``stall_rtol * max(1, |J|)`` over the last ``stall_window`` iterations and the
+    optimality QP (``stationarity_tol``) finds no real decrease there
+    (:func:`tocopt.methods.stopping.stage_stalled`; ``stall_window = 0``: off, as in the
+    paper preset). The MK2 move to (0.5, 0.5, 0.5, 0, 0) rad meets the tolerance at
+    iteration 19 and then creeps to the iteration limit with J falling ~1e-7 an
+    iteration."""
 
 
 @dataclass(frozen=True)
@@ -239,6 +248,11 @@ class SolverSettings:
     jacobians : str or None
         Overrides the problem's Jacobian method (a :class:`tocopt.choices.JacobianMethod`
         name: 'analytic', 'perturbation', 'perturbation-central').
+    starts : int or tuple of str
+        Initial guesses to solve from (:mod:`tocopt.starts`), the best converged result
+        kept: a count k takes the first k of ``paper, random:1, bang-bang, random:2,
+        ...``; or names (``interpolated`` only by name). 1 (default): the paper's start only. Every extra
+        start is one more whole solve.
     """
 
     method: Literal["switching", "cg", "gn"] = "switching"
@@ -257,6 +271,7 @@ class SolverSettings:
     restart_with_cg: bool = False
     callback: Callable | None = field(default=None, compare=False)
     jacobians: str | None = None
+    starts: Any = 1
 
     def __getstate__(self) -> dict:
         """The fields, the callback included if the standard pickler can take it.
@@ -290,7 +305,7 @@ class SolverSettings:
             cg_line_search=LineSearchSettings(kind="grid"),
             gn_line_search=LineSearchSettings(kind="grid"),
             gauss_newton=GaussNewtonSettings(eps=1e-3),
-            switching=SwitchingSettings(ftol=0.0),
+            switching=SwitchingSettings(ftol=0.0, stall_window=0),
             restart_with_cg=True,
         )
         return replace(base, **changes)
@@ -395,9 +410,14 @@ class SolverSettings:
             raise InputError(f"stopping.dt_max_rtol must lie in [0, 1), got {st.dt_max_rtol!r}")
         number(st.check_rtol, "stopping.check_rtol")
         number(st.check_atol, "stopping.check_atol")
+        whole(sw.stall_window, "switching.stall_window", 0)
+        number(sw.stall_rtol, "switching.stall_rtol", strict=False)
         whole(self.max_iterations, "max_iterations", 1)
         if self.callback is not None and not callable(self.callback):
             raise InputError(f"callback must be callable (called with each IterationRecord), got {self.callback!r}")
+        from .starts import check_spec
+
+        check_spec(self.starts)
         if self.jacobians is not None:
             JacobianMethod.parse(self.jacobians, "jacobians (None: the problem's)")
 
@@ -415,6 +435,8 @@ class SolverSettings:
         d["gauss_newton"]["qp_solver"] = str(d["gauss_newton"]["qp_solver"])
         if d["jacobians"] is not None:
             d["jacobians"] = str(d["jacobians"])
+        st = d["starts"]
+        d["starts"] = int(st) if isinstance(st, (int, np.integer)) else [str(x) for x in st]
         q = d["penalty"]["q_initial"]
         if isinstance(q, np.ndarray):
             d["penalty"]["q_initial"] = q.tolist()

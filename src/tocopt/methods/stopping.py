@@ -41,6 +41,7 @@ __all__ = [
     "PATH_LIMITS",
     "interrupted",
     "not_verified",
+    "stage_stalled",
 ]
 
 #: measurement: ``x_N - x_f`` of the DOP853 re-simulation, shape (n,)
@@ -152,6 +153,9 @@ class StageState:
     path_constraints: bool = False
     binding: str = ""
     measurements: Mapping[str, Any] = field(default_factory=dict)
+    stalled: bool = False
+    """The stage was ended by :func:`stage_stalled` (goal met, J no longer falling)
+    rather than by the switching rule."""
 
     def with_measurement(self, name: str, value: Any) -> "StageState":
         """A copy with one more measurement."""
@@ -189,8 +193,10 @@ def goal_reached(state: StageState) -> Decision | None:
         return Decision.measure(RESIMULATED_RESIDUAL)
     if not np.all(np.abs(r_ref) <= state.tol):
         return None
+    how = ("J stopped improving (optimality checked)" if state.stalled
+           else "switching rule terminated")
     return _optimality(state) or Decision.stop(
-        Status.CONVERGED, "switching rule terminated; final state within tolerance"
+        Status.CONVERGED, f"{how}; final state within tolerance"
     )
 
 
@@ -316,6 +322,28 @@ def decide(state: StageState, rules: Sequence[Rule] = RULES) -> Decision:
         if decision is not None:
             return decision
     raise ValueError("no stopping rule answered (the last rule must always answer)")
+
+
+# ------------------------------------------------------------------ inside a stage
+def stage_stalled(J_history: Sequence[float], residual: np.ndarray, tol: np.ndarray,
+                  window: int, rtol: float) -> bool:
+    """End the stage early: the goal is met and J stopped improving.
+
+    True when the fixed-step final state is within tolerance and J fell by at most
+    ``rtol * max(1, |J|)`` over the last ``window`` iterations (``J_history``: J after
+    each iteration of the stage, oldest first). Near a bang-bang optimum at large Q the
+    Gauss-Newton steps can stay above the step tolerance while J creeps by 1e-7 an
+    iteration, to the iteration limit. The solver ends the stage only if the optimality
+    QP also finds no real decrease there (else it judges again after another window), and
+    the rules above then decide on the point (the DOP853 check, the optimality QP).
+    ``window = 0`` switches the rule off.
+    """
+    if window <= 0 or len(J_history) <= window:
+        return False
+    if not np.all(np.abs(residual) <= tol):
+        return False
+    J = float(J_history[-1])
+    return float(J_history[-1 - window]) - J <= rtol * max(1.0, abs(J))
 
 
 # ------------------------------------------------------------------ other endings
