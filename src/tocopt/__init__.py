@@ -11,6 +11,7 @@ The public names::
     tocopt.Robot                 a URDF or example-robot-data arm
     tocopt.TimeOptimalProblem    start, goal, grid, bounds; final-state map and Jacobian
     tocopt.solve                 the optimiser
+    tocopt.Scene                 obstacles (boxes, spheres, cylinders, meshes...) for clearance
     tocopt.InputError            raised for bad input, before any work
 """
 
@@ -19,6 +20,7 @@ from .io import load
 from .integration import Integrator
 from .problem import Linearization, ODESystem, TimeOptimalProblem
 from .robot import Robot
+from .scene import Obstacle, Scene
 from .settings import (
     GaussNewtonSettings,
     LineSearchSettings,
@@ -33,6 +35,8 @@ from .solver import solve
 __all__ = [
     "Robot",
     "TimeOptimalProblem",
+    "Scene",
+    "Obstacle",
     "ODESystem",
     "Integrator",
     "Linearization",

@@ -12,6 +12,7 @@ Pinocchio ``Data`` and the like) lives in a per-thread :class:`Workspace`.
 
 from __future__ import annotations
 
+import os
 import threading
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
@@ -148,11 +149,28 @@ class TimeOptimalProblem:
         see :mod:`tocopt.constraints`). ``False`` or ``None``: torque bounds only, the
         behaviour of tocopt before joint limits were enforced. Ignored (False) for an
         :class:`ODESystem`.
+    scene : tocopt.Scene, str or PathLike, optional
+        Fixed obstacles (a :class:`tocopt.Scene` or a scene file, see
+        :mod:`tocopt.scene`). Every moving collision body of the robot keeps at least
+        ``clearance`` from every obstacle over the whole motion.
+    clearance : float
+        Smallest allowed distance [m] (>= 0) to the obstacles and, with
+        ``self_collision``, between the robot's own bodies.
+    self_collision : bool
+        Also keep the robot's non-adjacent collision bodies apart (the URDF's
+        ``<collision>`` shapes; pairs on adjacent joints are left out).
+    srdf : str or PathLike, optional
+        An SRDF whose ``<disable_collisions>`` pairs are left out of the self-collision
+        pairs. For ``Robot.from_example_robot_data`` arms the SRDF shipped with
+        example-robot-data is used when none is given.
 
     Raises
     ------
     InputError
         For every malformed input, before any work.
+    InfeasibleProblemError
+        The start or the goal is in collision (or closer than ``clearance``); the
+        message names the pair and the depth.
     """
 
     robot: Any
@@ -167,12 +185,17 @@ class TimeOptimalProblem:
     jacobians: str = "analytic"
     check_feasibility: bool = True
     state_limits: Any = True
+    scene: Any = None
+    clearance: float = 0.0
+    self_collision: bool = False
+    srdf: Any = None
     x0: np.ndarray = field(init=False, repr=False)
     xf: np.ndarray = field(init=False, repr=False)
     u_lower: np.ndarray = field(init=False, repr=False)
     u_upper: np.ndarray = field(init=False, repr=False)
     stiffness: float = field(init=False, repr=False)
     _local: threading.local = field(init=False, repr=False, compare=False)
+    _clearance: Any = field(init=False, repr=False, compare=False, default=None)
 
     def __post_init__(self) -> None:
         system = self.robot
@@ -252,6 +275,7 @@ class TimeOptimalProblem:
 
         if is_robot and self.check_feasibility:
             self._check_robot_feasibility(system, x0[:m], xf[:m], ul, uu, v0, vf)
+        set_("_clearance", self._clearance_kind(system, is_robot, x0[:m], xf[:m]))
 
         # Stiffness: the fastest friction time constant over the start, the goal and the
         # straight line between them (for arms it barely depends on q: the distal links
@@ -264,6 +288,49 @@ class TimeOptimalProblem:
         else:
             stiff = dyn.stiffness(np.stack((x0, xf)))
         set_("stiffness", float(stiff))
+
+    def _clearance_kind(self, robot, is_robot, q0, qf):
+        """The clearance constraint (None without scene and self-collision), after checking
+        the scene arguments and that the start and goal are clear."""
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen dataclass
+        if not isinstance(self.self_collision, (bool, np.bool_)):
+            raise InputError(f"self_collision must be True or False, got {self.self_collision!r}")
+        set_("self_collision", bool(self.self_collision))
+        c = finite_scalar(self.clearance, "clearance [m]")
+        if c < 0:
+            raise InputError(f"clearance must be >= 0 m, got {c:g}")
+        set_("clearance", c)
+        scene = self.scene
+        if scene is None and not self.self_collision:
+            if c > 0:
+                raise InputError("clearance needs a scene=... (obstacles) or self_collision=True")
+            if self.srdf is not None:
+                raise InputError("srdf is read for self_collision=True only")
+            return None
+        if not is_robot:
+            raise InputError("scene and self_collision need a robot (collision shapes), not an ODESystem")
+        from .scene import Scene
+        from .constraints.clearance import Clearance
+
+        if scene is not None and not isinstance(scene, Scene):
+            if isinstance(scene, (str, os.PathLike)):
+                scene = Scene.from_file(scene)
+                set_("scene", scene)
+            else:
+                raise InputError(f"scene must be a tocopt.Scene or a scene file path, got {type(scene).__name__}")
+        srdf = self.srdf
+        if srdf is not None:
+            if not isinstance(srdf, (str, os.PathLike)) or not os.path.isfile(srdf):
+                raise InputError(f"srdf file not found: {srdf!r} (give the path to a .srdf file)")
+            if not self.self_collision:
+                raise InputError("srdf is read for self_collision=True only")
+            srdf = os.fspath(srdf)
+        elif self.self_collision:
+            srdf = _example_srdf(robot)
+        kind = Clearance(robot, scene, c, self.self_collision, srdf)
+        kind.check_state(q0, "start q0")
+        kind.check_state(qf, "goal qf")
+        return kind
 
     @staticmethod
     def _check_state_limits(robot, q0, qf, v0, vf) -> None:
@@ -336,6 +403,8 @@ class TimeOptimalProblem:
             v0=self.v0, vf=self.vf, control_bounds=self.control_bounds,
             integrator=self.integrator, jacobians=self.jacobians,
             check_feasibility=self.check_feasibility, state_limits=self.state_limits,
+            scene=self.scene, clearance=self.clearance, self_collision=self.self_collision,
+            srdf=self.srdf,
         )
         args.update(changes)
         return TimeOptimalProblem(**args)
@@ -367,18 +436,20 @@ class TimeOptimalProblem:
 
     def constraints(self) -> tuple:
         """The path-constraint kinds this problem enforces (see :mod:`tocopt.constraints`):
-        joint ranges and speed limits when ``state_limits`` is on, else none."""
-        if not self.state_limits:
-            return ()
-        from .constraints import JointRange, JointSpeed
-
+        joint ranges and speed limits when ``state_limits`` is on; clearance with a scene
+        or self-collision."""
         kinds = []
-        rng = JointRange.of(self.robot)
-        if rng is not None:
-            kinds.append(rng)
-        spd = JointSpeed.of(self.robot)
-        if spd is not None:
-            kinds.append(spd)
+        if self.state_limits:
+            from .constraints import JointRange, JointSpeed
+
+            rng = JointRange.of(self.robot)
+            if rng is not None:
+                kinds.append(rng)
+            spd = JointSpeed.of(self.robot)
+            if spd is not None:
+                kinds.append(spd)
+        if self._clearance is not None:
+            kinds.append(self._clearance)
         return tuple(kinds)
 
     def workspace(self) -> Workspace:
@@ -461,4 +532,22 @@ class TimeOptimalProblem:
             },
             "jacobians": self.jacobians,
             "state_limits": bool(self.state_limits),
+            **({} if self._clearance is None else {
+                "scene": None if self.scene is None else self.scene.to_dict(),
+                "clearance": self.clearance,
+                "self_collision": self.self_collision,
+                "srdf": None if self.srdf is None else os.fspath(self.srdf),
+            }),
         }
+
+
+def _example_srdf(robot):
+    """The SRDF example-robot-data ships next to an example robot's URDF, or None."""
+    from pathlib import Path
+
+    src = str(getattr(robot, "source", ""))
+    if not src.startswith("example-robot-data:") or not robot.urdf_path:
+        return None
+    urdf = Path(robot.urdf_path)
+    cand = urdf.parent.parent / "srdf" / (urdf.stem.replace("_robot", "") + ".srdf")
+    return str(cand) if cand.is_file() else None

@@ -144,6 +144,9 @@ class Robot:
         The kinematic and inertial model (treat as read-only).
     visual_model : pinocchio.GeometryModel or None
         Shapes for replay, if the URDF has any.
+    collision_model : pinocchio.GeometryModel or None
+        The URDF's ``<collision>`` shapes (for obstacle clearance and self-collision),
+        if the URDF has any.
     name : str
         The robot's name.
     source : str
@@ -176,6 +179,7 @@ class Robot:
     urdf_path: str | None = None
     overrides: dict = field(default_factory=dict)
     velocity_limit: Any = None
+    collision_model: Any = None
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -230,16 +234,16 @@ class Robot:
         _urdf_has_continuous_or_floating(p, tuple(locked_joints))
         dirs = [str(d) for d in package_dirs] or [str(p.parent)]
         try:
-            model, _collision, visual = pin.buildModelsFromUrdf(str(p), package_dirs=dirs)
+            model, collision, visual = pin.buildModelsFromUrdf(str(p), package_dirs=dirs)
         except Exception as exc:  # Pinocchio raises ValueError/RuntimeError on bad URDFs
             try:
                 model = pin.buildModelFromUrdf(str(p))
-                visual = None
+                visual = collision = None
             except Exception:
                 raise InputError(f"{p}: Pinocchio cannot parse this URDF ({exc})") from None
         if locked_joints:
-            model, visual = cls._lock(model, visual, locked_joints, str(p))
-        return cls._from_model(
+            model, visual, collision = cls._lock(model, visual, locked_joints, str(p), collision)
+        robot = cls._from_model(
             model,
             visual,
             source=str(p),
@@ -253,6 +257,9 @@ class Robot:
             velocity_limits=velocity_limits,
             position_limits=position_limits,
         )
+        if collision is not None and collision.ngeoms:
+            object.__setattr__(robot, "collision_model", collision)
+        return robot
 
     @classmethod
     def from_example_robot_data(
@@ -299,17 +306,23 @@ class Robot:
         return robot
 
     @staticmethod
-    def _lock(model, visual, locked_joints, source):
+    def _lock(model, visual, locked_joints, source, collision=None):
+        """The model with ``locked_joints`` frozen, and its visual and collision models
+        (each None if not given)."""
         ids = []
         for jname in locked_joints:
             if not model.existJointName(jname):
                 raise InputError(f"{source}: no joint named {jname!r} to lock")
             ids.append(model.getJointId(jname))
         q_ref = pin.neutral(model)
-        if visual is not None:
-            reduced, reduced_visual = pin.buildReducedModel(model, visual, ids, q_ref)
-            return reduced, reduced_visual
-        return pin.buildReducedModel(model, ids, q_ref), None
+        geoms = [g for g in (visual, collision) if g is not None]
+        if not geoms:
+            return pin.buildReducedModel(model, ids, q_ref), None, None
+        reduced, reduced_geoms = pin.buildReducedModel(model, geoms, ids, q_ref)
+        reduced_geoms = list(reduced_geoms)
+        red_visual = reduced_geoms.pop(0) if visual is not None else None
+        red_collision = reduced_geoms.pop(0) if collision is not None else None
+        return reduced, red_visual, red_collision
 
     @classmethod
     def _from_model(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from enum import Enum
 from typing import Any
 
@@ -177,6 +178,22 @@ class Solution:
     #: them (``tocopt.constraints.solution_limits(sol)`` measures them anyway)
     limits: Any = None
 
+    @cached_property
+    def clearance(self):
+        """The closest approach to the obstacles (and between the robot's own bodies with
+        ``self_collision``) over a DOP853 re-simulation at 20 samples per interval: a
+        :class:`tocopt.constraints.ClearanceReport` (minimum [m], when, which bodies, the
+        witness points), or None if the problem has no scene and no self-collision."""
+        kind = getattr(self.problem, "_clearance", None)
+        if kind is None:
+            return None
+        from .constraints.clearance import clearance_report
+        from .constraints.report import DENSE_POINTS
+
+        _, t, X = self.problem.resimulate(self.controls, self.dt, dense_points=DENSE_POINTS,
+                                          rtol=1e-10, atol=1e-12)
+        return clearance_report(kind, t, X, DENSE_POINTS)
+
     @property
     def t_final(self) -> float:
         """Motion time ``N dt`` [s]."""
@@ -218,6 +235,7 @@ class Solution:
             f"iterations: {self.iterations}, rollouts: {self.rollouts}, linearisations: "
             f"{self.linearizations}, wall time: {self.wall_time:.2f} s"
             + self._limits_summary()
+            + ("" if self.clearance is None else "\n" + self.clearance.line())
         )
 
     def _limits_summary(self) -> str:

@@ -487,8 +487,11 @@ class _Solver:
             t_d, X_d = self._dense_states(current)
             margins = {self.cs.labels[i]: float(self.cs.margin[i])
                        for i in np.flatnonzero(self.cs.margin)}
-            limits = limits_report(self.problem.robot, t_d, X_d, margins=margins)
-            if status is Status.CONVERGED and not limits.within:  # pragma: no cover - guarded
+            limits = limits_report(self.problem.robot, t_d, X_d, margins=margins,
+                                   enforced=bool(self.problem.state_limits))
+            # with state_limits=False the set may hold only other kinds (clearance): the
+            # joint limits are then measured, not required
+            if status is Status.CONVERGED and limits.enforced and not limits.within:  # pragma: no cover - guarded
                 status, message = Status.STALLED, f"re-simulated motion leaves a limit: {limits.worst}"
         return Solution(
             limits=limits,
