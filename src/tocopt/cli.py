@@ -99,6 +99,15 @@ def _build_parser() -> _Parser:
     s.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default results/<example> or results/<robot name>)")
     s.add_argument("--no-replay", action="store_true", help="do not write replay.html")
+    s.add_argument("--scene", metavar="FILE", default=None,
+                   help="obstacles: a YAML or JSON scene file (see README, 'Obstacles')")
+    s.add_argument("--clearance", type=float, default=None, metavar="M",
+                   help="smallest distance kept to the obstacles (and, with --self-collision, "
+                   "between the robot's own bodies) [m] (default 0)")
+    s.add_argument("--self-collision", action="store_true",
+                   help="keep the robot's non-adjacent collision bodies apart")
+    s.add_argument("--srdf", metavar="FILE", default=None,
+                   help="an SRDF whose disabled collision pairs are left out (with --self-collision)")
 
     r = sub.add_parser("replay", help="replay a result in 3D (live meshcat viewer or an HTML page)")
     r.add_argument("result", metavar="RESULT.json", help="a result file written by tocopt solve")
@@ -130,6 +139,21 @@ def _load_robot(spec: str, friction):
 
 def _setup(args) -> tuple:
     """(problem, output folder) from the solve arguments."""
+    problem, out = _setup_motion(args)
+    scene, clearance = getattr(args, "scene", None), getattr(args, "clearance", None)
+    self_collision, srdf = getattr(args, "self_collision", False), getattr(args, "srdf", None)
+    if clearance is not None and scene is None and not self_collision:
+        raise _UsageError("--clearance needs --scene FILE or --self-collision")
+    if srdf is not None and not self_collision:
+        raise _UsageError("--srdf is read with --self-collision only")
+    if scene is not None or self_collision:
+        problem = problem.replace(scene=scene, clearance=0.0 if clearance is None else clearance,
+                                  self_collision=self_collision, srdf=srdf)
+    return problem, out
+
+
+def _setup_motion(args) -> tuple:
+    """(problem without obstacles, output folder) from the solve arguments."""
     from .problem import TimeOptimalProblem
 
     friction = _numbers(args.friction, "--friction")

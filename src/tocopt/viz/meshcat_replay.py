@@ -29,6 +29,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..io import atomic_write
+from .obstacles import draw_obstacles
 
 __all__ = ["to_html", "play", "Replay", "frame_configurations"]
 
@@ -187,6 +188,7 @@ def _recorded_viewer(solution, fps, speed, hold, repetitions):
     viewer = _start_viewer()
     try:
         viz = _load(viewer, solution.problem.robot)
+        draw_obstacles(viz.viewer, solution)  # the scene's obstacles, if any (tocopt.viz.obstacles)
         _record(viz, q_frames, fps, repetitions)
     except BaseException:
         _stop_viewer(viewer)
