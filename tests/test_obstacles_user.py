@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import tocopt
-from tocopt.cli import _setup, main
+from tocopt.cli import _build_parser, _setup, main
 from tocopt.scene import Obstacle, Scene
 from tocopt.viz.obstacles import draw_obstacles
 
@@ -18,15 +17,14 @@ UR5_Q0 = ["0", "-1.2", "1.2", "0", "0", "0"]
 UR5_QF = ["1", "-2", "2", "0", "0", "0"]
 
 
-def _args(**kw):
-    base = dict(robot="ur5", example=None, q0=UR5_Q0, qf=UR5_QF, deg=False, N=10, dt_bounds=None,
-                friction=["0.5"], out=None, scene=None, clearance=None, self_collision=False, srdf=None)
-    base.update(kw)
-    return argparse.Namespace(**base)
+def _args(*extra):
+    return _build_parser().parse_args(["solve", "ur5", "--q0", *UR5_Q0, "--qf", *UR5_QF, "-N", "10",
+                                       "--friction", "0.5", *extra])
 
 
 def test_scene_options_build_the_problem():
-    problem, _ = _setup(_args(scene=str(EXAMPLES / "cell.yaml"), clearance=0.02, self_collision=True))
+    problem, _ = _setup(_args("--scene", str(EXAMPLES / "cell.yaml"), "--clearance", "0.02",
+                              "--self-collision"))
     assert problem.clearance == 0.02 and problem.self_collision
     assert [o.name for o in problem.scene][:2] == ["pillar", "table"]
     kind = problem.constraints()[-1]

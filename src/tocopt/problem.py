@@ -264,9 +264,6 @@ class TimeOptimalProblem:
                 f"state_limits must be True (enforce the joint ranges and speed limits) or "
                 f"False/None (torque bounds only), got {self.state_limits!r}"
             )
-        if self.state_limits:
-            self._check_state_limits(system, x0[:m], xf[:m], v0, vf)
-
         set_("x0", frozen(x0))
         set_("xf", frozen(xf))
         set_("u_lower", frozen(ul))
@@ -275,6 +272,8 @@ class TimeOptimalProblem:
 
         if is_robot and self.check_feasibility:
             self._check_robot_feasibility(system, x0[:m], xf[:m], ul, uu, v0, vf)
+        if self.state_limits:
+            self._check_state_limits(system, x0[:m], xf[:m], v0, vf)
         set_("_clearance", self._clearance_kind(system, is_robot, x0[:m], xf[:m]))
 
         # Stiffness: the fastest friction time constant over the start, the goal and the
@@ -483,10 +482,12 @@ class TimeOptimalProblem:
         """x_N, shape (n,), for controls (N, m) [N m] and interval width dt [s]."""
         return self.rollout(controls, dt)[-1]
 
-    def linearize(self, controls, dt, method: str | None = None) -> Linearization:
+    def linearize(self, controls, dt, method: str | None = None, keep: dict | None = None) -> Linearization:
         """Rollout and interval Jacobians A_k, B_k, c_k (see :class:`Linearization`).
 
-        ``method`` overrides the problem's ``jacobians`` setting.
+        ``method`` overrides the problem's ``jacobians`` setting. ``keep``: for the
+        analytic Jacobians of a robot, filled with the substep states and Jacobians
+        (see :func:`tocopt.integration.linearize`).
         """
         U, t = self.check_controls(controls, dt)
         method = method or self.jacobians
@@ -494,7 +495,7 @@ class TimeOptimalProblem:
         S = self.substeps(t)
         x0 = np.array(self.x0)
         if method == "analytic":
-            X, A, B, c = linearize(dyn, x0, U, t, S)
+            X, A, B, c = linearize(dyn, x0, U, t, S, keep)
         elif method == "perturbation":
             X, A, B, c = perturbation_linearize(dyn, x0, U, t, S, "forward")
         elif method == "perturbation-central":

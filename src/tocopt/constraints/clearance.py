@@ -92,13 +92,16 @@ class Clearance(PathConstraint):
     tolerance : float
         Largest accepted shortfall in the DOP853 check [m] (1e-4).
     near : float
-        Rows with ``d < clearance + near`` [m] enter the QP's working set.
+        A row whose interval peak has ``d < clearance + near`` [m] enters the QP's
+        working set there (see :mod:`tocopt.constraints.base`).
+    tight : float
+        ... and at every substep with ``d < clearance + tight`` [m].
     """
 
     name = "clearance"
 
     def __init__(self, robot, scene=None, clearance: float = 0.0, self_collision: bool = False,
-                 srdf=None, tolerance: float = 1e-4, near: float = 0.05) -> None:
+                 srdf=None, tolerance: float = 1e-4, near: float = 0.05, tight: float = 0.0) -> None:
         import coal
         import pinocchio as pin
 
@@ -173,6 +176,7 @@ class Clearance(PathConstraint):
         self.joints = np.full(self.rows, -1, dtype=int)
         self.tolerance = np.full(self.rows, float(tolerance))
         self.near = np.full(self.rows, float(near))
+        self.tight = np.full(self.rows, float(tight))
         self.cull = float(near)
 
         # bounding spheres: centre (in the parent joint's frame) and radius of each
@@ -292,8 +296,9 @@ class Clearance(PathConstraint):
         return out
 
     def state_jacobian(self, X):
-        """dg/dx at states X (k, n): shape (k, rows, n); rows outside the working set
-        (``g <= -near``) are left zero (the QP never reads them)."""
+        """dg/dx at states X (k, n): shape (k, rows, n); rows the broad phase culls
+        (bounding spheres farther apart than ``clearance + 2 near``) are left zero: they
+        are far from binding, and the QP reads them only as a peak's neighbours."""
         import pinocchio as pin
 
         X = np.atleast_2d(X)
@@ -303,10 +308,8 @@ class Clearance(PathConstraint):
             data, gdata = self._fk(x[: self.m], with_jacobians=True)
             lb = self._bounds(data)
             cache: dict[int, np.ndarray] = {}
-            for r in np.flatnonzero(lb <= self.clearance + self.cull):
+            for r in np.flatnonzero(lb <= self.clearance + 2 * self.cull):
                 d, res = self._distance(r, gdata)
-                if self.clearance - d <= -self.near[r]:
-                    continue  # not in the working set: no row needed
                 n = np.array(res.normal, float)
                 p = (np.array(res.getNearestPoint1(), float), np.array(res.getNearestPoint2(), float))
                 dd = np.zeros(self.m)
