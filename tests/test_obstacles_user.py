@@ -96,3 +96,21 @@ def test_replay_draws_translucent_obstacles_and_the_closest_approach():
     assert isinstance(log["/obstacles/fixture"]["object"][0], mg.TriangularMeshGeometry)
     np.testing.assert_allclose(log["/obstacles/closest/p2"]["transform"][:3, 3], report.p2)
     assert "/obstacles/closest/line" in log
+
+
+def test_result_file_keeps_the_scene(tmp_path):
+    """A solve with a scene, saved and loaded: the problem keeps its obstacles and the
+    loaded solution reports the same closest approach."""
+    robot = tocopt.Robot.from_example_robot_data("ur5", friction=0.5)
+    q0 = np.array([float(v) for v in UR5_Q0])
+    scene = Scene([Obstacle.sphere("ball", 0.05, xyz=(0.5, -0.3, 0.4)),
+                   Obstacle.from_mesh("fixture", EXAMPLES / "fixture.obj", xyz=(-0.5, 0.5, 0.1))])
+    problem = tocopt.TimeOptimalProblem(robot, q0, q0 + 0.05, N=3, state_limits=False,
+                                        scene=scene, clearance=0.01)
+    sol = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=2))
+    path = sol.save(tmp_path / "result.json")
+    back = tocopt.load(path)
+    assert [o.name for o in back.problem.scene] == ["ball", "fixture"]
+    assert back.problem.clearance == 0.01
+    assert back.clearance.minimum == pytest.approx(sol.clearance.minimum, abs=1e-12)
+    assert back.clearance.bodies == sol.clearance.bodies

@@ -187,9 +187,22 @@ def solution_to_dict(solution) -> dict:
                 "weights": np.asarray(solution.weights, dtype=float),
                 "history": [rec.to_dict() for rec in solution.history],
                 "limits": None if solution.limits is None else solution.limits.to_dict(),
+                "clearance": None if getattr(solution, "clearance", None) is None
+                else solution.clearance.to_dict(),
             },
         }
     )
+
+
+def _scene_arguments(pd: dict) -> dict:
+    """The obstacle arguments of a recorded problem ({} for files without them)."""
+    if pd.get("scene") is None and not pd.get("self_collision"):
+        return {}
+    from .scene import Scene
+
+    scene = None if pd.get("scene") is None else Scene.from_dict(pd["scene"], "result file scene")
+    return {"scene": scene, "clearance": float(pd.get("clearance", 0.0)),
+            "self_collision": bool(pd.get("self_collision", False)), "srdf": pd.get("srdf")}
 
 
 def _get(data: dict, dotted: str, where: str) -> Any:
@@ -352,6 +365,7 @@ def solution_from_dict(data: Any, *, where: str = "result", base_dir: str | os.P
             check_feasibility=False,
             # files written before joint limits were enforced: the old problem
             state_limits=bool(pd.get("state_limits", False)),
+            **_scene_arguments(pd),
         )
     except InputError as exc:
         raise InputError(f"{where}: the recorded problem cannot be rebuilt: {exc}") from None

@@ -92,3 +92,39 @@ def draw_obstacles(viewer, solution) -> int:
         viewer["obstacles"]["closest"]["line"].set_object(
             mg.Line(mg.PointsGeometry(line), mg.LineBasicMaterial(color=CLOSEST_COLOR, linewidth=3)))
     return n
+
+
+def clearance_profile(solution, kind=None, dense_points: int = 20):
+    """(t (k,), minimum distance over the pairs at each t (k,) [m]) of a DOP853
+    re-simulation; ``kind`` (a :class:`tocopt.constraints.Clearance`) defaults to the
+    problem's own."""
+    kind = kind if kind is not None else solution.problem._clearance
+    _, t, X = solution.problem.resimulate(solution.controls, solution.dt,
+                                          dense_points=dense_points, rtol=1e-10, atol=1e-12)
+    d = kind.clearance - kind.values(X, exact=True)
+    return t, d.min(axis=1)
+
+
+def plot_clearance(curves, clearance: float, *, figsize=(6.4, 3.6)):
+    """A Figure of the minimum robot-obstacle distance [mm] against time [s].
+
+    Parameters
+    ----------
+    curves : sequence of (label, t (k,), distance (k,) [m])
+    clearance : float
+        Drawn dashed [m].
+    """
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    ax = fig.subplots()
+    for (label, t, d), style in zip(curves, ("-", "--", "-.")):
+        ax.plot(t, 1000 * np.asarray(d), style, label=label)
+    ax.axhline(1000 * clearance, color="k", ls=":", lw=1, label=f"clearance {1000 * clearance:g} mm")
+    ax.axhline(0.0, color="0.6", lw=0.8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("closest distance to an obstacle [mm]")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
