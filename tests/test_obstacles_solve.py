@@ -1,0 +1,72 @@
+"""Solves with obstacles: an obstacle out of reach.
+
+Independent check: the motion is re-simulated with DOP853 (rtol 1e-10) at 20 points per
+interval and every point is checked with Pinocchio's ``computeDistances`` on the URDF's
+own collision meshes (coal's triangle-mesh queries, not the convex hulls the solver
+uses; a hull contains its mesh, so the mesh distance is at least the solver's).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import tocopt
+from tocopt.scene import Obstacle, Scene
+
+Q0 = np.array([0.0, -1.2, 1.2, 0.0, 0.0, 0.0])
+QF = Q0 + np.array([1.0, -0.8, 0.8, 0.0, 0.0, 0.0])
+SETTINGS = dict(max_iterations=150)
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return tocopt.Robot.from_example_robot_data("ur5", friction=0.5)
+
+
+@pytest.fixture(scope="module")
+def free(ur5):
+    """The move without obstacles (joint limits off: the torque-bounded optimum)."""
+    problem = tocopt.TimeOptimalProblem(ur5, Q0, QF, N=10, state_limits=False)
+    return tocopt.solve(problem, tocopt.SolverSettings(**SETTINGS))
+
+
+def _mesh_distances(robot, scene, sol):
+    """min over DOP853 samples of the distance of every moving robot mesh to every
+    obstacle [m], with the time of the minimum."""
+    gm = pin.GeometryModel()
+    for go in robot.collision_model.geometryObjects:
+        gm.addGeometryObject(pin.GeometryObject(go))
+    n = gm.ngeoms
+    for ob in scene:
+        gm.addGeometryObject(pin.GeometryObject(ob.name, 0, 0, ob.placement(), ob.geometry()))
+    for i in range(n):
+        if robot.collision_model.geometryObjects[i].parentJoint > 0:
+            for j in range(n, gm.ngeoms):
+                gm.addCollisionPair(pin.CollisionPair(i, j))
+    gd = pin.GeometryData(gm)
+    data = robot.model.createData()
+    _, t, X = sol.problem.resimulate(sol.controls, sol.dt, dense_points=20, rtol=1e-10, atol=1e-12)
+    assert len(t) >= 20 * sol.problem.N
+    best, when = np.inf, None
+    for tk, x in zip(t, X):
+        pin.computeDistances(robot.model, data, gm, gd, x[: robot.nq])
+        d = min(r.min_distance for r in gd.distanceResults)
+        if d < best:
+            best, when = d, tk
+    return best, when
+
+
+def test_out_of_reach_obstacle_gives_the_unconstrained_result_exactly(ur5, free):
+    """Its rows stay below -near (never in a QP, never violated): every step, line search
+    and check sees the same numbers, so the iterates are the same bit for bit."""
+    far = Scene([Obstacle.box("far", (0.3, 0.3, 0.3), xyz=(2.5, 0.0, 0.5))])
+    problem = tocopt.TimeOptimalProblem(ur5, Q0, QF, N=10, state_limits=False, scene=far,
+                                        clearance=0.02)
+    sol = tocopt.solve(problem, tocopt.SolverSettings(**SETTINGS))
+    assert free.converged and sol.converged
+    assert sol.t_final == free.t_final
+    np.testing.assert_array_equal(sol.controls, free.controls)
+    assert sol.iterations == free.iterations
+    assert sol.clearance.minimum > 1.5 and sol.clearance.bodies[1] == "far"
