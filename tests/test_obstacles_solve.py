@@ -1,4 +1,5 @@
-"""Solves with obstacles: an obstacle out of reach.
+"""Solves with obstacles: a UR5 reaching over a box on its table, and an obstacle out of
+reach.
 
 Independent check: the motion is re-simulated with DOP853 (rtol 1e-10) at 20 points per
 interval and every point is checked with Pinocchio's ``computeDistances`` on the URDF's
@@ -70,3 +71,27 @@ def test_out_of_reach_obstacle_gives_the_unconstrained_result_exactly(ur5, free)
     np.testing.assert_array_equal(sol.controls, free.controls)
     assert sol.iterations == free.iterations
     assert sol.clearance.minimum > 1.5 and sol.clearance.bodies[1] == "far"
+
+
+@pytest.mark.slow
+def test_reaching_over_a_box_on_the_table(ur5, free):
+    box = Scene([Obstacle.box("box", (0.25, 0.25, 0.3), xyz=(0.24, 0.14, 0.0))])
+    clearance = 0.02
+    # the unconstrained optimum dips the wrist into the box
+    d_free, _ = _mesh_distances(ur5, box, free)
+    assert d_free <= 1e-9  # the meshes touch or cross (coal reports 0 or less)
+    problem = tocopt.TimeOptimalProblem(ur5, Q0, QF, N=10, state_limits=False, scene=box,
+                                        clearance=clearance)
+    sol = tocopt.solve(problem, tocopt.SolverSettings(**SETTINGS))
+    print(f"\nfree t_f = {free.t_final:.6f} s (min distance {d_free:.4f} m); "
+          f"constrained t_f = {sol.t_final:.6f} s, {sol.iterations} iterations; {sol.clearance.line()}")
+    assert sol.converged, sol.message
+    assert sol.t_final >= free.t_final
+    d, when = _mesh_distances(ur5, box, sol)
+    assert d >= clearance - 1e-4, (d, when)
+    # the report: the minimum over the same dense motion (hulls: at most the mesh distance)
+    rep = sol.clearance
+    assert rep.within and clearance - 1e-4 <= rep.minimum <= d + 1e-9
+    assert rep.bodies[1] == "box" and 0 < rep.time < sol.t_final
+    assert np.linalg.norm(np.subtract(rep.p2, rep.p1)) == pytest.approx(rep.minimum, abs=1e-6)
+    assert "minimum clearance" in sol.summary()
