@@ -8,7 +8,10 @@ clearance kind's values and Jacobians: coal plus Pinocchio kinematics); then the
 phase on the dense states of the result: pairs removed by the bounding spheres and the
 query time with and without it.
 
-    python benchmarks/obstacles.py
+    python benchmarks/obstacles.py [--penalty]
+
+``--penalty`` adds the box case with the clearance rows left out of the QP (only the
+merit's price on their violation: a penalty method).
 
 Figures are ratios measured in the same run; the machine is named on the first line.
 """
@@ -67,9 +70,17 @@ def main() -> None:
     robot = tocopt.Robot.from_example_robot_data("ur5", friction=0.5)
     settings = tocopt.SolverSettings(max_iterations=150)
     rows = []
-    for label, scene in (("no obstacle", None), ("box out of reach", FAR), ("box on the table", BOX)):
+    cases = [("no obstacle", None), ("box out of reach", FAR), ("box on the table", BOX)]
+    if "--penalty" in sys.argv:
+        cases.append(("box, penalty only", BOX))
+    for label, scene in cases:
         kw = {} if scene is None else dict(scene=scene, clearance=0.02)
         problem = tocopt.TimeOptimalProblem(robot, Q0, QF, N=10, state_limits=False, **kw)
+        if "penalty" in label:
+            # the rows never enter the QP: only the merit's quadratic price on the
+            # violation (a penalty function, as the paper suggests) keeps the box away
+            problem._clearance.near[:] = -np.inf
+            problem._clearance.tight[:] = -np.inf
         timer = _Timed()
         try:
             sol = tocopt.solve(problem, settings)
@@ -92,7 +103,7 @@ def main() -> None:
               f"time per iteration ratio {sol.wall_time / sol.iterations / (base.wall_time / base.iterations):.1f}")
 
     # the broad phase on the dense motion of the result, with the cell of examples/
-    sol = rows[-1][1]
+    sol = rows[2][1]
     _, _, X = sol.problem.resimulate(sol.controls, sol.dt, dense_points=20)
     cell = Scene.from_file(Path(__file__).parents[1] / "examples" / "cell.yaml")
     for name, scene, selfc in (("box", BOX, False), ("examples/cell.yaml + self-collision", cell, True)):
