@@ -162,7 +162,6 @@ def test_problem_arguments_are_checked(ur5):
     scene = Scene([Obstacle.sphere("far", 0.1, xyz=(3, 3, 3))])
     for kwargs, words in [
         (dict(scene=scene, clearance=-0.01), "clearance must be >= 0"),
-        (dict(clearance=0.02), "needs a scene"),
         (dict(scene=scene, self_collision="yes"), "self_collision must be True or False"),
         (dict(scene=42), "scene must be a tocopt.Scene"),
         (dict(self_collision=True, srdf="/nonexistent.srdf"), "srdf file not found"),
@@ -170,6 +169,9 @@ def test_problem_arguments_are_checked(ur5):
     ]:
         with pytest.raises(tocopt.InputError, match=words):
             tocopt.TimeOptimalProblem(ur5, UR5_Q0, UR5_QF, N=10, **kwargs)
+    # clearance without a scene or self-collision has nothing to act on
+    assert [k.name for k in tocopt.TimeOptimalProblem(ur5, UR5_Q0, UR5_QF, N=10,
+                                                      clearance=0.02).constraints()] == ["joint range", "joint speed"]
     p = tocopt.TimeOptimalProblem(ur5, UR5_Q0, UR5_QF, N=10, scene=str(EXAMPLES / "cell.yaml"),
                                   clearance=0.02, self_collision=True)
     kinds = [k.name for k in p.constraints()]

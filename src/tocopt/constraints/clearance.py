@@ -80,7 +80,8 @@ class Clearance(PathConstraint):
     Parameters
     ----------
     robot : tocopt.Robot
-        With ``collision_model`` (the URDF's ``<collision>`` shapes).
+        With ``collision_model`` (the URDF's ``<collision>`` shapes; a URDF without any
+        uses its ``<visual>`` shapes).
     scene : tocopt.Scene or None
         Fixed obstacles.
     clearance : float
@@ -105,16 +106,21 @@ class Clearance(PathConstraint):
         import coal
         import pinocchio as pin
 
-        if robot.collision_model is None:
+        shapes = robot.collision_model
+        if shapes is None:
+            # a URDF without <collision> tags: its <visual> shapes stand in (the MK2's
+            # cylinders and boxes are both)
+            shapes = getattr(robot, "visual_model", None)
+        if shapes is None or not shapes.ngeoms:
             raise InputError(
-                f"robot {robot.name!r} has no <collision> shapes in its URDF; clearance and "
-                "self-collision need them"
+                f"robot {robot.name!r} has no <collision> (nor <visual>) shapes in its URDF; "
+                "clearance and self-collision need them"
             )
         self.model = robot.model
         self.m = robot.nq
         self.clearance = float(clearance)
         gm = pin.GeometryModel()
-        for go in robot.collision_model.geometryObjects:
+        for go in shapes.geometryObjects:
             g = pin.GeometryObject(go)
             key = (go.meshPath, tuple(np.asarray(go.meshScale, float).round(12)))
             g.geometry = _convex(go.geometry, key)
@@ -156,7 +162,7 @@ class Clearance(PathConstraint):
                 # pinocchio reads the SRDF's disabled pairs on a geometry model holding
                 # every robot pair, and removes them
                 sub = pin.GeometryModel()
-                for go in robot.collision_model.geometryObjects:
+                for go in shapes.geometryObjects:
                     sub.addGeometryObject(pin.GeometryObject(go))
                 sub.addAllCollisionPairs()
                 before = {(cp.first, cp.second) for cp in sub.collisionPairs}
