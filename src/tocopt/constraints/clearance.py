@@ -24,10 +24,13 @@ on different joints that are not adjacent (parent and child joint), minus the pa
 SRDF disables (``pinocchio.removeCollisionPairs``).
 
 Broad phase. Every shape has a bounding sphere (centre and radius of its local AABB, from
-coal). For a pair whose spheres are farther apart than ``clearance + cull``, the exact
-query is skipped and the row's value is the sphere bound ``clearance - (|c_a - c_b| - r_a
-- r_b)``, a conservative value (the spheres' gap never exceeds the shapes' distance) below
-``-cull``: such a row is neither in the QP's working set nor violated.
+coal). With ``broad_phase = True``, for a pair whose spheres are farther apart than
+``clearance + cull`` the exact query is skipped and the row's value is the sphere bound
+``clearance - (|c_a - c_b| - r_a - r_b)``, a conservative value (the spheres' gap never
+exceeds the shapes' distance) below ``-cull``: such a row is neither in the QP's working
+set nor violated, so the solve is the same. It is off for the values (one C++ call over
+every pair is faster, see ``broad_phase``) and always on for the Jacobians (rows whose
+spheres are farther than ``clearance + 2 cull`` get none).
 """
 
 from __future__ import annotations
@@ -207,8 +210,10 @@ class Clearance(PathConstraint):
         #: counters of the distance queries: pairs asked, pairs the sphere bound answered
         self.counts = {"pairs": 0, "culled": 0, "states": 0}
         #: skip the exact query of pairs whose bounding spheres are farther apart than
-        #: clearance + cull (False: every pair is queried, in one Pinocchio call)
-        self.broad_phase = True
+        #: clearance + cull. Off by default: measured (benchmarks/obstacles.py), one
+        #: Pinocchio computeDistances over every pair (C++) is 1.5x (51 pairs) to 4x
+        #: (7 pairs) faster than the spheres in numpy plus one call per kept pair
+        self.broad_phase = False
         self._local = threading.local()
 
     # ------------------------------------------------------------------ scratch
