@@ -211,8 +211,8 @@ class Clearance(PathConstraint):
         self.counts = {"pairs": 0, "culled": 0, "states": 0}
         #: skip the exact query of pairs whose bounding spheres are farther apart than
         #: clearance + cull. Off by default: measured (benchmarks/obstacles.py), one
-        #: Pinocchio computeDistances over every pair (C++) is 1.5x (51 pairs) to 4x
-        #: (7 pairs) faster than the spheres in numpy plus one call per kept pair
+        #: Pinocchio computeDistances over every pair (C++) is 1.5x-2x (51 pairs) and
+        #: 2x-4x (7 pairs) faster than the spheres in numpy plus one call per kept pair
         self.broad_phase = False
         self._local = threading.local()
 
