@@ -95,3 +95,19 @@ def test_reaching_over_a_box_on_the_table(ur5, free):
     assert rep.bodies[1] == "box" and 0 < rep.time < sol.t_final
     assert np.linalg.norm(np.subtract(rep.p2, rep.p1)) == pytest.approx(rep.minimum, abs=1e-6)
     assert "minimum clearance" in sol.summary()
+
+
+def test_self_collision_that_does_not_bind(ur5, free):
+    """With self-collision at 1 cm the move's closest self pair stays 5 cm apart: the
+    rows enter the QP (within `near`) but never bind, so t_f is the unconstrained one up
+    to the stopping tolerance (inactive rows change the QP's rounding: 5.5e-9 s here),
+    and the report names a self pair."""
+    problem = tocopt.TimeOptimalProblem(ur5, Q0, QF, N=10, state_limits=False,
+                                        self_collision=True, clearance=0.01)
+    sol = tocopt.solve(problem, tocopt.SolverSettings(**SETTINGS))
+    assert sol.converged
+    assert abs(sol.t_final - free.t_final) <= 1e-7
+    rep = sol.clearance
+    assert rep.within and rep.minimum > 0.04
+    names = {g.name for g in ur5.collision_model.geometryObjects}
+    assert set(rep.bodies) <= names  # two robot bodies
