@@ -246,6 +246,10 @@ class Solution:
             if getattr(self.problem, "is_robot", False):
                 return "\njoint ranges and speed limits: not enforced (state_limits=False)"
             return ""
+        if not getattr(self.limits, "enforced", True):
+            # measured only (a solve with clearance but state_limits=False)
+            return ("\njoint ranges and speed limits: not enforced (state_limits=False); "
+                    "measured (DOP853, 20 samples per interval):\n" + "\n".join(self.limits.lines()))
         return "\njoint limits (DOP853, 20 samples per interval):\n" + "\n".join(self.limits.lines())
 
     # ------------------------------------------------------------------ user side
