@@ -114,3 +114,35 @@ def test_result_file_keeps_the_scene(tmp_path):
     assert back.problem.clearance == 0.01
     assert back.clearance.minimum == pytest.approx(sol.clearance.minimum, abs=1e-12)
     assert back.clearance.bodies == sol.clearance.bodies
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(__import__("shutil").which("chromium") is None, reason="no Chromium to render the page")
+def test_replay_page_draws_the_obstacle(tmp_path):
+    """replay.html of a solve with a box, rendered by headless Chromium: the box's
+    translucent orange is on the page, and not on the page of the same motion without
+    the scene."""
+    import shutil
+    import subprocess
+
+    from PIL import Image
+
+    robot = tocopt.Robot.from_example_robot_data("ur5", friction=0.5)
+    q0 = np.array([float(v) for v in UR5_Q0])
+    box = Scene([Obstacle.box("box", (0.25, 0.25, 0.3), xyz=(0.24, 0.14, 0.0))])
+    pages = {}
+    for label, kw in (("box", dict(scene=box, clearance=0.01)), ("none", {})):
+        problem = tocopt.TimeOptimalProblem(robot, q0, q0 + 0.05, N=3, state_limits=False, **kw)
+        sol = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=2))
+        page = sol.to_html(tmp_path / f"{label}.html")
+        png = tmp_path / f"{label}.png"
+        subprocess.run([shutil.which("chromium"), "--headless", "--no-sandbox", "--disable-gpu",
+                        "--no-first-run", "--disable-background-networking",
+                        f"--user-data-dir={tmp_path / ('profile-' + label)}", f"--screenshot={png}",
+                        "--window-size=800,600", "--virtual-time-budget=2500", page.as_uri()],
+                       capture_output=True, timeout=120)
+        rgb = np.asarray(Image.open(png).convert("RGB")).astype(int)
+        # the obstacle's orange over meshcat's blue background: red well above blue
+        pages[label] = int(((rgb[..., 0] - rgb[..., 2]) > 60).sum())
+    # (meshcat's red x axis gives the page without the scene a few such pixels)
+    assert pages["box"] > 10 * max(pages["none"], 100), pages
