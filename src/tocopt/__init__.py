@@ -12,6 +12,7 @@ The public names::
     tocopt.TimeOptimalProblem    start, goal, grid, bounds; final-state map and Jacobian
     tocopt.solve                 the optimiser
     tocopt.solve_many            many problems at once on Dask (tocopt.batch)
+    tocopt.Scene                 obstacles (boxes, spheres, cylinders, meshes...) for clearance
     tocopt.InputError            raised for bad input, before any work
 """
 
@@ -21,6 +22,7 @@ from .io import load
 from .integration import Integrator
 from .problem import Linearization, ODESystem, TimeOptimalProblem
 from .robot import Robot
+from .scene import Obstacle, Scene
 from .settings import (
     GaussNewtonSettings,
     LineSearchSettings,
@@ -37,6 +39,8 @@ from .batch import solve_many  # Dask is imported only when it is called
 __all__ = [
     "Robot",
     "TimeOptimalProblem",
+    "Scene",
+    "Obstacle",
     "ODESystem",
     "Integrator",
     "Linearization",

@@ -189,11 +189,29 @@ class TimeOptimalProblem:
         see :mod:`tocopt.constraints`). ``False`` or ``None``: torque bounds only, the
         behaviour of tocopt before joint limits were enforced. Ignored (False) for an
         :class:`ODESystem`.
+    scene : tocopt.Scene, str or PathLike, optional
+        Fixed obstacles (a :class:`tocopt.Scene` or a scene file, see
+        :mod:`tocopt.scene`). Every moving collision body of the robot keeps at least
+        ``clearance`` from every obstacle over the whole motion.
+    clearance : float
+        Smallest allowed distance [m] (>= 0) to the obstacles and, with
+        ``self_collision``, between the robot's own bodies (no effect without either).
+    self_collision : bool
+        Also keep the robot's non-adjacent collision bodies apart (the URDF's
+        ``<collision>`` shapes, or its ``<visual>`` ones if it has none; pairs on
+        adjacent joints are left out).
+    srdf : str or PathLike, optional
+        An SRDF whose ``<disable_collisions>`` pairs are left out of the self-collision
+        pairs. For ``Robot.from_example_robot_data`` arms the SRDF shipped with
+        example-robot-data is used when none is given.
 
     Raises
     ------
     InputError
         For every malformed input, before any work.
+    InfeasibleProblemError
+        The start or the goal is in collision (or closer than ``clearance``); the
+        message names the pair and the depth.
     """
 
     robot: Any = field(metadata={_KEY: "system", _AS: lambda system: system.describe()})
@@ -209,6 +227,12 @@ class TimeOptimalProblem:
     check_feasibility: bool = field(default=True, metadata={
         _SKIP: "a check made when the problem is built; a recorded problem was feasible"})
     state_limits: Any = True
+    scene: Any = field(default=None, metadata={
+        _AS: lambda scene: None if scene is None else scene.to_dict()})
+    clearance: float = 0.0
+    self_collision: bool = False
+    srdf: Any = field(default=None, metadata={
+        _AS: lambda srdf: None if srdf is None else os.fspath(srdf)})
     x0: np.ndarray = field(init=False, repr=False)
     xf: np.ndarray = field(init=False, repr=False)
     u_lower: np.ndarray = field(init=False, repr=False)
@@ -217,6 +241,8 @@ class TimeOptimalProblem:
         _SKIP: "computed from the system and the boundary states"})
     _local: threading.local = field(init=False, repr=False, compare=False, metadata={
         _SKIP: "per-thread scratch memory"})
+    _clearance: Any = field(init=False, repr=False, compare=False, default=None, metadata={
+        _SKIP: "built from scene, clearance, self_collision and srdf"})
 
     def __post_init__(self) -> None:
         system = self.robot
@@ -296,6 +322,7 @@ class TimeOptimalProblem:
             self._check_scales(system, x0[:m], xf[:m], ul, uu, v0, vf)
         if self.state_limits:
             self._check_state_limits(system, x0[:m], xf[:m], v0, vf)
+        set_("_clearance", self._clearance_kind(system, is_robot, x0[:m], xf[:m]))
 
         # Stiffness: the fastest friction time constant over the start, the goal and the
         # straight line between them (for arms it barely depends on q: the distal links
@@ -406,6 +433,43 @@ class TimeOptimalProblem:
                     f"intervals can resolve (a full revolution per dt_min = {dt_min:g} s is "
                     f"{vcap:.3g} rad/s); give a real joint velocity"
                 )
+
+    def _clearance_kind(self, robot, is_robot, q0, qf):
+        """The clearance constraint (None without scene and self-collision), after checking
+        the scene arguments and that the start and goal are clear."""
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen dataclass
+        if not isinstance(self.self_collision, (bool, np.bool_)):
+            raise InputError(f"self_collision must be True or False, got {self.self_collision!r}")
+        set_("self_collision", bool(self.self_collision))
+        c = finite_scalar(self.clearance, "clearance [m]")
+        if c < 0:
+            raise InputError(f"clearance must be >= 0 m, got {c:g}")
+        set_("clearance", c)
+        srdf = self.srdf
+        if srdf is not None:
+            if not isinstance(srdf, (str, os.PathLike)) or not os.path.isfile(srdf):
+                raise InputError(f"srdf file not found: {srdf!r} (give the path to a .srdf file)")
+            srdf = os.fspath(srdf)
+        scene = self.scene
+        if scene is None and not self.self_collision:
+            return None  # clearance and srdf apply to a scene or self-collision only
+        if not is_robot:
+            raise InputError("scene and self_collision need a robot (collision shapes), not an ODESystem")
+        from .scene import Scene
+        from .constraints.clearance import Clearance
+
+        if scene is not None and not isinstance(scene, Scene):
+            if isinstance(scene, (str, os.PathLike)):
+                scene = Scene.from_file(scene)
+                set_("scene", scene)
+            else:
+                raise InputError(f"scene must be a tocopt.Scene or a scene file path, got {type(scene).__name__}")
+        if srdf is None and self.self_collision:
+            srdf = _example_srdf(robot)
+        kind = Clearance(robot, scene, c, self.self_collision, srdf)
+        kind.check_state(q0, "start q0")
+        kind.check_state(qf, "goal qf")
+        return kind
 
     @staticmethod
     def _check_state_limits(robot, q0, qf, v0, vf) -> None:
@@ -520,18 +584,20 @@ class TimeOptimalProblem:
 
     def constraints(self) -> tuple:
         """The path-constraint kinds this problem enforces (see :mod:`tocopt.constraints`):
-        joint ranges and speed limits when ``state_limits`` is on, else none."""
-        if not self.state_limits:
-            return ()
-        from .constraints import JointRange, JointSpeed
-
+        joint ranges and speed limits when ``state_limits`` is on; clearance with a scene
+        or self-collision."""
         kinds = []
-        rng = JointRange.of(self.robot)
-        if rng is not None:
-            kinds.append(rng)
-        spd = JointSpeed.of(self.robot)
-        if spd is not None:
-            kinds.append(spd)
+        if self.state_limits:
+            from .constraints import JointRange, JointSpeed
+
+            rng = JointRange.of(self.robot)
+            if rng is not None:
+                kinds.append(rng)
+            spd = JointSpeed.of(self.robot)
+            if spd is not None:
+                kinds.append(spd)
+        if self._clearance is not None:
+            kinds.append(self._clearance)
         return tuple(kinds)
 
     def workspace(self) -> Workspace:
@@ -633,3 +699,15 @@ def _json_ready(value):
     if isinstance(value, np.generic):
         return value.item()
     return value
+
+
+def _example_srdf(robot):
+    """The SRDF example-robot-data ships next to an example robot's URDF, or None."""
+    from pathlib import Path
+
+    src = str(getattr(robot, "source", ""))
+    if not src.startswith("example-robot-data:") or not robot.urdf_path:
+        return None
+    urdf = Path(robot.urdf_path)
+    cand = urdf.parent.parent / "srdf" / (urdf.stem.replace("_robot", "") + ".srdf")
+    return str(cand) if cand.is_file() else None

@@ -8,6 +8,7 @@ the same problem through a result file.
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -40,6 +41,13 @@ def _other_values(problem):
         "jacobians": "perturbation",
         "check_feasibility": False,
         "state_limits": False,
+        # obstacles (the MK2's URDF has no <collision> tags: its <visual> cylinders and
+        # boxes stand in; example-robot-data's UR5 SRDF names no MK2 link: no pair left out)
+        "scene": tocopt.Scene([tocopt.Obstacle.sphere("far", 0.1, xyz=(3.0, 3.0, 3.0))]),
+        "clearance": 0.01,
+        "self_collision": True,
+        "srdf": str(Path(tocopt.Robot.from_example_robot_data("ur5").urdf_path).parents[1]
+                    / "srdf" / "ur5.srdf"),
     }
 
 

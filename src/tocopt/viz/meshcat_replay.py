@@ -42,6 +42,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..atomic import atomic_write
+from .obstacles import draw_obstacles
 
 __all__ = ["to_html", "play", "Replay", "frame_configurations", "external_meshes", "LOOPBACK"]
 
@@ -415,6 +416,7 @@ def _recorded_viewer(solution, fps, speed, hold, repetitions, *, live: bool, hos
     viewer = _start_viewer(host) if live else _recording_viewer()
     try:
         viz = _load(viewer, solution.problem.robot, q_frames)
+        draw_obstacles(viz.viewer, solution)  # the scene's obstacles, if any (tocopt.viz.obstacles)
         _record(viz, q_frames, fps, repetitions)
     except BaseException:
         _stop_viewer(viewer)
