@@ -8,11 +8,13 @@ import numpy as np
 import pytest
 
 import tocopt
+
+from fixtures import ROOT
 from tocopt.cli import _build_parser, _setup, main
 from tocopt.scene import Obstacle, Scene
 from tocopt.viz.obstacles import draw_obstacles
 
-EXAMPLES = Path(__file__).parents[1] / "examples"
+EXAMPLES = ROOT / "examples"
 UR5_Q0 = ["0", "-1.2", "1.2", "0", "0", "0"]
 UR5_QF = ["1", "-2", "2", "0", "0", "0"]
 

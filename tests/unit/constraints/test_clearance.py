@@ -14,10 +14,12 @@ import pinocchio as pin
 import pytest
 
 import tocopt
+
+from fixtures import ROOT
 from tocopt.constraints import Clearance, ConstraintSet
 from tocopt.scene import Obstacle, Scene
 
-EXAMPLES = Path(__file__).parents[1] / "examples"
+EXAMPLES = ROOT / "examples"
 UR5_Q0 = np.array([0.0, -1.2, 1.2, 0.0, 0.0, 0.0])
 UR5_QF = UR5_Q0 + np.array([1.0, -0.8, 0.8, 0.0, 0.0, 0.0])
 # a configuration with the wrist near the obstacles below, and no symmetry

@@ -12,9 +12,11 @@ import pinocchio as pin
 import pytest
 
 import tocopt
+
+from fixtures import ROOT
 from tocopt.scene import MAX_FILE_BYTES, Obstacle, Scene
 
-EXAMPLES = Path(__file__).parents[1] / "examples"
+EXAMPLES = ROOT / "examples"
 
 
 def _write(tmp_path, text, name="cell.yaml"):
