@@ -25,6 +25,7 @@ per interval and, where it finds a violation, tightens that row by a margin
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,7 +36,7 @@ from ..integration import rollout as _rollout
 __all__ = ["PathConstraint", "ConstraintSet", "ConstraintLinearization", "ConstraintValues"]
 
 
-class PathConstraint:
+class PathConstraint(ABC):
     """One kind of path constraint: ``rows`` functions ``g_i(x) <= 0`` of the state.
 
     Subclasses set the attributes and implement :meth:`values` and :meth:`state_jacobian`.
@@ -67,13 +68,13 @@ class PathConstraint:
     near: np.ndarray
     tight: np.ndarray
 
+    @abstractmethod
     def values(self, X: np.ndarray) -> np.ndarray:
         """g at states X (k, n): shape (k, rows), in the row's units."""
-        raise NotImplementedError
 
+    @abstractmethod
     def state_jacobian(self, X: np.ndarray) -> np.ndarray:
         """dg/dx at states X (k, n): shape (k, rows, n)."""
-        raise NotImplementedError
 
     def describe(self) -> dict:
         return {"kind": self.name, "rows": list(self.labels)}
