@@ -141,6 +141,12 @@ def _axis_rotation(axis: int, q):
     return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
 
 
+def _unit_axis_rotation(u: np.ndarray, q):
+    """Rotation by q about the unit axis u (Rodrigues)."""
+    K = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
+    return ca.SX(np.eye(3)) + ca.sin(q) * ca.SX(K) + (1 - ca.cos(q)) * ca.SX(K @ K)
+
+
 def symbolic_aba(model: pin.Model, q, v, tau):
     """Joint accelerations of a revolute chain by the articulated-body algorithm, in SX.
 
@@ -154,15 +160,22 @@ def symbolic_aba(model: pin.Model, q, v, tau):
     # forward pass: velocities, bias accelerations, bias forces
     for i in range(1, n):
         kind = model.joints[i].shortname()
-        if kind not in _AXES:
-            raise ValueError(f"joint {model.names[i]!r}: {kind} is not supported (RX/RY/RZ)")
         iv = model.idx_vs[i]
-        axis = _AXES[kind]
         Mp = model.jointPlacements[i]
-        R = ca.SX(np.asarray(Mp.rotation)) @ _axis_rotation(axis, q[iv])
-        X[i] = _motion_to_child(R, ca.SX(np.asarray(Mp.translation)))
         s = np.zeros(6)
-        s[3 + axis] = 1.0
+        if kind in _AXES:
+            axis = _AXES[kind]
+            Rq = _axis_rotation(axis, q[iv])
+            s[3 + axis] = 1.0
+        elif kind == "JointModelRevoluteUnaligned":
+            u = np.asarray(model.joints[i].extract().axis, dtype=float)
+            Rq = _unit_axis_rotation(u, q[iv])
+            s[3:] = u
+        else:
+            raise ValueError(f"joint {model.names[i]!r}: {kind} is not supported "
+                             "(revolute about x, y, z or an unaligned axis)")
+        R = ca.SX(np.asarray(Mp.rotation)) @ Rq
+        X[i] = _motion_to_child(R, ca.SX(np.asarray(Mp.translation)))
         S[i] = ca.SX(s)
         vj = S[i] * v[iv]
         parent = model.parents[i]
@@ -247,9 +260,16 @@ def interval_map(f: ca.Function, nx: int, nu: int, M: int, max_dir: int = 64) ->
 
 
 class Transcription:
-    """Multiple shooting of the tocopt problem: w = (u_0..u_{N-1}, x_1..x_{N-1}, dt)."""
+    """Multiple shooting of the tocopt problem: w = (u_0..u_{N-1}, x_1..x_{N-1}, dt).
 
-    def __init__(self, problem: tocopt.TimeOptimalProblem, f: ca.Function, M: int):
+    ``q_bounds = (lower, upper)`` (each shape (m,), rad) and ``v_limit`` (shape (m,),
+    rad/s, ``|v| <= v_limit``) bound the interior knot states x_1 .. x_{N-1}; x_0 and x_N
+    are fixed by the problem. None: unbounded (the problem tocopt solves without limits).
+    Between the knots nothing is bounded: this is the knot-bounded discrete problem.
+    """
+
+    def __init__(self, problem: tocopt.TimeOptimalProblem, f: ca.Function, M: int,
+                 q_bounds=None, v_limit=None):
         self.problem = problem
         self.N = N = problem.N
         self.m = m = problem.m
@@ -257,7 +277,7 @@ class Transcription:
         self.M = M
         self.x0 = np.asarray(problem.x0, dtype=float)
         self.xf = np.asarray(problem.xf, dtype=float)
-        F = interval_map(f, nx, m, M)
+        self.F = F = interval_map(f, nx, m, M)
         U = ca.MX.sym("U", m, N)
         X = ca.MX.sym("X", nx, N - 1)
         dt = ca.MX.sym("dt")
@@ -268,12 +288,18 @@ class Transcription:
         self.g = ca.vec(shot - ends)
         self.J = N * dt
         lo, hi = problem.dt_bounds
-        self.lbw = np.concatenate(
-            [np.tile(problem.u_lower, N), np.full(nx * (N - 1), -np.inf), [lo]]
-        )
-        self.ubw = np.concatenate(
-            [np.tile(problem.u_upper, N), np.full(nx * (N - 1), np.inf), [hi]]
-        )
+        xlo = np.full(nx, -np.inf)
+        xhi = np.full(nx, np.inf)
+        if q_bounds is not None:
+            xlo[:m] = np.asarray(q_bounds[0], dtype=float)
+            xhi[:m] = np.asarray(q_bounds[1], dtype=float)
+        if v_limit is not None:
+            xlo[m:] = -np.asarray(v_limit, dtype=float)
+            xhi[m:] = np.asarray(v_limit, dtype=float)
+        self.x_lower, self.x_upper = xlo, xhi
+        self.q_bounds, self.v_limit = q_bounds, v_limit
+        self.lbw = np.concatenate([np.tile(problem.u_lower, N), np.tile(xlo, N - 1), [lo]])
+        self.ubw = np.concatenate([np.tile(problem.u_upper, N), np.tile(xhi, N - 1), [hi]])
         self.nlp = {"x": self.w, "f": self.J, "g": self.g}
 
     def pack(self, U: np.ndarray, X: np.ndarray, dt: float) -> np.ndarray:
@@ -295,15 +321,120 @@ class Transcription:
         U = np.clip(np.zeros((N, self.m)), self.problem.u_lower, self.problem.u_upper)
         return self.pack(U, X, float(self.problem.dt_bounds[0]))
 
-    def solver(self, hessian: str, compiled: bool, tol: float = 1e-8) -> ca.Function:
+    # ---- starts for a multi-start solve; none of them uses tocopt's solver
+    def clip_states(self, X: np.ndarray) -> np.ndarray:
+        """Knot states moved inside the knot bounds (IPOPT wants a start inside them)."""
+        return np.clip(X, self.x_lower, self.x_upper)
+
+    def time_estimate(self) -> float:
+        """A rough move time [s]: each joint as a double integrator, bang-bang, with the
+        torque left over after holding gravity at the start, against the diagonal of the
+        joint-space inertia there."""
+        robot = self.problem.robot
+        m = self.m
+        q0, qf = self.x0[:m], self.xf[:m]
+        g = np.asarray(robot.gravity_torque(q0))
+        Mq = np.asarray(robot.mass_matrix(q0))
+        spare = np.minimum(self.problem.u_upper - g, g - self.problem.u_lower)
+        acc = np.maximum(spare, 0.1 * (self.problem.u_upper - self.problem.u_lower)) / np.diag(Mq)
+        return float(np.max(2.0 * np.sqrt(np.abs(qf - q0) / acc)))
+
+    def _dt_guess(self) -> float:
+        lo, hi = self.problem.dt_bounds
+        return float(np.clip(self.time_estimate() / self.N, lo, hi))
+
+    def _smooth_path(self, dt: float):
+        """q(t), v(t), a(t) at the knots and interval midpoints of a smoothstep path."""
+        m, N = self.m, self.N
+        T = N * dt
+        q0, qf = self.x0[:m], self.xf[:m]
+        dq = qf - q0
+
+        def at(s):
+            s = np.asarray(s, dtype=float)[:, None]
+            q = q0 + dq * (3 * s**2 - 2 * s**3)
+            v = dq * (6 * s - 6 * s**2) / T
+            a = dq * (6 - 12 * s) / T**2
+            return q, v, a
+
+        return at
+
+    def _simulate(self, U: np.ndarray, dt: float) -> np.ndarray:
+        """The knot states x_1 .. x_{N-1} of controls U by this transcription's RK4 map."""
+        x = ca.DM(self.x0)
+        X = []
+        for k in range(self.N - 1):
+            x = self.F(x, ca.DM(U[k]), dt)
+            X.append(np.asarray(x).ravel())
+        X = np.array(X)
+        if not np.all(np.isfinite(X)):
+            raise FloatingPointError("simulated guess diverged")
+        return X
+
+    def _inverse_dynamics(self, dt: float) -> np.ndarray:
+        """u_k = RNEA + K v at each interval's midpoint of the smoothstep path, clipped."""
+        robot = self.problem.robot
+        model, data = robot.model, robot.model.createData()
+        at = self._smooth_path(dt)
+        q, v, a = at((np.arange(self.N) + 0.5) / self.N)
+        U = np.array([pin.rnea(model, data, q[k], v[k], a[k]) + robot.friction * v[k]
+                      for k in range(self.N)])
+        return np.clip(U, self.problem.u_lower, self.problem.u_upper)
+
+    def start(self, name: str, seed: int = 0) -> np.ndarray:
+        """w for one named start:
+
+        - ``paper``: u = 0, dt = dt_min, states interpolated linearly (the paper's start);
+        - ``interpolated``: states on a smoothstep path over the rough move time, controls
+          by inverse dynamics along it (clipped to the bounds);
+        - ``simulated``: the same controls, states simulated from x_0 by the RK4 map;
+        - ``bang-bang``: each joint pushed towards its goal with its spare torque for the
+          first half and braked for the second (gravity held at the start), simulated;
+        - ``random``: seeded uniform random controls within the bounds, dt from the rough
+          move time, states on the smoothstep path.
+        """
+        N, m = self.N, self.m
+        if name == "paper":
+            return self.paper_guess()
+        dt = self._dt_guess()
+        at = self._smooth_path(dt)
+        q, v, _ = at(np.arange(1, N) / N)
+        X_path = self.clip_states(np.hstack([q, v]))
+        if name == "interpolated":
+            return self.pack(self._inverse_dynamics(dt), X_path, dt)
+        if name == "simulated":
+            U = self._inverse_dynamics(dt)
+            return self.pack(U, self.clip_states(self._simulate(U, dt)), dt)
+        if name == "bang-bang":
+            robot = self.problem.robot
+            g = np.asarray(robot.gravity_torque(self.x0[:m]))
+            ul, uu = self.problem.u_lower, self.problem.u_upper
+            sign = np.sign(self.xf[:m] - self.x0[:m])
+            push = np.where(sign >= 0, uu - g, ul - g) * 0.8
+            U = np.array([g + (push if k < N / 2 else -push) for k in range(N)])
+            U = np.clip(U, ul, uu)
+            return self.pack(U, self.clip_states(self._simulate(U, dt)), dt)
+        if name == "random":
+            rng = np.random.default_rng(seed)
+            U = rng.uniform(self.problem.u_lower, self.problem.u_upper, size=(N, m))
+            return self.pack(U, X_path, dt)
+        raise ValueError(f"unknown start {name!r}")
+
+    def solver(self, hessian: str, compiled: bool, tol: float = 1e-8, max_iter: int = 3000,
+               max_wall_time: float | None = None,
+               max_cpu_time: float | None = None) -> ca.Function:
         opts = {
             "ipopt.tol": tol,
-            "ipopt.max_iter": 3000,
+            "ipopt.max_iter": max_iter,
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
             "print_time": False,
             "ipopt.hessian_approximation": hessian,
         }
+        if max_wall_time is not None:
+            opts["ipopt.max_wall_time"] = float(max_wall_time)
+        if max_cpu_time is not None:
+            opts["ipopt.max_cpu_time"] = float(max_cpu_time)
         if compiled:
             opts.update(
                 {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}}
@@ -360,11 +491,240 @@ def run_ipopt(solver, tr: Transcription, w0):
     )
 
 
+# --------------------------------------------------------------------------- multi-start
+def solve_best_of(problem: tocopt.TimeOptimalProblem, starts=("paper", "interpolated", "simulated"),
+                  *, q_bounds=None, v_limit=None, hessian: str = "limited-memory",
+                  tol: float = 1e-8, max_iter: int = 1000, max_wall_time: float | None = 600.0,
+                  max_cpu_time: float | None = None, seed: int = 0, f: ca.Function | None = None, log=print) -> dict:
+    """CasADi + IPOPT (interpreted) from several starts, the best kept.
+
+    The RK4 substep count M follows tocopt's published rule, ``problem.substeps(dt)``:
+    every start is solved with M at the rough dt guess; if M at the best optimum's dt
+    differs, the best is re-solved from its own answer with that M, until M is
+    consistent (at most 3 rounds), so that the kept answer solves the same discrete
+    problem as tocopt (same N, dt bounds, torque bounds, RK4 substeps).
+
+    Returns a plain dict: ``best`` (the kept run) and ``runs`` (every run), each with
+    start, M, t_final, dt, iterations, status, success, wall [s], defect and the controls.
+    """
+    f = f if f is not None else dynamics_function(problem.robot)
+    probe = Transcription(problem, f, 2, q_bounds, v_limit)
+    M = problem.substeps(probe._dt_guess())
+    runs = []
+
+    def one(tr, label, w0):
+        t, c = time.perf_counter(), time.process_time()
+        solver = tr.solver(hessian, False, tol, max_iter=max_iter, max_wall_time=max_wall_time,
+                           max_cpu_time=max_cpu_time)
+        out = run_ipopt(solver, tr, w0)
+        # construction included (interpreted: small); CPU time is what a loaded machine
+        # does not distort
+        out["wall"] = time.perf_counter() - t
+        out["cpu"] = time.process_time() - c
+        out.update(start=label, M=tr.M)
+        runs.append(out)
+        log(f"    {label:>22s}: M = {tr.M:3d}, t_f = {out['t_final']:.6f} s, "
+            f"{out['iterations']:4d} iterations, {out['wall']:6.1f} s, {out['status']}")
+        return out
+
+    tr = Transcription(problem, f, M, q_bounds, v_limit)
+    for k, name in enumerate(starts):
+        try:
+            w0 = tr.start(name, seed=seed + k)
+        except FloatingPointError as exc:
+            log(f"    {name:>22s}: no start ({exc})")
+            continue
+        one(tr, name, w0)
+
+    def score(r):  # feasible answers first, then the shortest time
+        ok = r["success"] or r["defect"] < 1e-6
+        return (0 if ok else 1, r["t_final"])
+
+    best = min(runs, key=score)
+    for _ in range(3):
+        M_best = problem.substeps(best["dt"])
+        if M_best == best["M"]:
+            break
+        tr = Transcription(problem, f, M_best, q_bounds, v_limit)
+        X = tr.clip_states(best["X"])
+        refined = one(tr, f"{best['start']} (M = {M_best})", tr.pack(best["U"], X, best["dt"]))
+        if score(refined)[0] == 1:  # the re-solve failed: keep the previous answer
+            break
+        best = refined
+    return {"best": best, "runs": runs}
+
+
+def dense_check(robot: tocopt.Robot, x0, xf, U, dt, q_bounds=None, v_limit=None,
+                points: int = 20) -> dict:
+    """DOP853 re-simulation (rtol 1e-11, atol 1e-12) sampled ``points`` times per interval.
+
+    Returns the final-state gaps and, where bounds are given, the largest range
+    violation [rad] and the peak |v| / v_limit per joint, over the samples.
+    """
+    model, data = robot.model, robot.model.createData()
+    m = robot.nq
+    K = np.asarray(robot.friction, dtype=float)
+    x = np.asarray(x0, dtype=float).copy()
+    samples = [x[None, :]]
+    for u in np.asarray(U, dtype=float):
+
+        def rhs(_t, y, u=u):
+            q, v = y[:m], y[m:]
+            return np.concatenate([v, pin.aba(model, data, q, v, u - K * v)])
+
+        ts = np.linspace(0.0, dt, points + 1)[1:]
+        sol = solve_ivp(rhs, (0.0, dt), x, method="DOP853", rtol=1e-11, atol=1e-12, t_eval=ts)
+        samples.append(sol.y.T)
+        x = sol.y[:, -1]
+    S = np.vstack(samples)
+    gap = x - np.asarray(xf, dtype=float)
+    out = {"final_q_error": float(np.max(np.abs(gap[:m]))),
+           "final_v_error": float(np.max(np.abs(gap[m:])))}
+    if q_bounds is not None:
+        lo, hi = (np.asarray(b, dtype=float) for b in q_bounds)
+        viol = np.maximum(S[:, :m] - hi, lo - S[:, :m]).max(axis=0)
+        out["range_violation_rad"] = [float(max(0.0, x)) for x in viol]
+    if v_limit is not None:
+        out["peak_speed_over_limit"] = [float(x) for x in
+                                        np.abs(S[:, m:]).max(axis=0) / np.asarray(v_limit)]
+    return out
+
+
+# --------------------------------------------------------------------------- limits cases
+def _deg(values):
+    return np.deg2rad(np.asarray(values, dtype=float))
+
+
+def limits_cases() -> dict:
+    """The knot-bounded moves of the joint-limits work: problem, q bounds, speed limits."""
+    cases = {}
+    robot = tocopt.Robot.from_example_robot_data("ur5", friction=0.5)
+    q0 = np.array([0.0, -1.2, 1.2, 0.0, 0.0, 0.0])  # examples/ur5_move.py
+    qf = q0 + np.array([1.0, -0.8, 0.8, 0.0, 0.0, 0.0])
+    cases["ur5"] = dict(
+        problem=tocopt.TimeOptimalProblem(robot, q0, qf, N=10, dt_bounds=(0.005, 0.25)),
+        q_bounds=(robot.position_lower, robot.position_upper),
+        v_limit=np.array(robot.model.velocityLimit, dtype=float),
+        what="examples/ur5_move.py (friction 0.5, N = 10), URDF ranges and speeds at the knots",
+    )
+    robot = tocopt.Robot.from_example_robot_data("panda", friction=0.5)
+    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    qf = np.array([1.0, 0.3, 0.2, -1.5, 0.3, 2.4, 0.5])
+    cases["panda"] = dict(
+        problem=tocopt.TimeOptimalProblem(robot, q0, qf, N=20, dt_bounds=(0.005, 0.25)),
+        q_bounds=(robot.position_lower, robot.position_upper),
+        v_limit=np.array(robot.model.velocityLimit, dtype=float),
+        what="Panda (fingers locked, friction 0.5, N = 20), URDF ranges and speeds at the knots",
+    )
+    problem = example_problem("mk2")
+    lo = _deg([0, -90, 0, -90, -90])
+    hi = _deg([90, 0, 90, 90, 90])
+    cases["mk2-ranges"] = dict(
+        problem=problem,
+        q_bounds=(lo, hi),
+        v_limit=np.array(problem.robot.model.velocityLimit, dtype=float),
+        what="MK2 paper case with ranges that forbid overshoot (q1, q3 in [0, 90], q2 in "
+             "[-90, 0], q4, q5 in [-90, 90] deg) and the URDF speeds (100 rad/s) at the knots",
+    )
+    return cases
+
+
+def _plain(x):
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _plain(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    return x
+
+
+def write_json(path: Path, data) -> None:
+    import json
+
+    from tocopt.io import atomic_write
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, lambda fh: fh.write(json.dumps(_plain(data), indent=1) + "\n"))
+
+
+def limits_main(args) -> int:
+    import json
+
+    out = Path(args.output)
+    done = json.loads(out.read_text()) if out.is_file() else {}
+    done.setdefault("cases", {})
+    done["about"] = (
+        "CasADi + IPOPT (interpreted, limited-memory Hessian, tol %g) on tocopt's discrete "
+        "problem (same N, dt bounds, torque bounds, RK4 with tocopt's substep rule at the "
+        "optimum), multiple shooting with a hard terminal constraint, joint ranges and "
+        "speed limits bounding the knot states x_1..x_{N-1}; best of the starts listed; "
+        "written by benchmarks/ipopt_baseline.py --limits" % args.tol
+    )
+    done["machine"] = machine()
+    cases = limits_cases()
+    names = args.only or list(cases)
+    for name in names:
+        if name in done["cases"] and not args.force:
+            print(f"{name}: already in {out}, skipped (--force to redo)")
+            continue
+        case = cases[name]
+        problem = case["problem"]
+        print(f"## {name}: {case['what']}")
+        t = time.perf_counter()
+        res = solve_best_of(problem, tuple(args.starts), q_bounds=case["q_bounds"],
+                            v_limit=case["v_limit"], tol=args.tol,
+                            max_wall_time=args.max_wall_time)
+        best = res["best"]
+        chk = dense_check(problem.robot, problem.x0, problem.xf, best["U"], best["dt"],
+                          case["q_bounds"], case["v_limit"])
+        ok = [r for r in res["runs"] if r["success"]]
+        distinct = sorted({round(r["t_final"], 6) for r in ok})
+        done["cases"][name] = dict(
+            what=case["what"],
+            N=problem.N, dt_bounds=problem.dt_bounds,
+            q0=problem.x0[: problem.m], qf=problem.xf[: problem.m],
+            friction=problem.robot.friction,
+            q_lower=case["q_bounds"][0], q_upper=case["q_bounds"][1], v_limit=case["v_limit"],
+            t_final=best["t_final"], dt=best["dt"], start=best["start"], M=best["M"],
+            iterations=best["iterations"], status=best["status"], wall_s=best["wall"],
+            ipopt_total_wall_s=time.perf_counter() - t,
+            distinct_optima_s=distinct,
+            dop853=chk,
+            controls=best["U"],
+            runs=[{k: r[k] for k in ("start", "M", "t_final", "dt", "iterations", "status",
+                                     "success", "wall", "defect")} for r in res["runs"]],
+        )
+        write_json(out, done)
+        print(f"  best: t_f = {best['t_final']:.6f} s ({best['start']}, {best['iterations']} "
+              f"iterations, {best['wall']:.1f} s, {best['status']}); DOP853 final gap "
+              f"{chk['final_q_error']:.1e} rad / {chk['final_v_error']:.1e} rad/s; peak "
+              f"|v|/limit between knots {max(chk['peak_speed_over_limit']):.3f}; worst range "
+              f"violation between knots {max(chk['range_violation_rad']):.1e} rad")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3, help="runs per timing (median)")
     ap.add_argument("--tol", type=float, default=1e-8, help="IPOPT tol")
+    ap.add_argument("--limits", action="store_true",
+                    help="instead: the knot-bounded UR5, Panda and MK2-ranges moves, best of "
+                         "several starts, written to --output")
+    ap.add_argument("--only", nargs="*", help="with --limits: these cases (ur5 panda mk2-ranges)")
+    ap.add_argument("--force", action="store_true", help="with --limits: redo finished cases")
+    ap.add_argument("--starts", nargs="*", default=["paper", "interpolated", "simulated"],
+                    help="with --limits: the starts (paper interpolated simulated bang-bang random)")
+    ap.add_argument("--max-wall-time", type=float, default=900.0,
+                    help="with --limits: IPOPT's wall-time cap per start [s]")
+    ap.add_argument("--output", default=str(ROOT / "benchmarks" / "results" / "limits_ipopt.json"))
     args = ap.parse_args(argv)
+    if args.limits:
+        return limits_main(args)
     repeat = max(1, args.repeat)
     t_start = time.perf_counter()
 
