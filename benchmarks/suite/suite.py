@@ -1,0 +1,93 @@
+"""The benchmark suite's problems as data, and how one becomes a tocopt problem.
+
+``problems.json`` (written by ``make_suite.py``, never by hand) lists the problems; see
+that script for the fields. :func:`build` turns one entry into a robot, a
+:class:`tocopt.TimeOptimalProblem` and the knot bounds an independent method applies when
+``limits`` is true. Only tocopt's public API is used.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+import tocopt
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+PROBLEMS = HERE / "problems.json"
+REFERENCE = HERE / "reference.json"
+
+
+def load_problems(path: Path = PROBLEMS) -> list[dict]:
+    return json.loads(Path(path).read_text())["problems"]
+
+
+def load_reference(path: Path = REFERENCE) -> dict:
+    """{problem id: record} of the best-known optima ({} before any is computed)."""
+    path = Path(path)
+    return json.loads(path.read_text()).get("problems", {}) if path.is_file() else {}
+
+
+def make_robot(spec: dict) -> tocopt.Robot:
+    """The robot of one problem, with its model changes (friction, gravity) applied."""
+    r = spec["robot"]
+    friction = spec.get("friction")
+    if "example_robot_data" in r:
+        robot = tocopt.Robot.from_example_robot_data(r["example_robot_data"], friction=friction)
+    else:
+        robot = tocopt.Robot.from_urdf(ROOT / r["urdf"], friction=friction)
+    if spec.get("gravity") is not None:
+        import pinocchio as pin
+
+        # a model change: the robot's Pinocchio model is the one its dynamics evaluate
+        robot.model.gravity = pin.Motion(np.asarray(spec["gravity"], dtype=float), np.zeros(3))
+    return robot
+
+
+def knot_bounds(spec: dict, robot: tocopt.Robot):
+    """(q_bounds, v_limit) for a problem with ``limits``: the URDF ranges (or the
+    problem's ``position_limits_deg``) and the URDF speed limits; (None, None) without."""
+    if not spec.get("limits"):
+        return None, None
+    if spec.get("position_limits_deg") is not None:
+        lo, hi = (np.deg2rad(np.asarray(b, dtype=float)) for b in spec["position_limits_deg"])
+    else:
+        lo, hi = np.asarray(robot.position_lower), np.asarray(robot.position_upper)
+    return (lo, hi), np.asarray(robot.model.velocityLimit, dtype=float)
+
+
+def build(spec: dict):
+    """(robot, problem, q_bounds, v_limit) for one entry of problems.json."""
+    robot = make_robot(spec)
+    problem = tocopt.TimeOptimalProblem(robot, spec["q0"], spec["qf"], N=int(spec["N"]),
+                                        dt_bounds=tuple(spec["dt_bounds"]))
+    q_bounds, v_limit = knot_bounds(spec, robot)
+    return robot, problem, q_bounds, v_limit
+
+
+def _plain(x):
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _plain(x.tolist())
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def write_json(path: Path, data) -> None:
+    """Write ``data`` as JSON atomically (tocopt's writer: nothing half-written)."""
+    from tocopt.io import atomic_write
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, lambda fh: fh.write(json.dumps(_plain(data), indent=1) + "\n"))
