@@ -678,7 +678,7 @@ def limits_main(args) -> int:
         t = time.perf_counter()
         res = solve_best_of(problem, tuple(args.starts), q_bounds=case["q_bounds"],
                             v_limit=case["v_limit"], tol=args.tol,
-                            max_wall_time=args.max_wall_time)
+                            max_wall_time=None, max_cpu_time=args.max_cpu_time)
         best = res["best"]
         chk = dense_check(problem.robot, problem.x0, problem.xf, best["U"], best["dt"],
                           case["q_bounds"], case["v_limit"])
@@ -691,14 +691,18 @@ def limits_main(args) -> int:
             friction=problem.robot.friction,
             q_lower=case["q_bounds"][0], q_upper=case["q_bounds"][1], v_limit=case["v_limit"],
             t_final=best["t_final"], dt=best["dt"], start=best["start"], M=best["M"],
-            iterations=best["iterations"], status=best["status"], wall_s=best["wall"],
+            iterations=best["iterations"], status=best["status"], wall_s=best["wall"], cpu_s=best["cpu"],
             ipopt_total_wall_s=time.perf_counter() - t,
             distinct_optima_s=distinct,
             dop853=chk,
             controls=best["U"],
             runs=[{k: r[k] for k in ("start", "M", "t_final", "dt", "iterations", "status",
-                                     "success", "wall", "defect")} for r in res["runs"]],
+                                     "success", "wall", "cpu", "defect")} for r in res["runs"]],
         )
+        record = done["cases"][name]
+        if out.is_file():  # another run may have written other cases meanwhile: keep them
+            done = dict(json.loads(out.read_text()), about=done["about"], machine=done["machine"])
+            done.setdefault("cases", {})[name] = record
         write_json(out, done)
         print(f"  best: t_f = {best['t_final']:.6f} s ({best['start']}, {best['iterations']} "
               f"iterations, {best['wall']:.1f} s, {best['status']}); DOP853 final gap "
@@ -719,8 +723,8 @@ def main(argv=None) -> int:
     ap.add_argument("--force", action="store_true", help="with --limits: redo finished cases")
     ap.add_argument("--starts", nargs="*", default=["paper", "interpolated", "simulated"],
                     help="with --limits: the starts (paper interpolated simulated bang-bang random)")
-    ap.add_argument("--max-wall-time", type=float, default=900.0,
-                    help="with --limits: IPOPT's wall-time cap per start [s]")
+    ap.add_argument("--max-cpu-time", type=float, default=600.0,
+                    help="with --limits: IPOPT's CPU-time cap per start [s]")
     ap.add_argument("--output", default=str(ROOT / "benchmarks" / "results" / "limits_ipopt.json"))
     args = ap.parse_args(argv)
     if args.limits:
