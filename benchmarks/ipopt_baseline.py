@@ -16,6 +16,12 @@ the articulated-body algorithm, and checked against ``pinocchio.aba`` at random 
 Each solution's final state is re-simulated with scipy's DOP853 (rtol 1e-11, atol 1e-12),
 interval by interval, from the returned controls and dt.
 
+``--limits`` solves instead the knot-bounded moves of the joint-limits work (the UR5 move of
+``examples/ur5_move.py``, a Panda move, the MK2 with ranges that forbid overshoot), with
+the URDF ranges and speed limits (``model.velocityLimit``) bounding q and v at every
+interior knot, best of several starts (``solve_best_of``), and writes
+``benchmarks/results/limits_ipopt.json`` case by case (resumable; ``--only``, ``--force``).
+
 Run: ``python benchmarks/ipopt_baseline.py`` (needs the ``bench`` extra: ``pip install
 -e .[bench]``). ``--repeat`` sets the runs per timing (default 3). It takes about 20
 minutes on 2 cores: gcc spends about 6.5 minutes on the generated exact-Hessian code
@@ -495,21 +501,31 @@ def run_ipopt(solver, tr: Transcription, w0):
 def solve_best_of(problem: tocopt.TimeOptimalProblem, starts=("paper", "interpolated", "simulated"),
                   *, q_bounds=None, v_limit=None, hessian: str = "limited-memory",
                   tol: float = 1e-8, max_iter: int = 1000, max_wall_time: float | None = 600.0,
-                  max_cpu_time: float | None = None, seed: int = 0, f: ca.Function | None = None, log=print) -> dict:
+                  max_cpu_time: float | None = None, coarse: bool = False, seed: int = 0, f: ca.Function | None = None, log=print) -> dict:
     """CasADi + IPOPT (interpreted) from several starts, the best kept.
 
     The RK4 substep count M follows tocopt's published rule, ``problem.substeps(dt)``:
     every start is solved with M at the rough dt guess; if M at the best optimum's dt
     differs, the best is re-solved from its own answer with that M, until M is
-    consistent (at most 3 rounds), so that the kept answer solves the same discrete
-    problem as tocopt (same N, dt bounds, torque bounds, RK4 substeps).
+    consistent (at most 4 rounds), so that the kept answer solves the same discrete
+    problem as tocopt (same N, dt bounds, torque bounds, RK4 substeps). With ``coarse``
+    the starts are solved with fewer substeps (h lambda <= 2, at most 8 ms) and only the
+    best is re-solved with tocopt's M.
 
     Returns a plain dict: ``best`` (the kept run) and ``runs`` (every run), each with
     start, M, t_final, dt, iterations, status, success, wall [s], defect and the controls.
     """
     f = f if f is not None else dynamics_function(problem.robot)
     probe = Transcription(problem, f, 2, q_bounds, v_limit)
-    M = problem.substeps(probe._dt_guess())
+    dt0 = probe._dt_guess()
+    if coarse:
+        # The starts run on a coarser RK4 (h lambda <= 2, inside RK4's stability bound
+        # 2.78, substeps <= 8 ms): several times cheaper; the best is then re-solved from
+        # its answer with tocopt's substep count, which is the answer kept.
+        h = 0.008 if problem.stiffness <= 0 else min(0.008, 2.0 / problem.stiffness)
+        M = max(2, int(np.ceil(dt0 / h)))
+    else:
+        M = problem.substeps(dt0)
     runs = []
 
     def one(tr, label, w0):
@@ -541,7 +557,7 @@ def solve_best_of(problem: tocopt.TimeOptimalProblem, starts=("paper", "interpol
         return (0 if ok else 1, r["t_final"])
 
     best = min(runs, key=score)
-    for _ in range(3):
+    for _ in range(4):
         M_best = problem.substeps(best["dt"])
         if M_best == best["M"]:
             break
@@ -678,7 +694,8 @@ def limits_main(args) -> int:
         t = time.perf_counter()
         res = solve_best_of(problem, tuple(args.starts), q_bounds=case["q_bounds"],
                             v_limit=case["v_limit"], tol=args.tol,
-                            max_wall_time=None, max_cpu_time=args.max_cpu_time)
+                            max_wall_time=None, max_cpu_time=args.max_cpu_time,
+                            coarse=True)
         best = res["best"]
         chk = dense_check(problem.robot, problem.x0, problem.xf, best["U"], best["dt"],
                           case["q_bounds"], case["v_limit"])

@@ -18,6 +18,11 @@ None of them is tocopt's answer. The best feasible result is kept with how it wa
 obtained (start, iterations, status, wall and CPU time, substeps M), every start's
 result, the distinct optima, and a DOP853 re-simulation of the kept controls.
 
+The costly problems (N M m^2 above ``--coarse-above``: the MK2, UR5 and Panda moves, the
+larger chains) run their starts on a coarser RK4 (h lambda <= 2, inside RK4's stability
+bound, substeps <= 8 ms), and the best of them is re-solved from its own answer with
+tocopt's substep count: the kept t_f is always that of tocopt's discrete problem.
+
 Resumable: each problem is written to ``reference.json`` (atomically) as it finishes, and
 finished problems are skipped. The cheap problems go first (cost ~ N M m^2).
 
@@ -59,14 +64,14 @@ def cost(spec) -> float:
     return problem.N * problem.substeps(tr._dt_guess()) * problem.m**2
 
 
-def reference_one(spec, starts, tol, max_iter, max_cpu_time, log=print) -> dict:
+def reference_one(spec, starts, tol, max_iter, max_cpu_time, coarse=False, log=print) -> dict:
     robot, problem, q_bounds, v_limit = build(spec)
     f = ib.dynamics_function(robot)
     gap_abs, gap_rel = ib.check_dynamics(robot, f, samples=20)
     t0, c0 = time.perf_counter(), time.process_time()
     res = ib.solve_best_of(problem, starts, q_bounds=q_bounds, v_limit=v_limit, tol=tol,
                            max_iter=max_iter, max_wall_time=None, max_cpu_time=max_cpu_time,
-                           seed=int(spec.get("seed") or 0), f=f, log=log)
+                           seed=int(spec.get("seed") or 0), f=f, coarse=coarse, log=log)
     total_wall, total_cpu = time.perf_counter() - t0, time.process_time() - c0
     best = res["best"]
     chk = ib.dense_check(robot, problem.x0, problem.xf, best["U"], best["dt"], q_bounds,
@@ -100,6 +105,9 @@ def main(argv=None) -> int:
     ap.add_argument("--max-iter", type=int, default=1500)
     ap.add_argument("--max-cpu-time", type=float, default=600.0,
                     help="IPOPT's CPU-time cap per start [s]")
+    ap.add_argument("--coarse-above", type=float, default=3000.0,
+                    help="problems costlier than this (N M m^2) run their starts on a coarser "
+                         "RK4 and re-solve the best with tocopt's substeps")
     ap.add_argument("--output", default=str(REFERENCE))
     args = ap.parse_args(argv)
     out = Path(args.output)
@@ -122,8 +130,10 @@ def main(argv=None) -> int:
     print(f"{len(todo)} problems to do ({len(problems) - len(todo)} already in {out})", flush=True)
     for i, spec in enumerate(todo, 1):
         print(f"[{i}/{len(todo)}] {spec['id']} ({spec['note']})", flush=True)
+        expensive = cost(spec) > args.coarse_above
         rec = reference_one(spec, tuple(args.starts), args.tol, args.max_iter, args.max_cpu_time,
-                            log=lambda s: print(s, flush=True))
+                            coarse=expensive, log=lambda s: print(s, flush=True))
+        rec["coarse_starts"] = expensive
         data = json.loads(out.read_text()) if out.is_file() else data  # others may have run
         data.setdefault("problems", {})[spec["id"]] = rec
         data["machine"] = ib.machine()
