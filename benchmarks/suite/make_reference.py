@@ -105,7 +105,7 @@ def main(argv=None) -> int:
     ap.add_argument("--max-iter", type=int, default=1500)
     ap.add_argument("--max-cpu-time", type=float, default=600.0,
                     help="IPOPT's CPU-time cap per start [s]")
-    ap.add_argument("--coarse-above", type=float, default=3000.0,
+    ap.add_argument("--coarse-above", type=float, default=1500.0,
                     help="problems costlier than this (N M m^2) run their starts on a coarser "
                          "RK4 and re-solve the best with tocopt's substeps")
     ap.add_argument("--output", default=str(REFERENCE))
