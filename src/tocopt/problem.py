@@ -573,7 +573,19 @@ class TimeOptimalProblem:
     def __getstate__(self) -> dict:
         """Everything but the per-thread workspaces (Pinocchio ``Data``): they are rebuilt
         on first use where the problem is unpickled. The robot pickles without its visual
-        model (see :meth:`tocopt.Robot.__getstate__`)."""
+        model (see :meth:`tocopt.Robot.__getstate__`).
+
+        A problem with a scene or self-collision does not pickle: its clearance constraint
+        holds coal collision objects built from the robot's collision shapes, which the
+        robot's pickle leaves behind."""
+        if self.__dict__.get("_clearance") is not None:
+            import pickle
+
+            raise pickle.PicklingError(
+                "a TimeOptimalProblem with a scene or self_collision cannot be pickled (its "
+                "coal collision objects stay in this process): solve it here, or send the "
+                "problem without obstacles"
+            )
         state = dict(self.__dict__)
         del state["_local"]
         return state

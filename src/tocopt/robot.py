@@ -715,12 +715,17 @@ class Robot:
     # ------------------------------------------------------------------ pickling
     def __getstate__(self) -> dict:
         """The pickled state: the Pinocchio ``Model`` (kilobytes), bounds and source, but
-        not the visual model. Shapes matter only for replay, and with meshes they are
-        large (the UR5's pickle to 177 MB against 19 kB for its ``Model``); after
-        unpickling ``visual_model`` is None. A pickle is how a robot travels to a worker
-        process (:func:`tocopt.solve_many`), and the workers never draw."""
+        not the visual and collision models. Shapes matter only for replay and clearance,
+        and with meshes they are large (the UR5's visual shapes pickle to 177 MB against
+        19 kB for its ``Model``, its collision shapes to 10 MB); after unpickling
+        ``visual_model`` and ``collision_model`` are None. A pickle is how a robot travels
+        to a worker process (:func:`tocopt.solve_many`), and the workers never draw; a
+        problem with obstacles refuses to pickle (see
+        :meth:`tocopt.TimeOptimalProblem.__getstate__`)."""
         state = dict(self.__dict__)
         state["visual_model"] = None
+        if "collision_model" in state:
+            state["collision_model"] = None
         return state
 
     def __setstate__(self, state: dict) -> None:

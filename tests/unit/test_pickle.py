@@ -109,3 +109,14 @@ def test_settings_callback():
         pickle.dumps(with_lambda)
     # copies in the same process keep any callback
     assert copy.deepcopy(with_lambda).callback is with_lambda.callback
+
+
+def test_a_problem_with_obstacles_refuses_to_pickle_and_says_why():
+    problem = example_problem("2dof", N=10)
+    far = tocopt.Scene([tocopt.Obstacle.sphere("far", 0.1, xyz=(5.0, 5.0, 5.0))])
+    with_scene = problem.replace(scene=far, clearance=0.01)
+    with pytest.raises(pickle.PicklingError, match="scene or self_collision"):
+        pickle.dumps(with_scene)
+    # the robot itself still pickles, without its shapes
+    again = pickle.loads(pickle.dumps(with_scene.robot))
+    assert again.collision_model is None and again.nq == problem.robot.nq
