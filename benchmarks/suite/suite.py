@@ -34,11 +34,14 @@ def load_reference(path: Path = REFERENCE) -> dict:
 def make_robot(spec: dict) -> tocopt.Robot:
     """The robot of one problem, with its model changes (friction, gravity) applied."""
     r = spec["robot"]
-    friction = spec.get("friction")
+    kw = {"friction": spec.get("friction")}
+    if spec.get("limits") and spec.get("position_limits_deg") is not None:
+        kw["position_limits"] = tuple(np.deg2rad(np.asarray(b, dtype=float))
+                                      for b in spec["position_limits_deg"])
     if "example_robot_data" in r:
-        robot = tocopt.Robot.from_example_robot_data(r["example_robot_data"], friction=friction)
+        robot = tocopt.Robot.from_example_robot_data(r["example_robot_data"], **kw)
     else:
-        robot = tocopt.Robot.from_urdf(ROOT / r["urdf"], friction=friction)
+        robot = tocopt.Robot.from_urdf(ROOT / r["urdf"], **kw)
     if spec.get("gravity") is not None:
         import pinocchio as pin
 
@@ -62,8 +65,11 @@ def knot_bounds(spec: dict, robot: tocopt.Robot):
 def build(spec: dict):
     """(robot, problem, q_bounds, v_limit) for one entry of problems.json."""
     robot = make_robot(spec)
+    # tocopt enforces the URDF's joint limits by default: a problem without ``limits``
+    # is the torque-bounded one its reference solved
     problem = tocopt.TimeOptimalProblem(robot, spec["q0"], spec["qf"], N=int(spec["N"]),
-                                        dt_bounds=tuple(spec["dt_bounds"]))
+                                        dt_bounds=tuple(spec["dt_bounds"]),
+                                        state_limits=bool(spec.get("limits")))
     q_bounds, v_limit = knot_bounds(spec, robot)
     return robot, problem, q_bounds, v_limit
 

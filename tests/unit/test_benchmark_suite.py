@@ -19,7 +19,8 @@ import pytest
 
 import tocopt
 
-ROOT = Path(__file__).resolve().parents[1]
+from fixtures import MK2_URDF, ROOT
+
 SUITE = ROOT / "benchmarks" / "suite"
 PROBLEMS = json.loads((SUITE / "problems.json").read_text())["problems"]
 
@@ -97,7 +98,7 @@ def test_mk2_reading_urdfs_change_what_they_say():
     def model(name):
         return pin.buildModelFromUrdf(str(name))
 
-    base = model(ROOT / "robots" / "mk2.urdf")
+    base = model(MK2_URDF)
     izz = model(SUITE / "robots" / "mk2_link1_izz_axis.urdf")
     # link 1 about the joint axis (z through its origin): Izz_com + m (0.1 m)^2 = 0.333
     I = izz.inertias[1]
