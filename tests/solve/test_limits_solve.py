@@ -2,7 +2,7 @@
 
 References: tests/test_limits_speed_reference.py has the closed form and the exact LP;
 here the MK2 with ranges that forbid overshoot against the direct method's figure in
-``/work/shared/mk2.md`` (0.4861 s with the ranges held at the knots, multiple shooting
+the MK2 design notes (0.4861 s with the ranges held at the knots, multiple shooting
 solved to 1e-8), the paper's MK2 case (unchanged: its +-pi ranges and 100 rad/s speeds
 do not bind), an unreachable case, the old behaviour on request, and the result file.
 Every converged motion is re-simulated here with DOP853 at 40 points per interval,
