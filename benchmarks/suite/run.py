@@ -24,8 +24,9 @@ success status), cost the CPU time. Results go to ``--out`` (``results.json``,
 
     nice -n 19 python benchmarks/suite/run.py [--only ID ...] [--jobs 2] [--skip-paper]
 
-Problems with ``limits`` (knot-bounded) are skipped until tocopt enforces joint limits:
-their best-known t_f is that of the bounded problem.
+Problems with ``limits`` (knot-bounded) are not run here: their IPOPT optima are in
+``benchmarks/results/limits_ipopt.json``, and ``benchmarks/limits.py`` compares tocopt's
+constrained solves with them.
 """
 
 from __future__ import annotations
@@ -165,7 +166,7 @@ def main(argv=None) -> int:
           f"(tocopt {getattr(tocopt, '__version__', '?')}, solvers: {', '.join(solvers)}"
           f"{'' if args.skip_paper else f'; paper preset capped at {args.paper_cap} iterations'})")
     if skipped_limits:
-        print(f"skipped, knot-bounded (tocopt has no joint limits here): {', '.join(skipped_limits)}")
+        print(f"skipped, knot-bounded (see benchmarks/limits.py): {', '.join(skipped_limits)}")
     if no_ref:
         print(f"skipped, no reference yet: {', '.join(no_ref)}")
     if not problems:
