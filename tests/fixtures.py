@@ -235,3 +235,12 @@ def resimulated_error(solution) -> tuple[float, float]:
     m = solution.controls.shape[1]
     r = X[-1] - np.asarray(solution.problem.xf)
     return float(np.max(np.abs(r[:m]))), float(np.max(np.abs(r[m:])))
+
+
+#: Headless Chromium for the page-rendering tests, or None.
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+#: Skip a page-rendering test where there is no browser, except under CI: .ci/run installs
+#: Chromium, so there a missing browser is a failure, not a skip.
+needs_chromium = pytest.mark.skipif(
+    CHROMIUM is None and not os.environ.get("CI"),
+    reason="no Chromium to render the page (apt-get install chromium; .ci/run does)")

@@ -9,7 +9,7 @@ import pytest
 
 import tocopt
 
-from fixtures import ROOT
+from fixtures import CHROMIUM, ROOT, needs_chromium
 from tocopt.cli import _build_parser, _setup, main
 from tocopt.scene import Obstacle, Scene
 from tocopt.viz.obstacles import draw_obstacles
@@ -119,12 +119,11 @@ def test_result_file_keeps_the_scene(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(__import__("shutil").which("chromium") is None, reason="no Chromium to render the page")
+@needs_chromium
 def test_replay_page_draws_the_obstacle(tmp_path):
     """replay.html of a solve with a box, rendered by headless Chromium: the box's
     translucent orange is on the page, and not on the page of the same motion without
     the scene."""
-    import shutil
     import subprocess
 
     from PIL import Image
@@ -138,7 +137,7 @@ def test_replay_page_draws_the_obstacle(tmp_path):
         sol = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=2))
         page = sol.to_html(tmp_path / f"{label}.html")
         png = tmp_path / f"{label}.png"
-        subprocess.run([shutil.which("chromium"), "--headless", "--no-sandbox", "--disable-gpu",
+        subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
                         "--no-first-run", "--disable-background-networking",
                         f"--user-data-dir={tmp_path / ('profile-' + label)}", f"--screenshot={png}",
                         "--window-size=800,600", "--virtual-time-budget=2500", page.as_uri()],

@@ -3,8 +3,6 @@ animates it without script errors; the live viewer serves on loopback and stops.
 
 from __future__ import annotations
 
-import os
-import shutil
 import socket
 import subprocess
 import urllib.error
@@ -15,13 +13,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from fixtures import mk2_result, temp_files  # noqa: F401 - fixture
+from fixtures import CHROMIUM, needs_chromium, mk2_result, temp_files  # noqa: F401 - fixture
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
-# CI installs Chromium (.ci/run), so there a missing browser is a failure, not a skip.
-needs_chromium = pytest.mark.skipif(
-    CHROMIUM is None and not os.environ.get("CI"),
-    reason="no Chromium to render the page (apt-get install chromium; .ci/run does)")
 
 
 def _render(page, png, profile, budget_ms):

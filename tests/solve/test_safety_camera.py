@@ -3,20 +3,16 @@ fill a good share of the view at the start and at the goal, and none is cut off.
 
 from __future__ import annotations
 
-import os
-import shutil
 import subprocess
 
 import numpy as np
 import pytest
 from PIL import Image
 
+from fixtures import CHROMIUM, needs_chromium
 
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
-needs_chromium = pytest.mark.skipif(
-    CHROMIUM is None and not os.environ.get("CI"),
-    reason="no Chromium to render the page (apt-get install chromium; .ci/run does)")
+
 
 
 def _shot(page, png, profile, budget_ms):
