@@ -15,11 +15,12 @@ directly from the problem's right-hand side, independently of the solver's own r
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.optimize import lsq_linear, minimize
+from scipy.optimize import brentq, lsq_linear, minimize
 
 
 @dataclass
@@ -131,3 +132,56 @@ def bvls_gauss_newton_qp(S, r, w, N, eps, lower, upper):
     res = lsq_linear(A, b, bounds=(lower, upper), method="bvls", tol=1e-15, max_iter=100000)
     assert res.success
     return res.x
+
+
+# ------------------------------------------------------------------ one joint, exactly
+def single_joint_urdf(path, inertia: float, effort: float, damping: float):
+    """One revolute joint about z (vertical: gravity does no work), the mass on the axis,
+    so the joint-space inertia is exactly ``inertia``."""
+    path.write_text(f"""<?xml version="1.0"?>
+<robot name="single_joint">
+  <link name="base_link"/>
+  <joint name="joint" type="revolute">
+    <parent link="base_link"/>
+    <child link="rotor"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit effort="{effort}" lower="-3.14159265359" upper="3.14159265359" velocity="100"/>
+    <dynamics damping="{damping}" friction="0"/>
+  </joint>
+  <link name="rotor">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1.0"/>
+      <inertia ixx="{inertia}" ixy="0" ixz="0" iyy="{inertia}" iyz="0" izz="{inertia}"/>
+    </inertial>
+  </link>
+</robot>
+""")
+    return path
+
+
+# --------------------------------------------------------------------------- references
+
+
+def zoh_map(dt: float, inertia: float, K: float):
+    """Exact x_{k+1} = Phi x_k + Gamma u_k of I q'' = u - K q' over dt (u held)."""
+    if K == 0.0:
+        Phi = np.array([[1.0, dt], [0.0, 1.0]])
+        Gamma = np.array([dt * dt / (2 * inertia), dt / inertia])
+        return Phi, Gamma
+    a = K / inertia
+    e = math.exp(-a * dt)
+    Phi = np.array([[1.0, (1.0 - e) / a], [0.0, e]])
+    Gamma = np.array([(dt - (1.0 - e) / a) / K, (1.0 - e) / K])
+    return Phi, Gamma
+
+
+def first_root_on_grid(g, grid) -> float:
+    """The first sign change of ``g`` from below along ``grid``, refined by brentq to
+    machine precision (the smallest dt at which a discrete problem becomes reachable)."""
+    values = [g(x) for x in grid]
+    for lo, hi, glo, ghi in zip(grid, grid[1:], values, values[1:]):
+        if glo < 0 <= ghi:
+            return brentq(g, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps)
+    raise AssertionError("goal not reachable on the dt grid")

@@ -39,7 +39,7 @@ from scipy.optimize import brentq, linprog
 
 import tocopt
 
-from _reference import resimulated_final_state
+from _reference import first_root_on_grid, resimulated_final_state, single_joint_urdf, zoh_map
 
 N = 20
 U_MAX = 1.0  # N m
@@ -49,33 +49,6 @@ FRICTION = 0.35  # N m s/rad, case (b): a = K / I = 7 1/s, a t_f ~ 3.8; switch a
 DT_BOUNDS = (0.005, 0.25)
 
 
-def single_joint_urdf(path, inertia: float, effort: float, damping: float):
-    """One revolute joint about z (vertical: gravity does no work), the mass on the axis,
-    so the joint-space inertia is exactly ``inertia``."""
-    path.write_text(f"""<?xml version="1.0"?>
-<robot name="single_joint">
-  <link name="base_link"/>
-  <joint name="joint" type="revolute">
-    <parent link="base_link"/>
-    <child link="rotor"/>
-    <origin xyz="0 0 0" rpy="0 0 0"/>
-    <axis xyz="0 0 1"/>
-    <limit effort="{effort}" lower="-3.14159265359" upper="3.14159265359" velocity="100"/>
-    <dynamics damping="{damping}" friction="0"/>
-  </joint>
-  <link name="rotor">
-    <inertial>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <mass value="1.0"/>
-      <inertia ixx="{inertia}" ixy="0" ixz="0" iyy="{inertia}" iyz="0" izz="{inertia}"/>
-    </inertial>
-  </link>
-</robot>
-""")
-    return path
-
-
-# --------------------------------------------------------------------------- references
 def double_integrator_time(D: float, inertia: float, umax: float) -> float:
     return 2.0 * math.sqrt(D * inertia / umax)
 
@@ -92,19 +65,6 @@ def friction_bang_bang(D: float, inertia: float, K: float, umax: float) -> tuple
 
     t1 = brentq(lambda t: braking(t)[1] - D, 1e-9, 100.0, xtol=1e-15, rtol=1e-15)
     return t1 + braking(t1)[0], t1
-
-
-def zoh_map(dt: float, inertia: float, K: float):
-    """Exact x_{k+1} = Phi x_k + Gamma u_k of I q'' = u - K q' over dt (u held)."""
-    if K == 0.0:
-        Phi = np.array([[1.0, dt], [0.0, 1.0]])
-        Gamma = np.array([dt * dt / (2 * inertia), dt / inertia])
-        return Phi, Gamma
-    a = K / inertia
-    e = math.exp(-a * dt)
-    Phi = np.array([[1.0, (1.0 - e) / a], [0.0, e]])
-    Gamma = np.array([(dt - (1.0 - e) / a) / K, (1.0 - e) / K])
-    return Phi, Gamma
 
 
 def reach_scale(dt: float, xf: np.ndarray, inertia: float, K: float, umax: float, n: int) -> float:
@@ -129,11 +89,7 @@ def discrete_min_time(D: float, inertia: float, K: float, umax: float, n: int) -
     xf = np.array([D, 0.0])
     g = lambda dt: reach_scale(dt, xf, inertia, K, umax, n) - 1.0  # noqa: E731
     grid = np.linspace(0.2, 3.0, 57) * (double_integrator_time(D, inertia, umax) / n)
-    values = [g(dt) for dt in grid]
-    for lo, hi, glo, ghi in zip(grid, grid[1:], values, values[1:]):
-        if glo < 0 <= ghi:
-            return n * brentq(g, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps)
-    raise AssertionError("goal not reachable on the dt grid")
+    return n * first_root_on_grid(g, grid)
 
 
 # --------------------------------------------------------------------------- fixtures

@@ -6,7 +6,7 @@ import pytest
 
 import tocopt
 from tocopt.cli import main
-from test_bang_bang import single_joint_urdf
+from _reference import single_joint_urdf
 
 # whole solves (see tests/conftest.py: `pytest -m 'not slow'` is the quick loop)
 pytestmark = pytest.mark.slow

@@ -17,7 +17,7 @@ import pytest
 import tocopt
 from tocopt.constraints import solution_limits
 from tocopt.examples import example_problem, example_robot
-from test_bang_bang import single_joint_urdf
+from _reference import single_joint_urdf
 
 # whole solves (see tests/conftest.py: `pytest -m 'not slow'` is the quick loop)
 pytestmark = pytest.mark.slow

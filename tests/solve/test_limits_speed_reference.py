@@ -19,10 +19,10 @@ import math
 
 import numpy as np
 import pytest
-from scipy.optimize import brentq, linprog
+from scipy.optimize import linprog
 
 import tocopt
-from test_bang_bang import single_joint_urdf, zoh_map
+from _reference import first_root_on_grid, single_joint_urdf, zoh_map
 
 # whole solves (see tests/conftest.py: `pytest -m 'not slow'` is the quick loop)
 pytestmark = pytest.mark.slow
@@ -66,11 +66,7 @@ def discrete_min_time_speed(D, inertia, umax, vmax, n):
     t_c = cruise_time(D, inertia, umax, vmax)
     g = lambda dt: reach_scale_speed(dt, D, inertia, umax, vmax, n) - 1.0  # noqa: E731
     grid = np.linspace(0.9, 1.6, 36) * (t_c / n)
-    values = [g(dt) for dt in grid]
-    for lo, hi, glo, ghi in zip(grid, grid[1:], values, values[1:]):
-        if glo < 0 <= ghi:
-            return n * brentq(g, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps)
-    raise AssertionError("goal not reachable on the dt grid")
+    return n * first_root_on_grid(g, grid)
 
 
 @pytest.fixture(scope="module")

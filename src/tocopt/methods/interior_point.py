@@ -54,6 +54,12 @@ class BoxQPResult:
     bound: float
 
 
+def _max_step(a: float, v: np.ndarray, dv: np.ndarray) -> float:
+    """The largest step <= a along dv that keeps v + step dv >= 0 (fraction to the boundary)."""
+    neg = dv < 0
+    return min(a, float(np.min(-v[neg] / dv[neg]))) if neg.any() else a
+
+
 def solve_box_qp(
     S: np.ndarray,
     residual: np.ndarray,
@@ -117,10 +123,6 @@ def solve_box_qp(
     def gradient(x):
         return _gradient(S, r, two_w, g, eps, x)
 
-    def max_step(a, v, dv):
-        neg = dv < 0
-        return min(a, float(np.min(-v[neg] / dv[neg]))) if neg.any() else a
-
     x = 0.5 * (lo + hi)
     # Slacks are kept as variables of their own: recomputing x - lo would round to 0 once
     # x is within 1e-16 |x| of a bound.
@@ -165,11 +167,11 @@ def solve_box_qp(
 
         # predictor (affine scaling), then Mehrotra's corrector
         dx, dz1, dz2 = direction(0.0, 0.0)
-        a = max_step(max_step(max_step(max_step(1.0, s1, dx), s2, -dx), z1, dz1), z2, dz2)
+        a = _max_step(_max_step(_max_step(_max_step(1.0, s1, dx), s2, -dx), z1, dz1), z2, dz2)
         gap_aff = float((s1 + a * dx) @ (z1 + a * dz1) + (s2 - a * dx) @ (z2 + a * dz2))
         sigma = (gap_aff / gap) ** 3
         dx, dz1, dz2 = direction(sigma * mu - dx * dz1, sigma * mu + dx * dz2)
-        a = max_step(max_step(max_step(max_step(1.0, s1, dx), s2, -dx), z1, dz1), z2, dz2)
+        a = _max_step(_max_step(_max_step(_max_step(1.0, s1, dx), s2, -dx), z1, dz1), z2, dz2)
         a = min(1.0, 0.995 * a)
         x = x + a * dx
         s1 = s1 + a * dx
@@ -448,10 +450,6 @@ def _solve_qp(
     def gradient(x):
         return _gradient(Sf, r, two_w, g, eps, x)
 
-    def max_step(a, v, dv):
-        neg = dv < 0
-        return min(a, float(np.min(-v[neg] / dv[neg]))) if neg.any() else a
-
     x = 0.5 * (lo + hi)
     s1 = 0.5 * (hi - lo)
     s2 = s1.copy()
@@ -540,9 +538,9 @@ def _solve_qp(
             return dx, dz1, dz2, ds3, dz3, dnu
 
         def steplen(dx, dz1, dz2, ds3, dz3):
-            a = max_step(max_step(1.0, s1, dx), s2, -dx)
-            a = max_step(max_step(max_step(a, z1, dz1), z2, dz2), s3, ds3)
-            return max_step(a, z3, dz3)
+            a = _max_step(_max_step(1.0, s1, dx), s2, -dx)
+            a = _max_step(_max_step(_max_step(a, z1, dz1), z2, dz2), s3, ds3)
+            return _max_step(a, z3, dz3)
 
         dx, dz1, dz2, ds3, dz3, dnu = direction(0.0, 0.0, np.zeros(k))
         a = steplen(dx, dz1, dz2, ds3, dz3)
