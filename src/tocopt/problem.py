@@ -71,6 +71,11 @@ __all__ = ["TimeOptimalProblem", "ODESystem", "Linearization", "Workspace", "JAC
 #: the names :class:`~tocopt.choices.JacobianMethod` accepts
 JACOBIAN_METHODS = JacobianMethod.names()
 
+#: How far [rad] a start or goal may lie outside a joint's range and still count as on its
+#: end: a pose on a range end written to 12 decimals (90 deg as 1.570796326795) lies
+#: 2e-13 rad beyond it. Far below the 1e-4 rad the limits are enforced to.
+RANGE_SLACK = 1e-9
+
 # Field metadata for TimeOptimalProblem.describe(): "key" renames a field in the
 # description, "as" converts its value; "skip" gives the reason a field is not recorded.
 _KEY, _AS, _SKIP = "describe_key", "describe_as", "describe_skip"
@@ -478,7 +483,7 @@ class TimeOptimalProblem:
         lo, hi, vmax = robot.position_lower, robot.position_upper, robot.velocity_limit
         for label, q in (("q0", q0), ("qf", qf)):
             for i in range(len(q)):
-                if not (lo[i] <= q[i] <= hi[i]):
+                if not (lo[i] - RANGE_SLACK <= q[i] <= hi[i] + RANGE_SLACK):
                     raise InputError(
                         f"{label}[{i}] = {q[i]:.6g} rad for joint '{names[i]}' is outside its "
                         f"range [{lo[i]:.6g}, {hi[i]:.6g}] rad; move it inside, widen the "
@@ -499,7 +504,7 @@ class TimeOptimalProblem:
         for label, q in (("q0", q0), ("qf", qf)):
             for i in range(len(q)):
                 lo, hi = robot.position_lower[i], robot.position_upper[i]
-                if not (lo <= q[i] <= hi):
+                if not (lo - RANGE_SLACK <= q[i] <= hi + RANGE_SLACK):
                     raise InputError(
                         f"{label}[{i}] = {q[i]:.6g} rad for joint '{names[i]}' is outside its "
                         f"URDF range [{lo:.6g}, {hi:.6g}] rad"

@@ -12,7 +12,7 @@ import pytest
 import tocopt
 from tocopt.constraints import ConstraintSet, JointRange, JointSpeed
 
-from fixtures import TWO_LINK_URDF
+from fixtures import MK2_URDF, TWO_LINK_URDF
 
 UR5_Q0 = np.array([0.0, -1.2, 1.2, 0.0, 0.0, 0.0])
 UR5_QF = UR5_Q0 + np.array([1.0, -0.8, 0.8, 0.0, 0.0, 0.0])
@@ -99,6 +99,18 @@ def test_start_goal_outside_limits(ur5):
         tocopt.TimeOptimalProblem(narrow, [0, -1, 1.2, 0, 0, 0], [0, -2, 1.2, 0, 0, 0])
     with pytest.raises(tocopt.InputError, match="state_limits must be"):
         tocopt.TimeOptimalProblem(ur5, UR5_Q0, UR5_QF, state_limits="yes")
+
+
+def test_goal_on_a_range_end_written_to_12_decimals():
+    """A goal on a range end, as text rounds it (90 deg = 1.570796326795, 2e-13 rad beyond
+    pi/2), is on the end; one 1e-6 rad beyond it is outside."""
+    mk2 = tocopt.Robot.from_urdf(MK2_URDF, position_limits=(np.deg2rad([0, -90, 0, -90, -90]),
+                                                            np.deg2rad([90, 0, 90, 90, 90])))
+    goal = [1.570796326795, -1.570796326795, 1.570796326795, 0.0, 0.0]
+    assert goal[0] > np.pi / 2
+    tocopt.TimeOptimalProblem(mk2, np.zeros(5), goal, N=4)
+    with pytest.raises(tocopt.InputError, match="qf\\[0\\].*outside"):
+        tocopt.TimeOptimalProblem(mk2, np.zeros(5), [np.pi / 2 + 1e-6, *goal[1:]], N=4)
 
 
 def test_constraint_jacobians_match_central_differences(ur5):
