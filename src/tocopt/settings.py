@@ -248,6 +248,14 @@ class SolverSettings:
     jacobians : str or None
         Overrides the problem's Jacobian method (a :class:`tocopt.choices.JacobianMethod`
         name: 'analytic', 'perturbation', 'perturbation-central').
+    blas_threads : int or None
+        Threads of the BLAS and OpenMP pools (numpy's, scipy's) while the solve runs
+        (:func:`threadpoolctl.threadpool_limits`); None leaves them as they are. The
+        dense algebra of a solve is small (QPs of tens to a few hundred variables), where
+        a pool costs more in hand-offs than it gains, and far more on a machine whose
+        cores are busy: the constrained Panda move took 14x the wall time with two
+        threads per pool on a loaded 2-core machine (``benchmarks/blas_threads.py``).
+        Parallel solves belong in separate processes (:func:`tocopt.solve_many`).
     starts : int or tuple of str
         Initial guesses to solve from (:mod:`tocopt.starts`), the best converged result
         kept: a count k takes the first k of ``paper, random:1, bang-bang, random:2,
@@ -272,6 +280,7 @@ class SolverSettings:
     callback: Callable | None = field(default=None, compare=False)
     jacobians: str | None = None
     starts: Any = 1
+    blas_threads: int | None = 1
 
     def __getstate__(self) -> dict:
         """The fields, the callback included if the standard pickler can take it.
@@ -389,6 +398,10 @@ class SolverSettings:
         QPSolver.parse(gn.qp_solver, "gauss_newton.qp_solver")
         number(gn.ip_tol, "gauss_newton.ip_tol")
         whole(gn.ip_max_iter, "gauss_newton.ip_max_iter", 1)
+        bt = self.blas_threads
+        if bt is not None and (isinstance(bt, (bool, np.bool_))
+                               or not isinstance(bt, (int, np.integer)) or bt < 1):
+            raise InputError(f"blas_threads must be a whole number >= 1 or None, got {bt!r}")
         if not (0 < number(gn.reduced_share, "gauss_newton.reduced_share") < 0.5):
             raise InputError(
                 f"gauss_newton.reduced_share must lie in (0, 0.5), got {gn.reduced_share!r}"

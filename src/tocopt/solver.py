@@ -21,12 +21,14 @@ continues (``Action.TIGHTEN``, up to ``_Solver.max_tightenings`` times).
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from dataclasses import replace
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .choices import LineSearchKind
 from .errors import InputError
@@ -118,7 +120,8 @@ def solve(
     names = _starts.resolve(spec, problem)
     if len(names) == 1 and (names[0] == "paper" or initial_guess is not None):
         U0, dt0 = _check_guess(problem, initial_guess)
-        return _Solver(problem, settings).run(U0, dt0)
+        with _thread_pools(settings.blas_threads):
+            return _Solver(problem, settings).run(U0, dt0)
     # every start built before any work, so that a bad one is refused up front
     guesses = []
     if initial_guess is not None:
@@ -126,7 +129,16 @@ def solve(
         names = tuple(n for n in names if n != "paper") or names[1:]
     guesses += [(name, _check_guess(problem, _starts.make_start(problem, name)))
                 for name in names]
-    return _portfolio(problem, settings, guesses)
+    with _thread_pools(settings.blas_threads):
+        return _portfolio(problem, settings, guesses)
+
+
+def _thread_pools(threads: int | None):
+    """The BLAS / OpenMP pools limited to ``threads`` for a with-block (see
+    ``SolverSettings.blas_threads``); the previous limits come back after it."""
+    if threads is None:
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=int(threads))
 
 
 def _portfolio(problem, settings: SolverSettings, guesses) -> Solution:

@@ -95,3 +95,29 @@ def test_dop853_check_tolerances(monkeypatch, small):
     tocopt.solve(small, tocopt.SolverSettings(stopping=StoppingSettings(check_rtol=2e-10,
                                                                          check_atol=3e-12)))
     assert seen and set(seen) == {(2e-10, 3e-12)}
+
+
+def test_blas_threads_limit_the_pools_during_the_solve_only(small):
+    """Inside the solve (seen from the callback) every BLAS pool has the threads asked
+    for; afterwards the pools are as they were; None leaves them alone."""
+    from threadpoolctl import threadpool_info
+
+    def blas():
+        return sorted(p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas")
+
+    before = blas()
+    assert before  # numpy's and scipy's OpenBLAS are loaded
+    seen = []
+
+    def cb(_rec):
+        seen.append(blas())
+
+    tocopt.solve(small, tocopt.SolverSettings(max_iterations=3, callback=cb))
+    assert seen and all(s == [1] * len(before) for s in seen)
+    assert blas() == before
+    seen.clear()
+    tocopt.solve(small, tocopt.SolverSettings(max_iterations=3, callback=cb, blas_threads=None))
+    assert seen and all(s == before for s in seen)
+    for bad in (0, 1.5, True, "2"):
+        with pytest.raises(tocopt.InputError, match="blas_threads must be a whole number"):
+            tocopt.solve(small, tocopt.SolverSettings(blas_threads=bad))
