@@ -125,6 +125,12 @@ class GaussNewtonSettings:
     """Interior-point iteration cap: Mehrotra's method needs 15-25 here; beyond that it has
     stalled and proxsuite takes over."""
     reduced_share: float = 1e-3
+    second_order_correction: bool = False
+    """Where the first trial of a Gauss-Newton step is rejected, try it once more with the
+    final state pulled back to the model's prediction ``r + alpha S d`` by a min-norm
+    change of the free controls (same S, one rollout), before alpha is cut. The steps
+    are cut because x_N bends away from its linearisation along the model's null space
+    (the Lagrangian curvature the Gauss-Newton model lacks)."""
     """Where the interior point stalls, variables within this share of their box width of a
     bound are fixed there and proxsuite solves for the rest: nearly all of them sit that
     close, so the reduced QP is small."""
@@ -402,6 +408,9 @@ class SolverSettings:
         if bt is not None and (isinstance(bt, (bool, np.bool_))
                                or not isinstance(bt, (int, np.integer)) or bt < 1):
             raise InputError(f"blas_threads must be a whole number >= 1 or None, got {bt!r}")
+        if not isinstance(gn.second_order_correction, (bool, np.bool_)):
+            raise InputError("gauss_newton.second_order_correction must be True or False, "
+                             f"got {gn.second_order_correction!r}")
         if not (0 < number(gn.reduced_share, "gauss_newton.reduced_share") < 0.5):
             raise InputError(
                 f"gauss_newton.reduced_share must lie in (0, 0.5), got {gn.reduced_share!r}"

@@ -37,7 +37,7 @@ from .methods.conjugate import conjugate_direction
 from .methods.continuation import PenaltyContinuation
 from .constraints import ConstraintSet, limits_report
 from .constraints.report import DENSE_POINTS
-from .methods.gauss_newton import GaussNewtonQP, QPRows
+from .methods.gauss_newton import GaussNewtonQP, QPRows, second_order_correction
 from .methods.gradient import clip, projected_direction
 from .methods.linesearch import line_search, trust_region_alpha
 from .methods.objective import Evaluation, Objective
@@ -272,8 +272,15 @@ class _Solver:
             # Linearise the first trial only while full steps are being accepted: during
             # the globalisation phase most first trials from alpha = 1 are rejected.
             lin_first = gls.linearize_first and self._last_gn_alpha >= 1.0
+        correct = None
+        if self.settings.gauss_newton.second_order_correction:
+            def correct(alpha, trial):
+                return second_order_correction(S, current.residual, d, alpha, trial.residual,
+                                               trial.p, self.obj.lower, self.obj.upper,
+                                               self.tr_box[:-1])
         ls = line_search(self.obj, current, d, alpha_max, gls,
-                         min_step=self.settings.switching.tol, linearize_first=lin_first)
+                         min_step=self.settings.switching.tol, linearize_first=lin_first,
+                         correct=correct)
         self._last_gn_alpha = ls.alpha if ls.alpha > 0 else 1.0
         gain = self.qp.predicted_decrease(S, current.residual, self.weights, self.N, d)
         self._stationary = gain <= self.settings.switching.ftol * max(1.0, abs(current.J))

@@ -97,6 +97,26 @@ def test_dop853_check_tolerances(monkeypatch, small):
     assert seen and set(seen) == {(2e-10, 3e-12)}
 
 
+def test_second_order_correction_reaches_the_line_search(monkeypatch, small):
+    """Off by default; on, every rejected first Gauss-Newton trial asks for a correction."""
+    calls = []
+    real = solver_module.second_order_correction
+
+    def spy(*args, **kwargs):
+        calls.append(args[3])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(solver_module, "second_order_correction", spy)
+    tocopt.solve(small, tocopt.SolverSettings(max_iterations=30))
+    assert calls == []
+    tocopt.solve(small, tocopt.SolverSettings(
+        max_iterations=30, gauss_newton=GaussNewtonSettings(second_order_correction=True)))
+    assert calls and all(0 < a <= 1 for a in calls)
+    with pytest.raises(tocopt.InputError, match="second_order_correction must be True or False"):
+        tocopt.solve(small, tocopt.SolverSettings(
+            gauss_newton=GaussNewtonSettings(second_order_correction="yes")))
+
+
 def test_blas_threads_limit_the_pools_during_the_solve_only(small):
     """Inside the solve (seen from the callback) every BLAS pool has the threads asked
     for; afterwards the pools are as they were; None leaves them alone."""

@@ -430,3 +430,45 @@ class GaussNewtonQP:
         ``|r|_Q^2 - N d_dt - |r + S d|_Q^2``."""
         r1 = residual + S @ d
         return float(residual @ (weights * residual) - N * d[-1] - r1 @ (weights * r1))
+
+
+def second_order_correction(S, residual, d, alpha, trial_residual, trial_p, lower, upper,
+                            scale) -> np.ndarray | None:
+    """A point near a rejected Gauss-Newton trial whose final state is pulled back to the
+    model's prediction, or None.
+
+    The trial ``p + alpha d`` ended at ``trial_residual`` where the model predicted
+    ``residual + alpha S d``; the controls strictly inside their bounds move by the
+    min-norm change (in units of ``scale``, the trust box per control) that the same S
+    says removes the difference. dt is left alone, so the step keeps its gain in t_f.
+
+    Parameters
+    ----------
+    S : ndarray, shape (n, N m + 1)
+    residual, trial_residual : ndarray, shape (n,)
+    d : ndarray, shape (N m + 1,)
+    alpha : float
+    trial_p, lower, upper : ndarray, shape (N m + 1,)
+    scale : ndarray, shape (N m,)
+
+    Returns
+    -------
+    ndarray, shape (N m + 1,), inside [lower, upper]; or None (no free control, or a
+    singular system).
+    """
+    dr = trial_residual - (residual + alpha * (S @ d))
+    free = (trial_p > lower) & (trial_p < upper)
+    free[-1] = False
+    if not free.any():
+        return None
+    w = np.square(scale[free[:-1]])
+    Sf = S[:, free]
+    M = (Sf * w) @ Sf.T
+    M[np.diag_indices_from(M)] += 1e-12 * max(np.trace(M), np.finfo(float).tiny)
+    try:
+        y = np.linalg.solve(M, dr)
+    except np.linalg.LinAlgError:
+        return None
+    out = trial_p.copy()
+    out[free] -= w * (Sf.T @ y)
+    return np.clip(out, lower, upper)
