@@ -462,7 +462,12 @@ class _Solver:
             # in force, so it is the best point of the current stage
             current = self.current
             decision = stopping.interrupted()
-        return self._solution(current, decision)
+        try:
+            return self._solution(current, decision)
+        except KeyboardInterrupt:
+            # Ctrl-C during the wrap-up (the last rollout, the DOP853 check): the iterate
+            # is kept, but a claim the wrap-up did not finish checking is not made
+            return self._solution(current, stopping.interrupted())
 
     def _decide(self, current: Evaluation, terminated: bool) -> tuple[Decision, StageState]:
         """The stopping rules' decision at the end of a stage, with the state it was made

@@ -98,3 +98,29 @@ def test_interrupt_keeps_the_progress_of_the_current_stage(problem, after):
     # every accepted step lowers J: the best iterate is the last one the callback saw
     assert seen[-1].J < seen[0].J
     assert J_end == pytest.approx(seen[-1].J, rel=1e-9)
+
+
+def test_interrupt_during_the_wrap_up_keeps_the_iterate(problem, monkeypatch):
+    """Ctrl-C that lands after the last iteration, in the final rollout and DOP853 check,
+    returns the same iterate as the uninterrupted solve, with status INTERRUPTED."""
+    from tocopt import solver as solver_module
+
+    plain = tocopt.solve(problem)
+    real = solver_module._Solver._solution
+    calls = []
+
+    def interrupted_once(self, current, decision):
+        calls.append(decision.status)
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+        return real(self, current, decision)
+
+    monkeypatch.setattr(solver_module._Solver, "_solution", interrupted_once)
+    sol = tocopt.solve(problem)
+    assert calls == [plain.status, tocopt.Status.INTERRUPTED]
+    assert sol.status is tocopt.Status.INTERRUPTED
+    np.testing.assert_array_equal(sol.controls, plain.controls)
+    assert sol.dt == plain.dt and sol.iterations == plain.iterations
+    x = dop853_final_state(problem.robot, problem.x0, sol.controls, sol.dt)
+    r = x - np.array(problem.xf)
+    assert sol.final_state_error.position == pytest.approx(np.max(np.abs(r[:5])), rel=1e-6)
