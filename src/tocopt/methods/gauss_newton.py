@@ -242,7 +242,10 @@ class GaussNewtonQP:
             return self._elastic_step(S, residual, weights, N, lower, upper, scale, rows)
         self.last_multipliers = res.lam
         self.elastic = False
-        if res.certified:
+        if res.certified or (res.bound <= _ACCEPT * scale and res.infeasibility <= feas):
+            # within the solver's smallest decision threshold, as on the box path: proxsuite
+            # is not asked (on the Panda move with joint limits 11 of the 13 QPs that the
+            # interior point left uncertified were there, at 0.3 s per proxsuite call)
             return self._answer(res.x, "interior-point", res.iterations)
         best = (res.bound + (0 if res.infeasibility <= feas else np.inf), res.x, res.lam,
                 "interior-point", res.iterations)
