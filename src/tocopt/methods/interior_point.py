@@ -34,7 +34,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg import cho_factor
+from scipy.linalg.lapack import dpotrs
 
 __all__ = ["BoxQPResult", "solve_box_qp", "certificate", "QPResult", "solve_qp",
            "general_certificate"]
@@ -52,6 +53,13 @@ class BoxQPResult:
     certified: bool
     iterations: int
     bound: float
+
+
+def _max_step_all(a: float, v: np.ndarray, dv: np.ndarray) -> float:
+    """:func:`_max_step` over several (v, dv) pairs at once, given concatenated: the same
+    minimum, in one pass (the interior point asks for it twice an iteration)."""
+    neg = dv < 0
+    return min(a, float(np.min(-v[neg] / dv[neg]))) if neg.any() else a
 
 
 def _max_step(a: float, v: np.ndarray, dv: np.ndarray) -> float:
@@ -505,8 +513,12 @@ def _solve_qp(
             def minv(b):
                 return Dh * _inverse_apply(Vt, keep, Dh * b)
         else:
+            factor = chol[0]
+
             def minv(b):
-                return Dh * cho_solve(chol, Dh * b, check_finite=False)
+                # LAPACK's triangular solves directly: scipy's cho_solve wrapper costs
+                # more than the solve at these sizes (it is called ~70 times a QP)
+                return Dh * dpotrs(factor, Dh * b, lower=1)[0]
 
         def op(dx):
             return D * dx + Sf.T @ (two_w * (Sf @ dx)) + Gf.T @ (w3 * (Gf @ dx))
@@ -538,9 +550,8 @@ def _solve_qp(
             return dx, dz1, dz2, ds3, dz3, dnu
 
         def steplen(dx, dz1, dz2, ds3, dz3):
-            a = _max_step(_max_step(1.0, s1, dx), s2, -dx)
-            a = _max_step(_max_step(_max_step(a, z1, dz1), z2, dz2), s3, ds3)
-            return _max_step(a, z3, dz3)
+            return _max_step_all(1.0, np.concatenate((s1, s2, z1, z2, s3, z3)),
+                                 np.concatenate((dx, -dx, dz1, dz2, ds3, dz3)))
 
         dx, dz1, dz2, ds3, dz3, dnu = direction(0.0, 0.0, np.zeros(k))
         a = steplen(dx, dz1, dz2, ds3, dz3)
