@@ -173,13 +173,17 @@ def solve_box_qp(
             dz2 = (t2 + z2 * dx) / s2 - z2
             return dx, dz1, dz2
 
+        def steplen(dx, dz1, dz2):
+            return _max_step_all(1.0, np.concatenate((s1, s2, z1, z2)),
+                                 np.concatenate((dx, -dx, dz1, dz2)))
+
         # predictor (affine scaling), then Mehrotra's corrector
         dx, dz1, dz2 = direction(0.0, 0.0)
-        a = _max_step(_max_step(_max_step(_max_step(1.0, s1, dx), s2, -dx), z1, dz1), z2, dz2)
+        a = steplen(dx, dz1, dz2)
         gap_aff = float((s1 + a * dx) @ (z1 + a * dz1) + (s2 - a * dx) @ (z2 + a * dz2))
         sigma = (gap_aff / gap) ** 3
         dx, dz1, dz2 = direction(sigma * mu - dx * dz1, sigma * mu + dx * dz2)
-        a = _max_step(_max_step(_max_step(_max_step(1.0, s1, dx), s2, -dx), z1, dz1), z2, dz2)
+        a = steplen(dx, dz1, dz2)
         a = min(1.0, 0.995 * a)
         x = x + a * dx
         s1 = s1 + a * dx
