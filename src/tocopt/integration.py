@@ -382,9 +382,12 @@ def robot_linearize(dyn: RobotDynamics, x0, U, dt, S, keep=None):
                 D[:, t] = M
                 add(x, dot(rk4, k_all), x)
                 t += 1
-                if X_sub is not None:
-                    X_sub[k0 * S + t] = x
             X[k + 1] = x
+        if X_sub is not None:
+            # the state after substep j is the one substep j + 1 started from, in W: one
+            # block copy instead of an indexed store per substep
+            X_sub[k0 * S + 1 : k0 * S + t] = W[0, 1:t, m : 3 * m]
+            X_sub[k0 * S + t] = x
         chain(D[:, :t], W[:, :t, 2 * m :], G[k0 * S : k1 * S])
     A, B, c = _chain_substeps(G.reshape(N, S, nz, nz), n)
     return X, A, B, c

@@ -183,8 +183,14 @@ class ConstraintSet:
         blocks = vals[1:].reshape(N, S, self.rows)
         j = np.argmax(blocks, axis=1)  # (N, rows)
         sample = 1 + np.arange(N)[:, None] * S + j
-        worst = np.take_along_axis(blocks, j[:, None, :], axis=1)[:, 0, :]
-        violation = float(np.square(np.maximum(vals[1:], 0.0)).sum())
+        worst = blocks[np.arange(N)[:, None], j, np.arange(self.rows)]
+        # the worst values cover every substep: nowhere above zero, the sum of squares is
+        # exactly 0.0 (the case of a solve whose limits do not bind), not worth a pass
+        # over all of them on every evaluation
+        if worst.max(initial=-np.inf) <= 0.0:
+            violation = 0.0
+        else:
+            violation = float(np.square(np.maximum(vals[1:], 0.0)).sum())
         return ConstraintValues(X_sub, S, vals, sample, worst, violation)
 
     # ------------------------------------------------------------------ Jacobians
@@ -214,6 +220,12 @@ class ConstraintSet:
         S = cv.S
         nv = N * m + 1
         vals = cv.values[1:]  # substeps 1 .. N S (state 0 is the given start)
+        if not all_rows and self._none_near(cv):
+            # an empty working set (limits far away, as on the MK2 paper case): nothing
+            # to chain; the same empty result as the masks below would give
+            empty = np.zeros(0, dtype=np.intp)
+            return ConstraintLinearization(np.zeros((0, nv)), np.zeros(0), empty, empty + 1,
+                                           np.zeros(nv))
         if all_rows:
             mask = np.ones_like(vals, dtype=bool)
         else:
@@ -268,6 +280,18 @@ class ConstraintSet:
         violated = g > 0
         vg = 2.0 * g[violated] @ G[violated] if violated.any() else np.zeros(nv)
         return ConstraintLinearization(G, g, rows, ts, vg)
+
+    def _none_near(self, cv: ConstraintValues) -> bool:
+        """Whether no row is within ``near`` of its limit at an interval's peak nor within
+        ``tight`` at any substep: the working set of :meth:`linearize` is then empty.
+
+        Decided on the per-interval peaks ``cv.worst`` alone (they are the maxima over
+        every substep), a few comparisons instead of the masks over all substeps.
+        """
+        if cv.worst.size == 0:
+            return True
+        return bool(np.all(cv.worst <= -self.near[None, :])
+                    and np.all(cv.worst <= -self.tight[None, :]))
 
     # ------------------------------------------------------------------ checks
     def check(self, t_dense: np.ndarray, X_dense: np.ndarray) -> dict:
