@@ -74,6 +74,12 @@ class Dynamics(ABC):
         interval (see :func:`tocopt.integration.rollout`)."""
         return integration.rk4_rollout(self, x0, U, dt, S)
 
+    def substep_rollout(self, x0: np.ndarray, U: np.ndarray, dt: float, S: int) -> np.ndarray:
+        """The state after every RK4 substep, shape (N S + 1, n) (row ``k S`` is knot k):
+        the rollout of ``N S`` intervals of width ``dt / S``, each control repeated S
+        times, one substep each (the same arithmetic as :meth:`rollout`)."""
+        return self.rollout(x0, np.repeat(U, S, axis=0), dt / S, 1)
+
     def linearize(self, x0: np.ndarray, U: np.ndarray, dt: float, S: int):
         """(X (N + 1, n), A (N, n, n), B (N, n, m), c (N, n)): the rollout and the exact
         interval Jacobians (see :func:`tocopt.integration.linearize`)."""
@@ -139,6 +145,9 @@ class RobotDynamics(Dynamics):
     # kernels costs as much as ABA itself at this size
     def rollout(self, x0, U, dt, S):
         return integration.robot_rollout(self, x0, U, dt, S)
+
+    def substep_rollout(self, x0, U, dt, S):
+        return integration.robot_rollout(self, x0, U, dt, S, every_substep=True)
 
     def linearize(self, x0, U, dt, S):
         return integration.robot_linearize(self, x0, U, dt, S)

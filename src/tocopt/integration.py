@@ -35,6 +35,7 @@ if TYPE_CHECKING:  # the dynamics call these kernels; they only read its attribu
 __all__ = [
     "Integrator",
     "rollout",
+    "substep_rollout",
     "linearize",
     "rk4_rollout",
     "rk4_linearize",
@@ -146,6 +147,14 @@ def rollout(dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int) -> 
     return dyn.rollout(x0, U, dt, S)
 
 
+def substep_rollout(dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int) -> np.ndarray:
+    """The state after every RK4 substep of :func:`rollout`, shape (N S + 1, n) (row
+    ``k S`` is knot k, so ``[::S]`` is the rollout): ``dyn.substep_rollout``, a rollout
+    of ``N S`` intervals of width ``dt / S`` with one substep each, or the robot kernel
+    recording every substep (the same numbers)."""
+    return dyn.substep_rollout(x0, U, dt, S)
+
+
 def rk4_rollout(dyn: Dynamics, x0: np.ndarray, U: np.ndarray, dt: float, S: int) -> np.ndarray:
     """:func:`rollout` for any :class:`Dynamics`, through ``dyn.f``."""
     N = U.shape[0]
@@ -236,35 +245,80 @@ def rk4_linearize(
     return X, A, B, c
 
 
-def robot_rollout(dyn: RobotDynamics, x0, U, dt, S):
+def robot_rollout(dyn: RobotDynamics, x0, U, dt, S, every_substep: bool = False):
     """:func:`rollout` for a robot, on q and v separately.
 
     The same RK4 arithmetic as the generic loop (x = [q, v], f = [v, a]); splitting the
     state saves the per-call numpy overhead that dominates at this size (ABA itself takes
-    about 2 us for a 5-joint arm).
+    about 2 us for a 5-joint arm). Every array the loop touches is allocated and bound to
+    a name beforehand (each stage's input ``x_i = x + c k_{i-1}``, its ``q_i`` and
+    ``v_i``, ``tau_i = u - K v_i``, its derivative ``k_i = [v_i, a_i]``), and the
+    elementwise operations write into them: the same operations in the same order as
+    ``x + c * k`` and ``u - K * v``, so the same numbers, without a new array and a slice
+    object per operation.
+
+    ``every_substep``: return the state after every substep instead, shape (N S + 1, n)
+    (row ``k S`` is knot k): what path constraints sampled at the substeps need
+    (:meth:`tocopt.constraints.ConstraintSet.evaluate`), the same numbers as a rollout of
+    ``N S`` intervals of width ``dt / S`` with one substep each.
     """
     model, data, K, m = dyn.model, dyn.data, dyn.K, dyn.m
     aba = pin.aba
+    mul, add, sub = np.multiply, np.add, np.subtract
     N = U.shape[0]
-    X = np.empty((N + 1, 2 * m))
+    n = 2 * m
+    X = np.empty((N * S + 1 if every_substep else N + 1, n))
     X[0] = x0
-    x = np.array(x0, dtype=float)
     h = dt / S
     h2, h6 = 0.5 * h, h / 6.0
     rk4 = np.array([h6, 2.0 * h6, 2.0 * h6, h6])
-    kt = np.empty((4, 2 * m))  # stage derivatives [v_i, a_i]
+    kt = np.empty((4, n))  # stage derivatives [v_i, a_i]
+    xs = np.empty((4, n))  # stage inputs x_i; x_0 is the substep's state
+    x = xs[0]
+    x[:] = x0
+    tau = np.empty(m)
+    tmp = np.empty(m)
+    step = np.empty(n)
+    (k0, k1, k2, k3) = kt
+    (kv0, kv1, kv2, kv3) = kt[:, :m]
+    (ka0, ka1, ka2, ka3) = kt[:, m:]
+    (x1, x2, x3) = xs[1:]
+    (q0, q1, q2, q3) = xs[:, :m]
+    (v0, v1, v2, v3) = xs[:, m:]
+    t = 0
     for k in range(N):
         u = U[k]
         for _ in range(S):
-            xi = x
-            for i, c in ((0, h2), (1, h2), (2, h), (3, 0.0)):
-                vi = xi[m:]
-                kt[i, :m] = vi
-                kt[i, m:] = aba(model, data, xi[:m], vi, u - K * vi)
-                if c:
-                    xi = x + c * kt[i]
-            x = x + rk4 @ kt
-        X[k + 1] = x
+            # written out: a loop over the four stages would spend its time unpacking
+            # tuples of views
+            kv0[...] = v0
+            mul(K, v0, tmp)
+            sub(u, tmp, tau)
+            ka0[...] = aba(model, data, q0, v0, tau)
+            mul(h2, k0, step)
+            add(x, step, x1)
+            kv1[...] = v1
+            mul(K, v1, tmp)
+            sub(u, tmp, tau)
+            ka1[...] = aba(model, data, q1, v1, tau)
+            mul(h2, k1, step)
+            add(x, step, x2)
+            kv2[...] = v2
+            mul(K, v2, tmp)
+            sub(u, tmp, tau)
+            ka2[...] = aba(model, data, q2, v2, tau)
+            mul(h, k2, step)
+            add(x, step, x3)
+            kv3[...] = v3
+            mul(K, v3, tmp)
+            sub(u, tmp, tau)
+            ka3[...] = aba(model, data, q3, v3, tau)
+            add(x, rk4 @ kt, x)
+            if every_substep:
+                t += 1
+                X[t] = x
+        if not every_substep:
+            X[k + 1] = x
     return X
 
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..integration import linearize as _linearize
-from ..integration import rollout as _rollout
+from ..integration import substep_rollout as _substep_rollout
 
 __all__ = ["PathConstraint", "ConstraintSet", "ConstraintLinearization", "ConstraintValues"]
 
@@ -167,13 +167,12 @@ class ConstraintSet:
     def evaluate(self, problem, U: np.ndarray, dt: float) -> ConstraintValues:
         """Roll out at substep resolution and evaluate every row at every substep.
 
-        The substep rollout repeats each control S times over intervals of dt / S: the
-        same RK4 arithmetic as :meth:`TimeOptimalProblem.rollout`, so ``X_sub[::S]`` is
-        its result.
+        The substep rollout (:func:`tocopt.integration.substep_rollout`) is the same RK4
+        arithmetic as :meth:`TimeOptimalProblem.rollout`, recording every substep, so
+        ``X_sub[::S]`` is its result.
         """
         S = problem.substeps(dt)
-        X_sub = _rollout(problem.workspace().dynamics, np.array(problem.x0),
-                         np.repeat(U, S, axis=0), dt / S, 1)
+        X_sub = _substep_rollout(problem.workspace().dynamics, np.array(problem.x0), U, dt, S)
         return self.values_of(X_sub, S, U.shape[0])
 
     def values_of(self, X_sub: np.ndarray, S: int, N: int) -> ConstraintValues:
