@@ -73,6 +73,23 @@ def test_mk2_paper_case_unchanged_by_its_limits():
     _assert_within(sol)
 
 
+def test_mk2_paper_case_iterates_are_those_without_limits():
+    """Limits that never come near (the working set stays empty) change nothing the
+    solve computes: every iterate and the controls are those of the same solve with
+    state_limits=False, bit for bit (and the DOP853 final state, which the dense check
+    takes from scipy's interpolant at each interval's end, agrees to rounding)."""
+    on = tocopt.solve(example_problem("mk2"))
+    problem = example_problem("mk2")
+    off = tocopt.solve(problem.replace(state_limits=False))
+    assert on.limits is not None and off.limits is None
+    assert np.array_equal(on.controls, off.controls) and on.dt == off.dt
+    assert [h.J for h in on.history] == [h.J for h in off.history]
+    assert [h.alpha for h in on.history] == [h.alpha for h in off.history]
+    assert (on.rollouts, on.linearizations) == (off.rollouts, off.linearizations)
+    assert np.allclose(on.final_state_error.residual_resimulated,
+                       off.final_state_error.residual_resimulated, rtol=0, atol=1e-12)
+
+
 def test_unreachable_names_the_binding_joint(joint_urdf):
     # 1 rad at 1 rad/s needs at least 1 s; N dt_max = 0.5 s
     robot = tocopt.Robot.from_urdf(joint_urdf, velocity_limits=[1.0])
