@@ -31,10 +31,11 @@ import tocopt
 robot = tocopt.Robot.from_urdf(sys.argv[1])
 problem = tocopt.TimeOptimalProblem(robot, np.zeros(5), np.radians([90, -90, 90, 0, 0]), N=20)
 tocopt.solve(problem)  # warm-up: imports, first allocations
-t = time.perf_counter()
+t, c = time.perf_counter(), time.process_time()
 sol = tocopt.solve(problem)
-print(json.dumps({"wall": time.perf_counter() - t, "t_f": sol.t_final,
-                  "iterations": sol.iterations, "status": sol.status.value}))
+print(json.dumps({"wall": time.perf_counter() - t, "cpu": time.process_time() - c,
+                  "t_f": sol.t_final, "iterations": sol.iterations,
+                  "status": sol.status.value}))
 """
 
 
@@ -72,15 +73,19 @@ def main() -> int:
                 subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
                                 str(path)], capture_output=True)
     print(f"## MK2 default solve (N = 20) by revision, {args.rounds} alternated rounds")
-    print(f"{'revision':12s} {'wall [s]':>22s} {'t_f [s]':>10s} {'iters':>6s}  status")
-    first = None
+    print(f"{'revision':12s} {'wall [s]':>22s} {'process CPU [s]':>22s} {'t_f [s]':>10s} "
+          f"{'iters':>6s}  status")
+    first = first_cpu = None
     for rev, runs in results.items():
         walls = [r["wall"] for r in runs]
-        med = float(np.median(walls))
+        cpus = [r["cpu"] for r in runs]
+        med, med_cpu = float(np.median(walls)), float(np.median(cpus))
         first = first or med
+        first_cpu = first_cpu or med_cpu
         print(f"{rev:12s} {med:8.3f} [{min(walls):.3f}-{max(walls):.3f}] "
+              f"{med_cpu:8.3f} [{min(cpus):.3f}-{max(cpus):.3f}] "
               f"{runs[-1]['t_f']:10.6f} {runs[-1]['iterations']:6d}  {runs[-1]['status']}"
-              f"   ({med / first:.2f} of the first)")
+              f"   ({med / first:.3f} of the first's wall, {med_cpu / first_cpu:.3f} of its CPU)")
     return 0
 
 
