@@ -251,11 +251,11 @@ def robot_rollout(dyn: RobotDynamics, x0, U, dt, S, every_substep: bool = False)
     The same RK4 arithmetic as the generic loop (x = [q, v], f = [v, a]); splitting the
     state saves the per-call numpy overhead that dominates at this size (ABA itself takes
     about 2 us for a 5-joint arm). Every array the loop touches is allocated and bound to
-    a name beforehand (each stage's input ``x_i = x + c k_{i-1}``, its ``q_i`` and
-    ``v_i``, ``tau_i = u - K v_i``, its derivative ``k_i = [v_i, a_i]``), and the
-    elementwise operations write into them: the same operations in the same order as
-    ``x + c * k`` and ``u - K * v``, so the same numbers, without a new array and a slice
-    object per operation.
+    a name beforehand, and the elementwise operations write into them: the same
+    operations in the same order as ``x + c * k`` and ``u - K * v``, so the same numbers,
+    without a new array and a slice object per operation. Stage i's row of ``Y`` is
+    ``[q_i, v_i, a_i]``, so that its input ``x_i = [q_i, v_i]`` and its derivative
+    ``k_i = [v_i, a_i]`` are both contiguous views of it (no copy of ``v_i``).
 
     ``every_substep``: return the state after every substep instead, shape (N S + 1, n)
     (row ``k S`` is knot k): what path constraints sampled at the substeps need
@@ -272,47 +272,46 @@ def robot_rollout(dyn: RobotDynamics, x0, U, dt, S, every_substep: bool = False)
     h = dt / S
     h2, h6 = 0.5 * h, h / 6.0
     rk4 = np.array([h6, 2.0 * h6, 2.0 * h6, h6])
-    kt = np.empty((4, n))  # stage derivatives [v_i, a_i]
-    xs = np.empty((4, n))  # stage inputs x_i; x_0 is the substep's state
-    x = xs[0]
+    Y = np.empty((4, 3 * m))
+    x = Y[0, :n]  # the substep's state, x_0
     x[:] = x0
+    (x1, x2, x3) = Y[1:, :n]
+    (k0, k1, k2, k3) = Y[:, m:]
+    (q0, q1, q2, q3) = Y[:, :m]
+    (v0, v1, v2, v3) = Y[:, m:n]
+    (a0, a1, a2, a3) = Y[:, n:]
+    k_all = Y[:, m:]
+    # the four k_i as one contiguous (4, n) operand of the final combination: the same
+    # product as on a stacked array of them
+    kt = np.empty((4, n))
     tau = np.empty(m)
     tmp = np.empty(m)
     step = np.empty(n)
-    (k0, k1, k2, k3) = kt
-    (kv0, kv1, kv2, kv3) = kt[:, :m]
-    (ka0, ka1, ka2, ka3) = kt[:, m:]
-    (x1, x2, x3) = xs[1:]
-    (q0, q1, q2, q3) = xs[:, :m]
-    (v0, v1, v2, v3) = xs[:, m:]
     t = 0
     for k in range(N):
         u = U[k]
         for _ in range(S):
             # written out: a loop over the four stages would spend its time unpacking
             # tuples of views
-            kv0[...] = v0
             mul(K, v0, tmp)
             sub(u, tmp, tau)
-            ka0[...] = aba(model, data, q0, v0, tau)
+            a0[...] = aba(model, data, q0, v0, tau)
             mul(h2, k0, step)
             add(x, step, x1)
-            kv1[...] = v1
             mul(K, v1, tmp)
             sub(u, tmp, tau)
-            ka1[...] = aba(model, data, q1, v1, tau)
+            a1[...] = aba(model, data, q1, v1, tau)
             mul(h2, k1, step)
             add(x, step, x2)
-            kv2[...] = v2
             mul(K, v2, tmp)
             sub(u, tmp, tau)
-            ka2[...] = aba(model, data, q2, v2, tau)
+            a2[...] = aba(model, data, q2, v2, tau)
             mul(h, k2, step)
             add(x, step, x3)
-            kv3[...] = v3
             mul(K, v3, tmp)
             sub(u, tmp, tau)
-            ka3[...] = aba(model, data, q3, v3, tau)
+            a3[...] = aba(model, data, q3, v3, tau)
+            kt[...] = k_all
             add(x, rk4 @ kt, x)
             if every_substep:
                 t += 1
