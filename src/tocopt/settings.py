@@ -149,11 +149,15 @@ class SwitchingSettings:
     below ``ftol * max(1, |J|)``: on singular arcs J is flat in directions that steps of
     1e-3 keep drifting along (2-DOF with dt in [0.0385, 0.04]: 500 iterations at J falling
     3e-9 each). 0 in the paper preset, which stops on the step alone."""
-    stationarity_tol: float = 1e-6
+    stationarity_tol: float = 1e-5
     """After the rule terminates, one more Gauss-Newton QP is solved at the result: if it
     still predicts a decrease of J above ``stationarity_tol * max(1, |J|)`` the point is
     not optimal and the status is ``stalled``, whatever the step sizes said (CG alone
-    stops on small steps far from the optimum in badly scaled problems)."""
+    stops on small steps far from the optimum in badly scaled problems). 1e-5 of J is a
+    hundredth of the 0.1 % the benchmark suite judges t_f by; with 1e-6 the solves near
+    singular arcs kept polishing the last 1e-5 of t_f for 100-300 iterations (on the 38
+    suite problems with references: converged 33 -> 35, converged and within 0.1 % 30 ->
+    32, 90th percentile of iterations 415 -> 334, no t_f moved by more than 0.01 %)."""
     stationarity_eps: float = 1e-3
     """That QP's ``eps`` is at least this (the paper's value): any eps > 0 gives a descent
     step wherever one exists, and a large one keeps the QP well conditioned at the largest

@@ -147,7 +147,7 @@ class StageState:
     refinements: int = 0
     max_refinements: int = 3
     refine_gap: float = 0.5
-    stationarity_tol: float = 1e-6
+    stationarity_tol: float = 1e-5
     method: str = "switching"
     max_iterations: int = 500
     path_constraints: bool = False
