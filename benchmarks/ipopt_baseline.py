@@ -21,6 +21,8 @@ interval by interval, from the returned controls and dt.
 the URDF ranges and speed limits (``model.velocityLimit``) bounding q and v at every
 interior knot, best of several starts (``solve_best_of``), and writes
 ``benchmarks/results/limits_ipopt.json`` case by case (resumable; ``--only``, ``--force``).
+With ``--samples substeps`` the same bounds also hold at the state after every RK4 substep
+(where tocopt's constraint rows sample the motion), recorded as ``<case>-substeps``.
 
 Run: ``python benchmarks/ipopt_baseline.py`` (needs the ``bench`` extra: ``pip install
 -e .[bench]``). ``--repeat`` sets the runs per timing (default 3). It takes about 20
@@ -247,8 +249,13 @@ def check_dynamics(robot: tocopt.Robot, f: ca.Function, samples: int = 200) -> t
 
 
 # --------------------------------------------------------------------------- the NLP
-def interval_map(f: ca.Function, nx: int, nu: int, M: int, max_dir: int = 64) -> ca.Function:
-    """F(x, u, dt): RK4 with M equal substeps of dt / M over one interval, u held."""
+def interval_map(f: ca.Function, nx: int, nu: int, M: int, max_dir: int = 64,
+                 substeps: bool = False) -> ca.Function:
+    """F(x, u, dt): RK4 with M equal substeps of dt / M over one interval, u held.
+
+    Returns the state at the interval's end (nx,), or with ``substeps`` the states after
+    each of the M substeps (nx, M), the last column being the interval's end.
+    """
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", nu)
     h = ca.SX.sym("h")
@@ -263,6 +270,8 @@ def interval_map(f: ca.Function, nx: int, nu: int, M: int, max_dir: int = 64) ->
     um = ca.MX.sym("u", nu)
     dtm = ca.MX.sym("dt")
     traj = steps(xm, ca.repmat(um, 1, M), ca.repmat(dtm / M, 1, M))
+    if substeps:
+        return ca.Function("F", [xm, um, dtm], [traj], ["x", "u", "dt"], ["xsub"], opts)
     return ca.Function("F", [xm, um, dtm], [traj[:, -1]], ["x", "u", "dt"], ["xnext"], opts)
 
 
@@ -272,11 +281,20 @@ class Transcription:
     ``q_bounds = (lower, upper)`` (each shape (m,), rad) and ``v_limit`` (shape (m,),
     rad/s, ``|v| <= v_limit``) bound the interior knot states x_1 .. x_{N-1}; x_0 and x_N
     are fixed by the problem. None: unbounded (the problem tocopt solves without limits).
-    Between the knots nothing is bounded: this is the knot-bounded discrete problem.
+
+    ``samples = "knots"`` (default): between the knots nothing is bounded, the
+    knot-bounded discrete problem. ``samples = "substeps"``: the same bounds also hold at
+    the state after every RK4 substep of every interval (N M states, the knots among
+    them), where tocopt's constraint rows sample the motion: each interval's map returns
+    its M substep states and the finite bounds on the first M - 1 of them are inequality
+    rows of g (the M-th is the next knot, bounded as a variable, or x_f).
     """
 
     def __init__(self, problem: tocopt.TimeOptimalProblem, f: ca.Function, M: int,
-                 q_bounds=None, v_limit=None):
+                 q_bounds=None, v_limit=None, samples: str = "knots"):
+        if samples not in ("knots", "substeps"):
+            raise ValueError(f"samples must be 'knots' or 'substeps', got {samples!r}")
+        self.samples = samples
         self.problem = problem
         self.N = N = problem.N
         self.m = m = problem.m
@@ -290,10 +308,6 @@ class Transcription:
         dt = ca.MX.sym("dt")
         starts = ca.horzcat(ca.DM(self.x0), X)
         ends = ca.horzcat(X, ca.DM(self.xf))  # x_N = x_f: the hard terminal constraint
-        shot = F.map(N)(starts, U, ca.repmat(dt, 1, N))
-        self.w = ca.vertcat(ca.vec(U), ca.vec(X), dt)
-        self.g = ca.vec(shot - ends)
-        self.J = N * dt
         lo, hi = problem.dt_bounds
         xlo = np.full(nx, -np.inf)
         xhi = np.full(nx, np.inf)
@@ -303,6 +317,30 @@ class Transcription:
         if v_limit is not None:
             xlo[m:] = -np.asarray(v_limit, dtype=float)
             xhi[m:] = np.asarray(v_limit, dtype=float)
+        self.w = ca.vertcat(ca.vec(U), ca.vec(X), dt)
+        # knots: g = defects, all equalities (lbg = ubg = 0, passed as scalars as before)
+        self.lbg, self.ubg = 0.0, 0.0
+        if samples == "knots":
+            shot = F.map(N)(starts, U, ca.repmat(dt, 1, N))
+            self.g = ca.vec(shot - ends)
+        else:
+            Fs = interval_map(f, nx, m, M, substeps=True)
+            sub = Fs.map(N)(starts, U, ca.repmat(dt, 1, N))  # (nx, N M), interval by interval
+            shot = sub[:, M - 1 :: M]
+            rows = np.flatnonzero(np.isfinite(xlo) | np.isfinite(xhi))
+            inner = [k * M + j for k in range(N) for j in range(M - 1)]  # not the knots
+            defects = ca.vec(shot - ends)
+            if rows.size and inner:
+                path = ca.vec(sub[rows.tolist(), inner])  # column-major: state rows per substep
+                self.g = ca.vertcat(defects, path)
+                n = len(inner)
+                nd = nx * N
+                self.lbg = np.concatenate([np.zeros(nd), np.tile(xlo[rows], n)])
+                self.ubg = np.concatenate([np.zeros(nd), np.tile(xhi[rows], n)])
+                self.n_path_rows = int(rows.size * n)
+            else:
+                self.g = defects
+        self.J = N * dt
         self.x_lower, self.x_upper = xlo, xhi
         self.q_bounds, self.v_limit = q_bounds, v_limit
         self.lbw = np.concatenate([np.tile(problem.u_lower, N), np.tile(xlo, N - 1), [lo]])
@@ -481,7 +519,7 @@ def median(ts):
 
 def run_ipopt(solver, tr: Transcription, w0):
     t = time.perf_counter()
-    res = solver(x0=w0, lbx=tr.lbw, ubx=tr.ubw, lbg=0.0, ubg=0.0)
+    res = solver(x0=w0, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
     wall = time.perf_counter() - t
     st = solver.stats()
     U, X, dt = tr.unpack(res["x"])
@@ -494,15 +532,25 @@ def run_ipopt(solver, tr: Transcription, w0):
         iterations=int(st.get("iter_count", -1)),
         status=str(st.get("return_status", "?")),
         success=bool(st.get("success", False)),
-        defect=float(np.max(np.abs(np.asarray(res["g"])))),
+        defect=float(np.max(np.abs(np.asarray(res["g"]).ravel()[: tr.nx * tr.N]))),
+        path_violation=path_violation(tr, res["g"]),
     )
+
+
+def path_violation(tr: Transcription, g) -> float:
+    """Largest excess of the substep rows of g over their bounds (0 for knots only)."""
+    if tr.samples == "knots" or np.isscalar(tr.lbg):
+        return 0.0
+    g = np.asarray(g, dtype=float).ravel()
+    return float(max(0.0, np.max(np.maximum(g - tr.ubg, tr.lbg - g))))
 
 
 # --------------------------------------------------------------------------- multi-start
 def solve_best_of(problem: tocopt.TimeOptimalProblem, starts=("paper", "interpolated", "simulated"),
                   *, q_bounds=None, v_limit=None, hessian: str = "limited-memory",
                   tol: float = 1e-8, max_iter: int = 1000, max_wall_time: float | None = 600.0,
-                  max_cpu_time: float | None = None, coarse: bool = False, seed: int = 0, f: ca.Function | None = None, log=print) -> dict:
+                  max_cpu_time: float | None = None, coarse: bool = False, seed: int = 0,
+                  f: ca.Function | None = None, log=print, samples: str = "knots") -> dict:
     """CasADi + IPOPT (interpreted) from several starts, the best kept.
 
     The RK4 substep count M follows tocopt's published rule, ``problem.substeps(dt)``:
@@ -511,7 +559,10 @@ def solve_best_of(problem: tocopt.TimeOptimalProblem, starts=("paper", "interpol
     consistent (at most 4 rounds), so that the kept answer solves the same discrete
     problem as tocopt (same N, dt bounds, torque bounds, RK4 substeps). With ``coarse``
     the starts are solved with fewer substeps (h lambda <= 2, at most 8 ms) and only the
-    best is re-solved with tocopt's M.
+    best is re-solved with tocopt's M. ``samples`` (``"knots"`` or ``"substeps"``) says
+    where ``q_bounds`` / ``v_limit`` hold (:class:`Transcription`); with ``"substeps"``
+    they hold at every RK4 substep of the M in use, so the kept answer (tocopt's M) is
+    bounded where tocopt's constraint rows sample the motion.
 
     Returns a plain dict: ``best`` (the kept run) and ``runs`` (every run), each with
     start, M, t_final, dt, iterations, status, success, wall [s], defect and the controls.
@@ -541,10 +592,11 @@ def solve_best_of(problem: tocopt.TimeOptimalProblem, starts=("paper", "interpol
         out.update(start=label, M=tr.M)
         runs.append(out)
         log(f"    {label:>22s}: M = {tr.M:3d}, t_f = {out['t_final']:.6f} s, "
-            f"{out['iterations']:4d} iterations, {out['wall']:6.1f} s, {out['status']}")
+            f"{out['iterations']:4d} iterations, {out['wall']:6.1f} s, {out['status']}"
+            + (f", substep excess {out['path_violation']:.1e}" if tr.samples != "knots" else ""))
         return out
 
-    tr = Transcription(problem, f, M, q_bounds, v_limit)
+    tr = Transcription(problem, f, M, q_bounds, v_limit, samples)
     for k, name in enumerate(starts):
         try:
             w0 = tr.start(name, seed=seed + k)
@@ -554,7 +606,7 @@ def solve_best_of(problem: tocopt.TimeOptimalProblem, starts=("paper", "interpol
         one(tr, name, w0)
 
     def score(r):  # feasible answers first, then the shortest time
-        ok = r["success"] or r["defect"] < 1e-6
+        ok = r["success"] or (r["defect"] < 1e-6 and r["path_violation"] < 1e-6)
         return (0 if ok else 1, r["t_final"])
 
     best = min(runs, key=score)
@@ -562,7 +614,7 @@ def solve_best_of(problem: tocopt.TimeOptimalProblem, starts=("paper", "interpol
         M_best = problem.substeps(best["dt"])
         if M_best == best["M"]:
             break
-        tr = Transcription(problem, f, M_best, q_bounds, v_limit)
+        tr = Transcription(problem, f, M_best, q_bounds, v_limit, samples)
         X = tr.clip_states(best["X"])
         refined = one(tr, f"{best['start']} (M = {M_best})", tr.pack(best["U"], X, best["dt"]))
         if score(refined)[0] == 1:  # the re-solve failed: keep the previous answer
@@ -679,31 +731,41 @@ def limits_main(args) -> int:
         "CasADi + IPOPT (interpreted, limited-memory Hessian, tol %g) on tocopt's discrete "
         "problem (same N, dt bounds, torque bounds, RK4 with tocopt's substep rule at the "
         "optimum), multiple shooting with a hard terminal constraint, joint ranges and "
-        "speed limits bounding the knot states x_1..x_{N-1}; best of the starts listed; "
+        "speed limits bounding the knot states x_1..x_{N-1} (cases 'ur5', 'panda', "
+        "'mk2-ranges': --samples knots) or also the state after every RK4 substep of "
+        "every interval, where tocopt's constraint rows sample the motion (cases "
+        "'<name>-substeps': --samples substeps); best of the starts listed; "
         "written by benchmarks/ipopt_baseline.py --limits" % args.tol
     )
     done["machine"] = machine()
     cases = limits_cases()
     names = args.only or list(cases)
-    for name in names:
+    for base in names:
+        case = cases[base]
+        name = base if args.samples == "knots" else f"{base}-substeps"
         if name in done["cases"] and not args.force:
             print(f"{name}: already in {out}, skipped (--force to redo)")
             continue
-        case = cases[name]
+        what = case["what"]
+        if args.samples == "substeps":
+            what = what.replace("at the knots", "at every RK4 substep (the knots among them)")
         problem = case["problem"]
-        print(f"## {name}: {case['what']}")
+        print(f"## {name}: {what}")
         t = time.perf_counter()
         res = solve_best_of(problem, tuple(args.starts), q_bounds=case["q_bounds"],
                             v_limit=case["v_limit"], tol=args.tol,
                             max_wall_time=None, max_cpu_time=args.max_cpu_time,
-                            coarse=True)
+                            coarse=True, samples=args.samples)
         best = res["best"]
         chk = dense_check(problem.robot, problem.x0, problem.xf, best["U"], best["dt"],
                           case["q_bounds"], case["v_limit"])
         ok = [r for r in res["runs"] if r["success"]]
+        keys = ("start", "M", "t_final", "dt", "iterations", "status", "success", "wall",
+                "cpu", "defect") + (("path_violation",) if args.samples != "knots" else ())
         distinct = sorted({round(r["t_final"], 6) for r in ok})
         done["cases"][name] = dict(
-            what=case["what"],
+            what=what,
+            samples=args.samples,
             N=problem.N, dt_bounds=problem.dt_bounds,
             q0=problem.x0[: problem.m], qf=problem.xf[: problem.m],
             friction=problem.robot.friction,
@@ -714,8 +776,7 @@ def limits_main(args) -> int:
             distinct_optima_s=distinct,
             dop853=chk,
             controls=best["U"],
-            runs=[{k: r[k] for k in ("start", "M", "t_final", "dt", "iterations", "status",
-                                     "success", "wall", "cpu", "defect")} for r in res["runs"]],
+            runs=[{k: r[k] for k in keys} for r in res["runs"]],
         )
         record = done["cases"][name]
         if out.is_file():  # another run may have written other cases meanwhile: keep them
@@ -738,6 +799,9 @@ def main(argv=None) -> int:
                     help="instead: the knot-bounded UR5, Panda and MK2-ranges moves, best of "
                          "several starts, written to --output")
     ap.add_argument("--only", nargs="*", help="with --limits: these cases (ur5 panda mk2-ranges)")
+    ap.add_argument("--samples", choices=("knots", "substeps"), default="knots",
+                    help="with --limits: bound q, v at the interior knots only (cases 'ur5', "
+                         "...) or also after every RK4 substep (cases 'ur5-substeps', ...)")
     ap.add_argument("--force", action="store_true", help="with --limits: redo finished cases")
     ap.add_argument("--starts", nargs="*", default=["paper", "interpolated", "simulated"],
                     help="with --limits: the starts (paper interpolated simulated bang-bang random)")

@@ -2,10 +2,17 @@
 unconstrained (iterations, wall time, t_f, peak speed over limit), the MK2 paper case with
 and without its (non-binding) limits, alternated, and, where CasADi and the knot-bounded
 IPOPT baseline are available (``benchmarks/ipopt_baseline.py``'s ``solve_best_of`` with
-``q_bounds`` / ``v_limit``), IPOPT on the same discrete problem with the limits at the knots.
+``q_bounds`` / ``v_limit``), IPOPT on the same discrete problem with the limits at the knots. Beside it, the IPOPT
+optimum with the limits held at every RK4 substep too, where tocopt's constraint rows
+sample the motion (``solve_best_of(..., samples="substeps")``): read from
+``benchmarks/results/limits_ipopt.json`` (cases ``ur5-substeps``, ``panda-substeps``,
+written by ``ipopt_baseline.py --limits --samples substeps``), or re-solved with
+``--ipopt-substeps`` (slow: minutes per start). With ``--no-ipopt`` nothing is solved by
+IPOPT and both recorded optima are printed.
 
-Run: ``python benchmarks/limits.py [--repeat R] [--no-ipopt]`` (a few minutes). Every
-figure is measured in this one process; on a shared machine compare the ratios.
+Run: ``python benchmarks/limits.py [--repeat R] [--no-ipopt] [--ipopt-substeps]`` (a few
+minutes). Every figure is measured in this one process; on a shared machine compare the
+ratios.
 Set ``OPENBLAS_NUM_THREADS=1`` on a loaded machine: the small SVDs of the constrained QP
 are ~100x slower when OpenBLAS threads compete for two busy cores.
 """
@@ -13,9 +20,11 @@ are ~100x slower when OpenBLAS threads compete for two busy cores.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import time
+from pathlib import Path
 
 from _machine import cpu_model  # benchmarks/ is sys.path[0] when run as a script
 
@@ -56,7 +65,26 @@ def describe(label, sol, wall):
           f"({rep.joint_names[worst]})  worst range clearance {rng.min():+.3f} rad")
 
 
-def ipopt(problem, log):
+RECORDED = Path(__file__).resolve().parent / "results" / "limits_ipopt.json"
+
+
+def recorded(name, problem):
+    """The IPOPT case ``name`` of limits_ipopt.json, if it is this problem (same N, dt
+    bounds, friction, q0, qf); else None."""
+    if not RECORDED.is_file():
+        return None
+    rec = json.loads(RECORDED.read_text()).get("cases", {}).get(name)
+    if rec is None:
+        return None
+    same = (rec["N"] == problem.N
+            and np.allclose(rec["dt_bounds"], problem.dt_bounds, rtol=0, atol=1e-12)
+            and np.allclose(rec["friction"], problem.robot.friction, rtol=0, atol=1e-12)
+            and np.allclose(rec["q0"], problem.x0[: problem.m], rtol=0, atol=1e-12)
+            and np.allclose(rec["qf"], problem.xf[: problem.m], rtol=0, atol=1e-12))
+    return rec if same else None
+
+
+def ipopt(problem, log, samples="knots"):
     try:
         import ipopt_baseline as ib
     except SystemExit:  # casadi missing: the baseline exits with a message
@@ -68,15 +96,20 @@ def ipopt(problem, log):
     robot = problem.robot
     vlim = np.where(np.isfinite(robot.velocity_limit), robot.velocity_limit, 1e6)
     t = time.perf_counter()
+    kw = {} if samples == "knots" else {"samples": samples}  # an older baseline has no samples
     out = ib.solve_best_of(problem, q_bounds=(robot.position_lower, robot.position_upper),
-                           v_limit=vlim, log=lambda *_: None)
+                           v_limit=vlim, log=lambda *_: None, **kw)
     return out["best"], time.perf_counter() - t
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=2, help="alternated MK2 runs per variant")
-    ap.add_argument("--no-ipopt", action="store_true")
+    ap.add_argument("--no-ipopt", action="store_true",
+                    help="no IPOPT solve; print the recorded IPOPT optima instead")
+    ap.add_argument("--ipopt-substeps", action="store_true",
+                    help="also re-solve the substep-bounded IPOPT problem (slow) instead of "
+                         "reading it from benchmarks/results/limits_ipopt.json")
     args = ap.parse_args()
     print(f"tocopt {tocopt.__version__}, Python {platform.python_version()}, {cpu_model()}, "
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
@@ -89,14 +122,22 @@ def main() -> int:
         describe("unconstrained", sol_u, w_u)
         print(f"  ratios: t_f {sol_c.t_final / sol_u.t_final:.3f}, iterations "
               f"{sol_c.iterations / max(1, sol_u.iterations):.2f}, wall time {w_c / w_u:.2f}")
-        if not args.no_ipopt:
-            res = ipopt(problem, print)
+        for samples, where in (("knots", "at the knots"), ("substeps", "at every substep")):
+            solve_it = not args.no_ipopt and (samples == "knots" or args.ipopt_substeps)
+            res = ipopt(problem, print, samples) if solve_it else None
             if res is not None:
                 best, w_i = res
-                print(f"  IPOPT (limits at the knots): t_f = {best['t_final']:.6f} s, "
+                print(f"  IPOPT (limits {where}): t_f = {best['t_final']:.6f} s, "
                       f"{best['iterations']} it, {w_i:.2f} s (best of its starts, all counted); "
                       f"tocopt/IPOPT: t_f {sol_c.t_final / best['t_final']:.5f}, "
                       f"time {w_c / w_i:.3f}")
+                continue
+            key = name if samples == "knots" else f"{name}-substeps"
+            rec = recorded(key, problem)
+            if rec is not None:
+                print(f"  IPOPT (limits {where}), recorded in {RECORDED.name} [{key}]: "
+                      f"t_f = {rec['t_final']:.6f} s (M = {rec['M']}, {rec['status']}); "
+                      f"tocopt/IPOPT: t_f {sol_c.t_final / rec['t_final']:.5f}")
     print("\nMK2 paper case (limits +-pi, 100 rad/s: not binding), alternated runs")
     times = {"limits on": [], "limits off": []}
     for _ in range(args.repeat):
