@@ -541,8 +541,9 @@ def path_violation(tr: Transcription, g) -> float:
     """Largest excess of the substep rows of g over their bounds (0 for knots only)."""
     if tr.samples == "knots" or np.isscalar(tr.lbg):
         return 0.0
-    g = np.asarray(g, dtype=float).ravel()
-    return float(max(0.0, np.max(np.maximum(g - tr.ubg, tr.lbg - g))))
+    nd = tr.nx * tr.N  # the defects come first
+    g = np.asarray(g, dtype=float).ravel()[nd:]
+    return float(max(0.0, np.max(np.maximum(g - tr.ubg[nd:], tr.lbg[nd:] - g))))
 
 
 # --------------------------------------------------------------------------- multi-start
@@ -550,7 +551,8 @@ def solve_best_of(problem: tocopt.TimeOptimalProblem, starts=("paper", "interpol
                   *, q_bounds=None, v_limit=None, hessian: str = "limited-memory",
                   tol: float = 1e-8, max_iter: int = 1000, max_wall_time: float | None = 600.0,
                   max_cpu_time: float | None = None, coarse: bool = False, seed: int = 0,
-                  f: ca.Function | None = None, log=print, samples: str = "knots") -> dict:
+                  f: ca.Function | None = None, log=print, samples: str = "knots",
+                  refine_hessian: str | None = None, resume: dict | None = None) -> dict:
     """CasADi + IPOPT (interpreted) from several starts, the best kept.
 
     The RK4 substep count M follows tocopt's published rule, ``problem.substeps(dt)``:
@@ -562,7 +564,12 @@ def solve_best_of(problem: tocopt.TimeOptimalProblem, starts=("paper", "interpol
     best is re-solved with tocopt's M. ``samples`` (``"knots"`` or ``"substeps"``) says
     where ``q_bounds`` / ``v_limit`` hold (:class:`Transcription`); with ``"substeps"``
     they hold at every RK4 substep of the M in use, so the kept answer (tocopt's M) is
-    bounded where tocopt's constraint rows sample the motion.
+    bounded where tocopt's constraint rows sample the motion. ``refine_hessian`` (default:
+    ``hessian``) is the Hessian of the re-solves with tocopt's M: with the bounds at
+    every substep, limited-memory re-solves from the coarse answer stalled (UR5: 1000
+    iterations at 0.3562 s), the exact Hessian converges. ``resume`` (a previous ``best``:
+    ``U``, ``dt``, ``start``) skips the starts and re-solves from that answer with
+    tocopt's M at its dt (knot states simulated from it).
 
     Returns a plain dict: ``best`` (the kept run) and ``runs`` (every run), each with
     start, M, t_final, dt, iterations, status, success, wall [s], defect and the controls.
@@ -580,43 +587,53 @@ def solve_best_of(problem: tocopt.TimeOptimalProblem, starts=("paper", "interpol
         M = problem.substeps(dt0)
     runs = []
 
-    def one(tr, label, w0):
+    def one(tr, label, w0, hess=hessian):
         t, c = time.perf_counter(), time.process_time()
-        solver = tr.solver(hessian, False, tol, max_iter=max_iter, max_wall_time=max_wall_time,
+        solver = tr.solver(hess, False, tol, max_iter=max_iter, max_wall_time=max_wall_time,
                            max_cpu_time=max_cpu_time)
         out = run_ipopt(solver, tr, w0)
         # construction included (interpreted: small); CPU time is what a loaded machine
         # does not distort
         out["wall"] = time.perf_counter() - t
         out["cpu"] = time.process_time() - c
-        out.update(start=label, M=tr.M)
+        out.update(start=label, M=tr.M, hessian=hess)
         runs.append(out)
         log(f"    {label:>22s}: M = {tr.M:3d}, t_f = {out['t_final']:.6f} s, "
             f"{out['iterations']:4d} iterations, {out['wall']:6.1f} s, {out['status']}"
             + (f", substep excess {out['path_violation']:.1e}" if tr.samples != "knots" else ""))
         return out
 
-    tr = Transcription(problem, f, M, q_bounds, v_limit, samples)
-    for k, name in enumerate(starts):
-        try:
-            w0 = tr.start(name, seed=seed + k)
-        except FloatingPointError as exc:
-            log(f"    {name:>22s}: no start ({exc})")
-            continue
-        one(tr, name, w0)
-
     def score(r):  # feasible answers first, then the shortest time
         ok = r["success"] or (r["defect"] < 1e-6 and r["path_violation"] < 1e-6)
         return (0 if ok else 1, r["t_final"])
 
-    best = min(runs, key=score)
+    if resume is None:
+        tr = Transcription(problem, f, M, q_bounds, v_limit, samples)
+        for k, name in enumerate(starts):
+            try:
+                w0 = tr.start(name, seed=seed + k)
+            except FloatingPointError as exc:
+                log(f"    {name:>22s}: no start ({exc})")
+                continue
+            one(tr, name, w0)
+        best = min(runs, key=score)
+    else:
+        U0 = np.asarray(resume["U"], dtype=float)
+        dt_r = float(resume["dt"])
+        M_r = problem.substeps(dt_r)
+        tr = Transcription(problem, f, M_r, q_bounds, v_limit, samples)
+        X = tr.clip_states(tr._simulate(U0, dt_r))
+        label = str(resume["start"]).split(" (M =")[0]
+        best = one(tr, f"{label} (M = {M_r}, resumed)", tr.pack(U0, X, dt_r),
+                   refine_hessian or hessian)
     for _ in range(4):
         M_best = problem.substeps(best["dt"])
         if M_best == best["M"]:
             break
         tr = Transcription(problem, f, M_best, q_bounds, v_limit, samples)
         X = tr.clip_states(best["X"])
-        refined = one(tr, f"{best['start']} (M = {M_best})", tr.pack(best["U"], X, best["dt"]))
+        refined = one(tr, f"{best['start']} (M = {M_best})", tr.pack(best["U"], X, best["dt"]),
+                      refine_hessian or hessian)
         if score(refined)[0] == 1:  # the re-solve failed: keep the previous answer
             break
         best = refined
@@ -728,7 +745,8 @@ def limits_main(args) -> int:
     done = json.loads(out.read_text()) if out.is_file() else {}
     done.setdefault("cases", {})
     done["about"] = (
-        "CasADi + IPOPT (interpreted, limited-memory Hessian, tol %g) on tocopt's discrete "
+        "CasADi + IPOPT (interpreted, limited-memory Hessian unless a case's 'hessian' "
+        "says otherwise, tol %g) on tocopt's discrete "
         "problem (same N, dt bounds, torque bounds, RK4 with tocopt's substep rule at the "
         "optimum), multiple shooting with a hard terminal constraint, joint ranges and "
         "speed limits bounding the knot states x_1..x_{N-1} (cases 'ur5', 'panda', "
@@ -743,7 +761,13 @@ def limits_main(args) -> int:
     for base in names:
         case = cases[base]
         name = base if args.samples == "knots" else f"{base}-substeps"
-        if name in done["cases"] and not args.force:
+        previous = done["cases"].get(name)
+        if args.resume:
+            if previous is None:
+                print(f"{name}: not in {out}, nothing to resume")
+                continue
+            previous = dict(previous, U=previous["controls"])
+        elif name in done["cases"] and not args.force:
             print(f"{name}: already in {out}, skipped (--force to redo)")
             continue
         what = case["what"]
@@ -755,13 +779,17 @@ def limits_main(args) -> int:
         res = solve_best_of(problem, tuple(args.starts), q_bounds=case["q_bounds"],
                             v_limit=case["v_limit"], tol=args.tol,
                             max_wall_time=None, max_cpu_time=args.max_cpu_time,
-                            coarse=True, samples=args.samples)
+                            coarse=True, samples=args.samples,
+                            refine_hessian=args.refine_hessian,
+                            resume=previous if args.resume else None)
+        if args.resume:  # the runs that made the resumed answer stay in the record
+            res["runs"] = previous["runs"] + res["runs"]
         best = res["best"]
         chk = dense_check(problem.robot, problem.x0, problem.xf, best["U"], best["dt"],
                           case["q_bounds"], case["v_limit"])
         ok = [r for r in res["runs"] if r["success"]]
         keys = ("start", "M", "t_final", "dt", "iterations", "status", "success", "wall",
-                "cpu", "defect") + (("path_violation",) if args.samples != "knots" else ())
+                "cpu", "defect") + (("path_violation", "hessian") if args.samples != "knots" else ())
         distinct = sorted({round(r["t_final"], 6) for r in ok})
         done["cases"][name] = dict(
             what=what,
@@ -771,12 +799,14 @@ def limits_main(args) -> int:
             friction=problem.robot.friction,
             q_lower=case["q_bounds"][0], q_upper=case["q_bounds"][1], v_limit=case["v_limit"],
             t_final=best["t_final"], dt=best["dt"], start=best["start"], M=best["M"],
+            hessian=best["hessian"],
             iterations=best["iterations"], status=best["status"], wall_s=best["wall"], cpu_s=best["cpu"],
-            ipopt_total_wall_s=time.perf_counter() - t,
+            ipopt_total_wall_s=time.perf_counter() - t
+            + (previous["ipopt_total_wall_s"] if args.resume else 0.0),
             distinct_optima_s=distinct,
             dop853=chk,
             controls=best["U"],
-            runs=[{k: r[k] for k in keys} for r in res["runs"]],
+            runs=[{k: r.get(k) for k in keys} for r in res["runs"]],
         )
         record = done["cases"][name]
         if out.is_file():  # another run may have written other cases meanwhile: keep them
@@ -805,6 +835,13 @@ def main(argv=None) -> int:
     ap.add_argument("--force", action="store_true", help="with --limits: redo finished cases")
     ap.add_argument("--starts", nargs="*", default=["paper", "interpolated", "simulated"],
                     help="with --limits: the starts (paper interpolated simulated bang-bang random)")
+    ap.add_argument("--refine-hessian", choices=("exact", "limited-memory"), default=None,
+                    help="with --limits: IPOPT's Hessian for the re-solve with tocopt's M "
+                         "(default: limited-memory, as the starts)")
+    ap.add_argument("--resume", action="store_true",
+                    help="with --limits: re-solve each recorded case from its recorded answer "
+                         "with tocopt's M (e.g. with --refine-hessian exact after a "
+                         "limited-memory re-solve stopped at its cap), the earlier runs kept")
     ap.add_argument("--max-cpu-time", type=float, default=600.0,
                     help="with --limits: IPOPT's CPU-time cap per start [s]")
     ap.add_argument("--output", default=str(ROOT / "benchmarks" / "results" / "limits_ipopt.json"))
