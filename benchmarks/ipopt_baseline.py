@@ -783,6 +783,13 @@ def limits_main(args) -> int:
                             refine_hessian=args.refine_hessian,
                             resume=previous if args.resume else None)
         if args.resume:  # the runs that made the resumed answer stay in the record
+            new = res["best"]
+            feasible = new["defect"] < 1e-6 and new["path_violation"] < 1e-6
+            if not (new["success"] or (feasible and new["t_final"] <= previous["t_final"])):
+                print(f"  resumed re-solve ended {new['status']} at t_f = {new['t_final']:.6f} s "
+                      f"(defect {new['defect']:.1e}, substep excess "
+                      f"{new['path_violation']:.1e}): the record is kept")
+                continue
             res["runs"] = previous["runs"] + res["runs"]
         best = res["best"]
         chk = dense_check(problem.robot, problem.x0, problem.xf, best["U"], best["dt"],
