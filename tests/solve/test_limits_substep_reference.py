@@ -29,7 +29,14 @@ def _ur5():
     return tocopt.TimeOptimalProblem(robot, q0, qf, N=10, dt_bounds=(0.005, 0.25))
 
 
-CASES = {"ur5": _ur5}
+def _panda():
+    robot = tocopt.Robot.from_example_robot_data("panda", friction=0.5)
+    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])  # benchmarks/limits.py
+    qf = np.array([1.0, 0.3, 0.2, -1.5, 0.3, 2.4, 0.5])
+    return tocopt.TimeOptimalProblem(robot, q0, qf, N=20, dt_bounds=(0.005, 0.25))
+
+
+CASES = {"ur5": _ur5, "panda": _panda}
 
 
 def _record(name, problem):
@@ -37,7 +44,11 @@ def _record(name, problem):
     robot = problem.robot
     # the recorded optimum is of this very problem, bounded at the substeps
     assert rec["samples"] == "substeps"
-    assert rec["status"] == "Solve_Succeeded"
+    # IPOPT converged (the Panda's limited-memory re-solve to its acceptable level, 1e-6)
+    assert rec["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    # and its motion keeps the bounds between the substeps too (DOP853, 20 per interval)
+    assert max(rec["dop853"]["range_violation_rad"]) <= 1e-4
+    assert max(rec["dop853"]["peak_speed_over_limit"]) <= 1 + 1e-3
     assert rec["N"] == problem.N
     np.testing.assert_allclose(rec["dt_bounds"], problem.dt_bounds, rtol=0, atol=1e-15)
     np.testing.assert_allclose(rec["friction"], robot.friction, rtol=0, atol=1e-15)
