@@ -51,8 +51,9 @@ def cases():
 
 
 def run(problem, max_iterations):
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     sol = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=max_iterations))
+    run.cpu = time.process_time() - c  # CPU seconds of the last solve
     return sol, time.perf_counter() - t
 
 
@@ -117,7 +118,9 @@ def main() -> int:
     for name, (problem, its) in cases().items():
         print(f"{name}:")
         sol_c, w_c = run(problem, its)
+        cpu_c = run.cpu
         describe("constrained", sol_c, w_c)
+        print(f"  constrained CPU time {cpu_c:.2f} s")
         sol_u, w_u = run(problem.replace(state_limits=False), its)
         describe("unconstrained", sol_u, w_u)
         print(f"  ratios: t_f {sol_c.t_final / sol_u.t_final:.3f}, iterations "
@@ -131,13 +134,16 @@ def main() -> int:
                       f"{best['iterations']} it, {w_i:.2f} s (best of its starts, all counted); "
                       f"tocopt/IPOPT: t_f {sol_c.t_final / best['t_final']:.5f}, "
                       f"time {w_c / w_i:.3f}")
+                print(f"    its kept start alone: {best['wall']:.2f} s wall, {best['cpu']:.2f} s "
+                      f"CPU; tocopt/IPOPT CPU {cpu_c / best['cpu']:.3f}")
                 continue
             key = name if samples == "knots" else f"{name}-substeps"
             rec = recorded(key, problem)
             if rec is not None:
                 print(f"  IPOPT (limits {where}), recorded in {RECORDED.name} [{key}]: "
                       f"t_f = {rec['t_final']:.6f} s (M = {rec['M']}, {rec['status']}); "
-                      f"tocopt/IPOPT: t_f {sol_c.t_final / rec['t_final']:.5f}")
+                      f"tocopt/IPOPT: t_f {sol_c.t_final / rec['t_final']:.5f}; its kept start "
+                      f"took {rec['cpu_s']:.1f} s CPU then (another run: compare with care)")
     print("\nMK2 paper case (limits +-pi, 100 rad/s: not binding), alternated runs")
     times = {"limits on": [], "limits off": []}
     for _ in range(args.repeat):
