@@ -448,15 +448,20 @@ def _solve_locked(args, problem, settings, out, signals, solve, Status) -> int:
     # result.json first, with every stop signal held until it is complete
     signals.hold()
     written = [save(solution, out / "result.json")]
+    # The plotting and replay stacks are imported with the signals still held: a
+    # KeyboardInterrupt in the middle of importing their C extensions (matplotlib, zmq
+    # under meshcat) can leave one half set up. That is the likely cause of an abort at
+    # interpreter exit (SIGABRT instead of exit code 130) seen once, with a second Ctrl-C
+    # 0.1 s after the first.
+    from .viz.plots import save_plots  # late: the plotting stack is only needed here
+
+    if not args.no_replay:
+        from .viz.meshcat_replay import to_html
     try:
         signals.resume()
         written.append(save_csv(solution, out / "result.csv"))
-        from .viz.plots import save_plots  # late: the plotting stack is only needed here
-
         written += list(save_plots(solution, out).values())
         if not args.no_replay:
-            from .viz.meshcat_replay import to_html
-
             with warnings.catch_warnings():  # the external meshes were named before the solve
                 warnings.filterwarnings("ignore", message="replay page embeds")
                 written.append(to_html(solution, out / "replay.html"))
