@@ -55,13 +55,6 @@ class BoxQPResult:
     bound: float
 
 
-def _max_step_all(a: float, v: np.ndarray, dv: np.ndarray) -> float:
-    """:func:`_max_step` over several (v, dv) pairs at once, given concatenated: the same
-    minimum, in one pass (the interior point asks for it twice an iteration)."""
-    neg = dv < 0
-    return min(a, float(np.min(-v[neg] / dv[neg]))) if neg.any() else a
-
-
 def _max_step(a: float, v: np.ndarray, dv: np.ndarray) -> float:
     """The largest step <= a along dv that keeps v + step dv >= 0 (fraction to the boundary)."""
     neg = dv < 0
@@ -174,8 +167,8 @@ def solve_box_qp(
             return dx, dz1, dz2
 
         def steplen(dx, dz1, dz2):
-            return _max_step_all(1.0, np.concatenate((s1, s2, z1, z2)),
-                                 np.concatenate((dx, -dx, dz1, dz2)))
+            return _max_step(1.0, np.concatenate((s1, s2, z1, z2)),
+                             np.concatenate((dx, -dx, dz1, dz2)))
 
         # predictor (affine scaling), then Mehrotra's corrector
         dx, dz1, dz2 = direction(0.0, 0.0)
@@ -554,8 +547,8 @@ def _solve_qp(
             return dx, dz1, dz2, ds3, dz3, dnu
 
         def steplen(dx, dz1, dz2, ds3, dz3):
-            return _max_step_all(1.0, np.concatenate((s1, s2, z1, z2, s3, z3)),
-                                 np.concatenate((dx, -dx, dz1, dz2, ds3, dz3)))
+            return _max_step(1.0, np.concatenate((s1, s2, z1, z2, s3, z3)),
+                             np.concatenate((dx, -dx, dz1, dz2, ds3, dz3)))
 
         dx, dz1, dz2, ds3, dz3, dnu = direction(0.0, 0.0, np.zeros(k))
         a = steplen(dx, dz1, dz2, ds3, dz3)
