@@ -53,8 +53,7 @@ def cases():
 def run(problem, max_iterations):
     t, c = time.perf_counter(), time.process_time()
     sol = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=max_iterations))
-    run.cpu = time.process_time() - c  # CPU seconds of the last solve
-    return sol, time.perf_counter() - t
+    return sol, time.perf_counter() - t, time.process_time() - c
 
 
 def describe(label, sol, wall):
@@ -117,11 +116,10 @@ def main() -> int:
     print("\nUR5 and Panda moves: limits enforced (default) vs state_limits=False")
     for name, (problem, its) in cases().items():
         print(f"{name}:")
-        sol_c, w_c = run(problem, its)
-        cpu_c = run.cpu
+        sol_c, w_c, cpu_c = run(problem, its)
         describe("constrained", sol_c, w_c)
         print(f"  constrained CPU time {cpu_c:.2f} s")
-        sol_u, w_u = run(problem.replace(state_limits=False), its)
+        sol_u, w_u, _ = run(problem.replace(state_limits=False), its)
         describe("unconstrained", sol_u, w_u)
         print(f"  ratios: t_f {sol_c.t_final / sol_u.t_final:.3f}, iterations "
               f"{sol_c.iterations / max(1, sol_u.iterations):.2f}, wall time {w_c / w_u:.2f}")
@@ -149,7 +147,7 @@ def main() -> int:
     for _ in range(args.repeat):
         for label, flag in (("limits on", True), ("limits off", False)):
             problem = example_problem("mk2").replace(state_limits=flag)
-            sol, wall = run(problem, 500)
+            sol, wall, _ = run(problem, 500)
             times[label].append(wall)
             tf = sol.t_final
     for label, ts in times.items():
