@@ -55,10 +55,14 @@ _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 class _StopSignals:
     """SIGINT, SIGTERM and SIGHUP all become a KeyboardInterrupt, at most once at a time.
 
-    ``raising`` (the solve, the plots): the first signal raises KeyboardInterrupt and
-    switches to holding, so that a second signal cannot break the solver's wrap-up of the
-    best iterate. ``holding`` (result.json being written): signals are only recorded.
-    :meth:`resume` goes back to raising, first raising for a signal held meanwhile.
+    ``raising`` (the solve): the first signal raises KeyboardInterrupt and switches to
+    holding, so that a second signal cannot break the solver's wrap-up of the best
+    iterate. ``holding`` (the files being written): signals are only recorded, and
+    :meth:`checkpoint`, called between files, raises for one. A KeyboardInterrupt raised
+    inside a file's writing would land wherever Python code runs next, possibly inside a
+    C extension's argument conversion (matplotlib's pybind11 transforms), which turns it
+    into an unrelated TypeError. :meth:`resume` goes back to raising, first raising for a
+    signal held meanwhile.
     """
 
     def __init__(self):
@@ -91,6 +95,12 @@ class _StopSignals:
 
     def hold(self):
         self.holding = True
+
+    def checkpoint(self):
+        """Raise KeyboardInterrupt for a signal held so far; keep holding."""
+        if self.pending:
+            self.pending = False
+            raise KeyboardInterrupt
 
     def resume(self):
         """Raise for a signal held while holding; else let the next one raise."""
@@ -457,14 +467,29 @@ def _solve_locked(args, problem, settings, out, signals, solve, Status) -> int:
 
     if not args.no_replay:
         from .viz.meshcat_replay import to_html
+    # The signals stay held while the files are written and are honoured between files:
+    # every file on disk is whole, and no KeyboardInterrupt is raised inside matplotlib's
+    # or meshcat's code.
     try:
-        signals.resume()
+        signals.checkpoint()
         written.append(save_csv(solution, out / "result.csv"))
-        written += list(save_plots(solution, out).values())
+        plots: dict = {}
+
+        def between(done: dict) -> None:
+            plots.update(done)
+            signals.checkpoint()
+
+        try:
+            written += list(save_plots(solution, out, between=between).values())
+        except KeyboardInterrupt:
+            written += list(plots.values())
+            raise
         if not args.no_replay:
+            signals.checkpoint()
             with warnings.catch_warnings():  # the external meshes were named before the solve
                 warnings.filterwarnings("ignore", message="replay page embeds")
                 written.append(to_html(solution, out / "replay.html"))
+        signals.checkpoint()
     except KeyboardInterrupt:
         print(f"tocopt: interrupted while writing into {out}; written completely: "
               f"{', '.join(p.name for p in written)}", file=sys.stderr)

@@ -138,3 +138,37 @@ def test_result_json_is_written_before_the_plotting_stack_is_imported(tmp_path):
     code, seen, plotted = json.loads(proc.stdout.strip().splitlines()[-1])
     assert code == 1 and plotted  # the plots were drawn, after
     assert seen == [[False, False, str(tmp_path / "out" / "result.json")]]
+
+
+def test_a_signal_during_a_plot_lets_that_file_finish_and_stops_before_the_next(tmp_path):
+    # The signal is sent from inside the first savefig, before matplotlib draws: raised
+    # there, the KeyboardInterrupt could land inside a pybind11 argument conversion and
+    # come out as a TypeError (exit 1). Held, the file is finished and the writing stops
+    # before the next one.
+    import sys
+    import textwrap
+
+    out = tmp_path / "out"
+    script = textwrap.dedent(f"""
+        import json, os, signal
+        from matplotlib.figure import Figure
+        import tocopt.cli as cli
+        original = Figure.savefig
+        def savefig(self, *args, **kwargs):
+            os.kill(os.getpid(), signal.SIGTERM)
+            sum(range(10000))  # Python code after the signal: where it would be raised
+            return original(self, *args, **kwargs)
+        Figure.savefig = savefig
+        code = cli.main(["solve", "--example", "2dof", "-N", "5", "--out", {str(out)!r}])
+        print(json.dumps(code))
+    """)
+    env = dict(os.environ, MPLBACKEND="Agg")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=300)
+    assert json.loads(proc.stdout.strip().splitlines()[-1]) == 143, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert (out / "controls.png").read_bytes()[-8:] == b"IEND\xaeB`\x82"
+    assert not (out / "positions.png").exists() and not (out / "replay.html").exists()
+    listed = [l for l in proc.stderr.splitlines() if "written completely:" in l]
+    assert listed and listed[0].split("written completely:")[1].split(", ") == [
+        " result.json", "result.csv", "controls.png"]
+    assert temp_files(out) == []

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -234,7 +234,7 @@ def plot_velocities(solution, *, degrees: bool = False, dense: DenseMotion | Non
 
 
 def save_plots(solution, folder: str | os.PathLike, *, dpi: int = 120,
-               dense_points: int = 20) -> dict[str, Path]:
+               dense_points: int = 20, between: Callable[[dict], None] | None = None) -> dict[str, Path]:
     """Write ``controls.png``, ``positions.png`` and ``velocities.png`` into ``folder``.
 
     Each file is written atomically (temporary file, fsync, rename); the folder is
@@ -247,6 +247,10 @@ def save_plots(solution, folder: str | os.PathLike, *, dpi: int = 120,
     dpi : int
     dense_points : int
         Re-simulation samples per control interval.
+    between : callable, optional
+        Called before each figure is drawn, with the ``{name: Path}`` of the files
+        written so far. An exception it raises stops the writing; those files stay, whole. The command line uses it to honour a stop
+        signal between files rather than inside matplotlib's C extensions.
 
     Returns
     -------
@@ -256,12 +260,15 @@ def save_plots(solution, folder: str | os.PathLike, *, dpi: int = 120,
     out = Path(folder)
     dense = dense_motion(solution, dense_points)
     figures = {
-        "controls": plot_controls(solution),
-        "positions": plot_positions(solution, dense=dense),
-        "velocities": plot_velocities(solution, dense=dense),
+        "controls": lambda: plot_controls(solution),
+        "positions": lambda: plot_positions(solution, dense=dense),
+        "velocities": lambda: plot_velocities(solution, dense=dense),
     }
     written = {}
-    for name, fig in figures.items():
+    for name, make in figures.items():
+        if between is not None:
+            between(dict(written))
+        fig = make()
         written[name] = atomic_write(out / f"{name}.png",
                                      lambda f, fig=fig: fig.savefig(f, format="png", dpi=dpi),
                                      binary=True)
