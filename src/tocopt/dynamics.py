@@ -80,9 +80,10 @@ class Dynamics(ABC):
         times, one substep each (the same arithmetic as :meth:`rollout`)."""
         return self.rollout(x0, np.repeat(U, S, axis=0), dt / S, 1)
 
-    def linearize(self, x0: np.ndarray, U: np.ndarray, dt: float, S: int):
+    def linearize(self, x0: np.ndarray, U: np.ndarray, dt: float, S: int, keep: dict | None = None):
         """(X (N + 1, n), A (N, n, n), B (N, n, m), c (N, n)): the rollout and the exact
-        interval Jacobians (see :func:`tocopt.integration.linearize`)."""
+        interval Jacobians (see :func:`tocopt.integration.linearize`). ``keep`` (the
+        substep states and Jacobians) is filled by robot dynamics only."""
         return integration.rk4_linearize(self, x0, U, dt, S)
 
 
@@ -149,8 +150,8 @@ class RobotDynamics(Dynamics):
     def substep_rollout(self, x0, U, dt, S):
         return integration.robot_rollout(self, x0, U, dt, S, every_substep=True)
 
-    def linearize(self, x0, U, dt, S):
-        return integration.robot_linearize(self, x0, U, dt, S)
+    def linearize(self, x0, U, dt, S, keep=None):
+        return integration.robot_linearize(self, x0, U, dt, S, keep)
 
 
 class ODEDynamics(Dynamics):

@@ -207,9 +207,7 @@ def linearize(
     c : ndarray, shape (N,, n)
         ``dx_{k+1} / d dt``.
     """
-    if keep is not None and isinstance(dyn, RobotDynamics):
-        return robot_linearize(dyn, x0, U, dt, S, keep)
-    return dyn.linearize(x0, U, dt, S)
+    return dyn.linearize(x0, U, dt, S, keep)
 
 
 def rk4_linearize(

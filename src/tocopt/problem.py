@@ -23,7 +23,7 @@ import numpy as np
 
 from ._validate import finite_array, finite_scalar, finite_vector, frozen, positive_int
 from .choices import JacobianMethod
-from .dynamics import Dynamics, ODEDynamics, RobotDynamics
+from .dynamics import Dynamics, ODEDynamics
 from .errors import InfeasibleProblemError, InputError
 from .integration import (
     HARD_MAX_SUBSTEPS,
@@ -32,7 +32,6 @@ from .integration import (
     final_state_jacobian,
     perturbation_linearize,
     resimulate,
-    robot_linearize,
 )
 
 def _available_memory() -> int | None:
@@ -660,10 +659,8 @@ class TimeOptimalProblem:
         dyn = self.workspace().dynamics
         S = self.substeps(t)
         x0 = np.array(self.x0)
-        if keep is not None and isinstance(dyn, RobotDynamics) and method is JacobianMethod.ANALYTIC:
-            X, A, B, c = robot_linearize(dyn, x0, U, t, S, keep)
-        elif method is JacobianMethod.ANALYTIC:
-            X, A, B, c = dyn.linearize(x0, U, t, S)
+        if method is JacobianMethod.ANALYTIC:
+            X, A, B, c = dyn.linearize(x0, U, t, S, keep)
         elif method is JacobianMethod.PERTURBATION:
             X, A, B, c = perturbation_linearize(dyn, x0, U, t, S, "forward")
         else:

@@ -172,3 +172,20 @@ def test_kept_substep_jacobians_give_the_same_rows(ur5):
     a = cs.linearize(problem, U, 0.03, cv, keep["G"], all_rows=True)
     b = cs.linearize(problem, U, 0.03, cv, None, all_rows=True)
     assert np.allclose(a.G, b.G, rtol=1e-9, atol=1e-12)
+
+
+def test_integration_linearize_keeps_the_substeps_for_a_robot(ur5):
+    """tocopt.integration.linearize with ``keep`` fills the same substep states as the
+    problem's linearisation, and returns the same interval Jacobians as without it."""
+    from tocopt import integration
+
+    problem = tocopt.TimeOptimalProblem(ur5, UR5_Q0, UR5_QF, N=3)
+    U = np.random.default_rng(2).uniform(-0.5, 0.5, (3, 6)) * problem.u_upper
+    dyn, S = problem.workspace().dynamics, problem.substeps(0.03)
+    keep = {}
+    X, A, B, c = integration.linearize(dyn, np.array(problem.x0), U, 0.03, S, keep=keep)
+    cv = ConstraintSet(problem.constraints()).evaluate(problem, U, 0.03)
+    assert np.allclose(keep["X_sub"], cv.X_sub, rtol=0, atol=1e-12)
+    assert keep["G"].shape == (3 * S, 12 + 6 + 1, 12 + 6 + 1)  # (x, u, dt)
+    X2, A2, B2, c2 = integration.linearize(dyn, np.array(problem.x0), U, 0.03, S)
+    assert all(np.array_equal(a, b) for a, b in ((X, X2), (A, A2), (B, B2), (c, c2)))
