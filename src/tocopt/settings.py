@@ -125,15 +125,15 @@ class GaussNewtonSettings:
     """Interior-point iteration cap: Mehrotra's method needs 15-25 here; beyond that it has
     stalled and proxsuite takes over."""
     reduced_share: float = 1e-3
+    """Where the interior point stalls, variables within this share of their box width of a
+    bound are fixed there and proxsuite solves for the rest: nearly all of them sit that
+    close, so the reduced QP is small."""
     second_order_correction: bool = False
     """Where the first trial of a Gauss-Newton step is rejected, try it once more with the
     final state pulled back to the model's prediction ``r + alpha S d`` by a min-norm
     change of the free controls (same S, one rollout), before alpha is cut. The steps
     are cut because x_N bends away from its linearisation along the model's null space
     (the Lagrangian curvature the Gauss-Newton model lacks)."""
-    """Where the interior point stalls, variables within this share of their box width of a
-    bound are fixed there and proxsuite solves for the rest: nearly all of them sit that
-    close, so the reduced QP is small."""
 
 
 @dataclass(frozen=True)

@@ -388,7 +388,6 @@ def _solve_qp(
     max_iter: int = 80,
     cost: np.ndarray | None = None,
 ) -> QPResult:
-    """:func:`solve_qp` itself."""
     """The Gauss-Newton QP with general rows, by Mehrotra's predictor-corrector:
 
         min_x  N x_dt + (r + S x)^T W (r + S x) + eps |x|^2
