@@ -454,15 +454,20 @@ def _solve_qp(
     def gradient(x):
         return _gradient(Sf, r, two_w, g, eps, x)
 
-    x = 0.5 * (lo + hi)
-    s1 = 0.5 * (hi - lo)
-    s2 = s1.copy()
+    # Start next to x = 0, the current iterate: wherever the iterate meets the constraints
+    # it meets their linearised rows (h >= 0), so the start is nearly feasible and the
+    # infeasible phase of a start at the box's centre is skipped; the rows' multipliers
+    # start at the scale of the gradient, as the box's do (on the Panda move with joint
+    # limits: 45 -> 29 iterations per QP)
+    x = np.clip(0.0, lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo))
+    s1 = x - lo
+    s2 = hi - x
     s3 = np.maximum(hf - Gf @ x, 1e-1)
     grad = gradient(x)
     z0 = max(1.0, float(np.abs(grad).max()))
     z1 = np.maximum(grad, 0.0) + z0
     z2 = np.maximum(-grad, 0.0) + z0
-    z3 = np.ones(k)
+    z3 = np.full(k, z0)
     nu = np.zeros(ne)
     best = None
     count = 2 * x.size + k

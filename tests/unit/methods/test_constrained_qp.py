@@ -74,12 +74,14 @@ def test_rows_against_slsqp(seed, ne):
 
 
 def test_the_rows_bind():
-    """The cases above are not box QPs in disguise: rows bind in most of them."""
+    """The cases above are not box QPs in disguise: rows bind at SLSQP's optimum in most
+    of them (the interior point stops within its certificate, a little inside them)."""
     binding = 0
     for seed, ne in [(0, 0), (1, 0), (2, 0), (3, 2), (4, 2), (5, 1)]:
-        S, r, W, N, eps, lo, hi, G, h, E, e = _random_qp(seed, ne=ne)
-        res = solve_qp(S, r, W, N, eps, lo, hi, G, h, E, e, scale=1.0)
-        binding += bool(np.any(G @ res.x > h - 1e-7))
+        qp = _random_qp(seed, ne=ne)
+        S, r, W, N, eps, lo, hi, G, h, E, e = qp
+        x_ref, _ = _slsqp(*qp)
+        binding += bool(np.any(G @ x_ref > h - 1e-9))
     assert binding >= 3
 
 
