@@ -858,13 +858,16 @@ def _run_on(client, pending: list[Task], submit_args, record) -> None:
         futures[fut] = task
         return fut
 
-    ac = as_completed([submit(t) for t in itertools.islice(todo, window)])
+    # The results come with as_completed's own tracking: Future.result() would wait in
+    # distributed's sync(), where a Ctrl-C that lands before its coroutine has started
+    # makes distributed log a NameError traceback from its cancel callback.
+    ac = as_completed([submit(t) for t in itertools.islice(todo, window)], with_results=True,
+                      raise_errors=False)
     try:
-        for fut in ac:
+        for fut, result in ac:
             task = futures.pop(fut)
-            try:
-                result = fut.result()
-            except Exception as exc:  # KilledWorker after allowed-failures, lost data, ...
+            if fut.status != "finished":  # KilledWorker after allowed-failures, lost data, ...
+                exc = result[1] if isinstance(result, tuple) else result
                 row = {c: None for c in ROW_COLUMNS}
                 row.update(id=task.id, row=task.row, N=task.N, q0=list(task.q0),
                            qf=list(task.qf), status=_RETRIED,
@@ -949,8 +952,8 @@ def solve_many(problems: Sequence, settings=None, client=None, *, workers: int |
             index[fut] = i
         bar = _Progress(len(problems), 0, enabled=progress)
         try:
-            for fut in as_completed(list(index)):
-                solution = fut.result()
+            # results through as_completed, not Future.result(): see _run_on
+            for fut, solution in as_completed(list(index), with_results=True):
                 i = index[fut]
                 results[i] = replace(solution, problem=problems[i])
                 bar.update(solution.status.value)

@@ -360,3 +360,29 @@ def test_map_command(tmp_path):
         assert T[2, 2] == reference.t_final
     else:
         assert np.isnan(T[2, 2])
+
+
+def test_a_task_that_fails_on_its_worker_is_a_row_with_the_error(tmp_path, monkeypatch):
+    """A task whose worker call raises (what a KilledWorker or lost data look like to
+    the runner) is recorded as an ``error`` row naming the exception; the others solve."""
+    from distributed import Client
+
+    real = batch._solve_task
+
+    def solve_task(robot_key, robot_blob, task, guess, guess_from):
+        if task.id == "bad":
+            raise RuntimeError("worker lost")
+        return real(robot_key, robot_blob, task, guess, guess_from)
+
+    monkeypatch.setattr(batch, "_solve_task", solve_task)
+    tasks = _tasks(tmp_path, "id,q0,qf,N\nok1,0 0,0.5 -0.3,8\nbad,0 0,0.6 -0.2,8\nok2,0 0,0.4 0.3,8\n")
+    out = tmp_path / "run"
+    with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None) as c:
+        report = batch.run_batch(tasks, ROBOT, out, client=c, progress=False)
+    rows = {r["id"]: r for r in _table(out)}
+    assert rows["bad"]["status"] == "error" and rows["bad"]["error"] == "RuntimeError: worker lost"
+    for i in ("ok1", "ok2"):
+        assert rows[i]["status"] == "converged"
+        direct = tocopt.solve(next(t for t in tasks if t.id == i).problem(ROBOT))
+        assert rows[i]["t_f"] == pytest.approx(direct.t_final, rel=1e-9)
+    assert report.ran == 3
