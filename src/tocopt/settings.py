@@ -134,6 +134,18 @@ class GaussNewtonSettings:
     change of the free controls (same S, one rollout), before alpha is cut. The steps
     are cut because x_N bends away from its linearisation along the model's null space
     (the Lagrangian curvature the Gauss-Newton model lacks)."""
+    newton_wait: int = 3
+    """After this many Gauss-Newton iterations in a row whose line search ended below
+    ``alpha = newton_cut``, try one Newton step on the Lagrangian
+    (:mod:`tocopt.methods.newton`: the SQP step with the terminal condition as a
+    linearised equality and the curvature of x_N on the free variables, one
+    linearisation per free variable); kept if J falls, and after a step that is not kept
+    the wait doubles. 0: never (the paper preset). Problems with path constraints (joint
+    limits, clearance) do not take it."""
+    newton_cut: float = 0.1
+    newton_share: float = 1e-6
+    """Variables within this share of their range from a bound stay fixed in the Newton
+    step."""
 
 
 @dataclass(frozen=True)
@@ -323,7 +335,7 @@ class SolverSettings:
         base = cls(
             cg_line_search=LineSearchSettings(kind="grid"),
             gn_line_search=LineSearchSettings(kind="grid"),
-            gauss_newton=GaussNewtonSettings(eps=1e-3),
+            gauss_newton=GaussNewtonSettings(eps=1e-3, newton_wait=0),
             switching=SwitchingSettings(ftol=0.0, stall_window=0),
             restart_with_cg=True,
         )
@@ -415,6 +427,12 @@ class SolverSettings:
         if not isinstance(gn.second_order_correction, (bool, np.bool_)):
             raise InputError("gauss_newton.second_order_correction must be True or False, "
                              f"got {gn.second_order_correction!r}")
+        whole(gn.newton_wait, "gauss_newton.newton_wait", 0)
+        if not (0 < number(gn.newton_cut, "gauss_newton.newton_cut") <= 1):
+            raise InputError(f"gauss_newton.newton_cut must lie in (0, 1], got {gn.newton_cut!r}")
+        if not (0 < number(gn.newton_share, "gauss_newton.newton_share") < 0.5):
+            raise InputError(
+                f"gauss_newton.newton_share must lie in (0, 0.5), got {gn.newton_share!r}")
         if not (0 < number(gn.reduced_share, "gauss_newton.reduced_share") < 0.5):
             raise InputError(
                 f"gauss_newton.reduced_share must lie in (0, 0.5), got {gn.reduced_share!r}"

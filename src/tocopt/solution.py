@@ -44,7 +44,9 @@ class IterationRecord:
     ----------
     iteration : int
     method : str
-        ``'CG'`` or ``'GN'``.
+        ``'CG'``, ``'GN'``, or ``'NT'`` (the Newton step on the Lagrangian,
+        :mod:`tocopt.methods.newton`; its ``rollouts`` count one linearisation per free
+        variable).
     J : float
         Objective after the step, ``t_f + |x_N - x_f|_Q^2``.
     t_final : float

@@ -39,7 +39,10 @@ from .constraints import ConstraintSet, limits_report
 from .constraints.report import DENSE_POINTS
 from .methods.gauss_newton import GaussNewtonQP, QPRows, second_order_correction
 from .methods.gradient import clip, projected_direction
-from .methods.linesearch import line_search, trust_region_alpha
+from .methods.linesearch import LineSearchResult, line_search, trust_region_alpha
+from .integration import final_state_jacobian
+from .methods.newton import (free_variables, lagrangian_hessian, newton_due, newton_step,
+                             terminal_multipliers)
 from .methods.objective import Evaluation, Objective
 from .methods.stopping import Action, Decision, StageState
 from .methods.switching import SwitchingRule
@@ -211,6 +214,10 @@ class _Solver:
         self.guess: dict = {}
         self.refinements = 0
         self._last_gn_alpha = 1.0
+        self._gn_alphas: list[float] = []  # this stage's Gauss-Newton alphas (newton_due)
+        self._since_newton = 0
+        self._newton_wait = settings.gauss_newton.newton_wait
+        self.newton_steps = [0, 0]  # Newton steps tried, kept
         self._stationary = False
         self._stalled = False  # the last stage was ended by stopping.stage_stalled
         self._check_qp: GaussNewtonQP | None = None
@@ -285,6 +292,46 @@ class _Solver:
         gain = self.qp.predicted_decrease(S, current.residual, self.weights, self.N, d)
         self._stationary = gain <= self.settings.switching.ftol * max(1.0, abs(current.J))
         return ls, d
+
+    def _newton_iteration(self, current: Evaluation) -> tuple[LineSearchResult, np.ndarray] | None:
+        """The Newton step on the Lagrangian (:mod:`tocopt.methods.newton`) with
+        backtracking on J from alpha = 1; None where it is not taken or J does not fall."""
+        if current.violation > 0 or (current.clin is not None and current.clin.G.shape[0]):
+            return None  # path-constraint rows near binding: their curvature is not modelled
+        lo, hi = self.obj.lower, self.obj.upper
+        gn = self.settings.gauss_newton
+        free = free_variables(current.p, lo, hi, gn.newton_share)
+        if free.size == 0:
+            return None
+        self.newton_steps[0] += 1
+        S = current.lin.final_state_jacobian()
+        lam = terminal_multipliers(S, self.N, free)
+        obj = self.obj
+        dyn = obj.problem.workspace().dynamics
+        x0 = np.array(obj.problem.x0)
+        # the substep count held at p's: it steps with dt (problem.substeps), and a
+        # difference across a step would measure the jump, not the curvature
+        n_sub = obj.problem.substeps(float(current.p[-1]))
+
+        def jacobian(q):
+            U, dt = obj.unpack(q)
+            obj.linearizations += 1
+            _, A, B, c = dyn.linearize(x0, U, dt, n_sub)
+            return final_state_jacobian(A, B, c)
+
+        H = lagrangian_hessian(jacobian, current.p, S, lam, free, hi - lo)
+        step = newton_step(S, current.residual, self.N, H, free, lo - current.p, hi - current.p,
+                           floor=2.0 * gn.eps, eps_abs=gn.qp_eps_abs)
+        if not step.solved:
+            return None
+        alpha = 1.0
+        for trial_no in range(1, 7):
+            trial = self.obj.evaluate(np.clip(current.p + alpha * step.d, lo, hi))
+            if trial.J < current.J:
+                self.newton_steps[1] += 1
+                return LineSearchResult(alpha, trial, trial_no, True), step.d
+            alpha *= 0.5
+        return None
 
     def _rows(self, current: Evaluation) -> QPRows | None:
         """The path constraints' working set at ``current`` as QP rows ``G dp <= -g``."""
@@ -375,6 +422,7 @@ class _Solver:
         prev_mode = None
         J_stage = [current.J]
         self._stalled = False
+        self._gn_alphas.clear()
         while not rule.terminated:
             if self.iteration >= self.settings.max_iterations:
                 return current, False
@@ -390,7 +438,25 @@ class _Solver:
                 ls, d = self._cg_iteration(current, d_old)
                 d_old = d
             else:
-                ls, d = self._gn_iteration(current)
+                newton = None
+                if newton_due(self._gn_alphas, self._since_newton, self._newton_wait,
+                              self.settings.gauss_newton.newton_cut):
+                    self._since_newton = 0
+                    newton = self._newton_iteration(current)
+                    # a step kept: try again as soon as the steps are cut again; one not
+                    # kept (far from the goal the linearised terminal condition is poor):
+                    # wait twice as long, at most 16 times the base wait
+                    base = self.settings.gauss_newton.newton_wait
+                    self._newton_wait = (base if newton is not None
+                                         else min(2 * self._newton_wait, 16 * base))
+                if newton is not None:
+                    ls, d = newton
+                    mode = "NT"
+                    self._gn_alphas.clear()
+                else:
+                    ls, d = self._gn_iteration(current)
+                    self._gn_alphas.append(ls.alpha)
+                    self._since_newton += 1
             new = ls.point
             step = float(np.linalg.norm(new.p - current.p))
             current = self._accept(new)

@@ -1,9 +1,9 @@
 """Several starts: the best converged one is kept and every start is reported.
 
 The case: a frictionless planar two-link arm moving from rest at (0, 0) to rest at
-qf = (1.585, 1.433) rad (the fifth seeded goal of benchmarks/starts_eval.py). From the
-paper's start (u = 0, dt = dt_min) the solver converges to a local optimum 8.8 % slower
-than the one the seeded random start reaches. Both are checked with SLSQP on the same
+qf = (1.459, 1.421) rad (a seeded goal). From the paper's start (u = 0, dt = dt_min) the
+solver converges to a local optimum (0.4522 s) 9.6 % slower than the one the seeded
+random start reaches (0.4127 s). Both are checked with SLSQP on the same
 discrete problem with the terminal state as a hard equality (tests/_reference.py): from
 each tocopt answer SLSQP stays at it (both are local optima of the exact problem, not
 artefacts of the penalty), and from the cubic-path start it finds the faster one.
@@ -24,8 +24,10 @@ from _reference import direct_min_time
 @pytest.fixture(scope="module")
 def problem():
     arm = tocopt.Robot.from_urdf(ROBOTS_DIR / "two_link.urdf", friction=0.0)
-    rng = np.random.default_rng(12)
-    qf = [rng.uniform(-2.0, 2.0, size=2) for _ in range(5)][-1]
+    # a frictionless move on which the paper start converges 9.6 % above the optimum
+    # (of 18 seeded moves, 3 are such; the default's Newton steps took the earlier case,
+    # seed 12's fifth move, to the better optimum from the paper start as well)
+    qf = np.random.default_rng(13).uniform(-2.0, 2.0, size=2)
     return tocopt.TimeOptimalProblem(arm, [0, 0], qf, N=20, dt_bounds=(0.005, 0.15))
 
 

@@ -141,3 +141,27 @@ def test_blas_threads_limit_the_pools_during_the_solve_only(small):
     for bad in (0, 1.5, True, "2"):
         with pytest.raises(tocopt.InputError, match="blas_threads must be a whole number"):
             tocopt.solve(small, tocopt.SolverSettings(blas_threads=bad))
+
+
+def test_newton_settings_reach_the_rule_and_are_validated(monkeypatch, small):
+    """newton_wait and newton_cut are what newton_due is asked with; 0 turns the step off
+    (the paper preset); bad values are refused before any work."""
+    seen = []
+    real = solver_module.newton_due
+
+    def spy(alphas, since, wait, cut):
+        seen.append((wait, cut))
+        return real(alphas, since, wait, cut)
+
+    monkeypatch.setattr(solver_module, "newton_due", spy)
+    tocopt.solve(small, tocopt.SolverSettings(
+        max_iterations=20, gauss_newton=GaussNewtonSettings(newton_wait=5, newton_cut=0.2)))
+    assert seen and {c for _, c in seen} == {0.2} and min(w for w, _ in seen) == 5
+    assert tocopt.SolverSettings.paper().gauss_newton.newton_wait == 0
+    for bad, match in (({"newton_wait": -1}, "newton_wait must be >= 0"),
+                       ({"newton_wait": 1.5}, "newton_wait must be a whole number"),
+                       ({"newton_cut": 0.0}, "newton_cut must be finite and > 0"),
+                       ({"newton_cut": 1.5}, "newton_cut must lie in"),
+                       ({"newton_share": 0.7}, "newton_share must lie in")):
+        with pytest.raises(tocopt.InputError, match=match):
+            tocopt.solve(small, tocopt.SolverSettings(gauss_newton=GaussNewtonSettings(**bad)))

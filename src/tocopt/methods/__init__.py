@@ -6,6 +6,7 @@
 - :mod:`.linesearch`    the trust region (eq. 13) and the fixed-cost line search
 - :mod:`.gauss_newton`  the box-constrained Gauss-Newton QP (interior point, proxsuite)
 - :mod:`.interior_point` the structured interior point for that QP, and its certificate
+- :mod:`.newton`        the Newton (SQP) step on the Lagrangian where Gauss-Newton steps are cut
 - :mod:`.switching`     the CG / Gauss-Newton switching rule within a penalty stage
 - :mod:`.continuation`  the growth of the penalty weights Q from stage to stage
 - :mod:`.stopping`      after a stage: grow Q, refine the integrator, or stop with a status

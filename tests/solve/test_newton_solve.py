@@ -1,0 +1,53 @@
+"""The Newton step on the Lagrangian in whole solves (tocopt.methods.newton).
+
+A random MK2 move of the benchmark suite (``mk2-random-03``) on which Gauss-Newton steps
+are cut to alpha ~ 0.005 for hundreds of iterations: its best-known t_f comes from
+CasADi + IPOPT (``benchmarks/suite/reference.json``, best of four starts), an
+independent method. With the Newton step the default solve converges to it; without
+(``newton_wait = 0``) the same budget ends at the iteration limit.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+import pytest
+
+import tocopt
+from tocopt.settings import GaussNewtonSettings
+
+from fixtures import ROOT, resimulated_error
+
+pytestmark = pytest.mark.slow
+
+SUITE = ROOT / "benchmarks" / "suite"
+
+
+@pytest.fixture(scope="module")
+def move():
+    sys.path.insert(0, str(SUITE))
+    try:
+        from suite import build, load_problems
+    finally:
+        sys.path.remove(str(SUITE))
+    spec = next(p for p in load_problems() if p["id"] == "mk2-random-03")
+    best = json.loads((SUITE / "reference.json").read_text())
+    best = best.get("problems", best)["mk2-random-03"]["t_final"]
+    return build(spec)[1], best
+
+
+def test_newton_steps_take_a_creeping_move_to_the_independent_optimum(move):
+    problem, best = move
+    sol = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=150))
+    assert sol.status is tocopt.Status.CONVERGED, sol.message
+    assert "NT" in {r.method for r in sol.history}
+    assert abs(sol.t_final / best - 1) < 1e-3
+    ep, ev = resimulated_error(sol)
+    assert ep <= 1e-4 and ev <= 1e-4  # the default tolerances
+
+    off = tocopt.solve(problem, tocopt.SolverSettings(
+        max_iterations=150, gauss_newton=GaussNewtonSettings(newton_wait=0)))
+    assert off.status is tocopt.Status.MAX_ITERATIONS
+    assert "NT" not in {r.method for r in off.history}

@@ -1,0 +1,155 @@
+"""The Newton step on the Lagrangian (tocopt.methods.newton).
+
+- the Hessian of lambda^T x_N (forward differences of the exact S) against second
+  differences of the rollout alone, which never touch S;
+- the multipliers against the stationarity they are defined by;
+- the step against the KKT system of the same equality-constrained QP solved by numpy,
+  and with a bound that binds against scipy's SLSQP;
+- when the step is due (a pure function of the Gauss-Newton alphas).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+import tocopt
+from tocopt.methods.newton import (free_variables, lagrangian_hessian, newton_due, newton_step,
+                                   terminal_multipliers)
+
+from fixtures import TWO_LINK_URDF
+
+
+@pytest.fixture(scope="module")
+def problem():
+    robot = tocopt.Robot.from_urdf(TWO_LINK_URDF, friction=0.2)
+    return tocopt.TimeOptimalProblem(robot, [0.0, 0.0], [1.2, -0.6], N=4)
+
+
+def _point(problem, seed=0):
+    rng = np.random.default_rng(seed)
+    U = rng.uniform(0.3, 0.7, (problem.N, problem.m)) * problem.u_upper
+    # dt clear of the substep rule's steps (problem.substeps changes at multiples of its
+    # largest substep): the maps are smooth in dt only between them
+    return np.concatenate((U.ravel(), [0.047]))
+
+
+def _final_state(problem, p):
+    return problem.rollout(p[:-1].reshape(problem.N, problem.m), p[-1])[-1]
+
+
+def _jacobian(problem, p):
+    return problem.final_state_jacobian(p[:-1].reshape(problem.N, problem.m), p[-1])[1]
+
+
+def test_lagrangian_hessian_against_second_differences_of_the_rollout(problem):
+    p = _point(problem)
+    lam = np.array([0.3, -0.2, 0.05, 0.1])
+    free = np.array([0, 3, 5, 6, p.size - 1])  # controls of three intervals and dt
+    widths = np.full(p.size, 1.0)
+    S = _jacobian(problem, p)
+    H = lagrangian_hessian(lambda q: _jacobian(problem, q), p, S, lam, free, widths)
+
+    def phi(q):
+        return float(lam @ _final_state(problem, q))
+
+    H_fd = np.empty_like(H)
+    for a, i in enumerate(free):
+        for b, j in enumerate(free):
+            hi = 1e-3 * (1e-2 if i == p.size - 1 else 1.0)
+            hj = 1e-3 * (1e-2 if j == p.size - 1 else 1.0)
+            ei, ej = np.zeros_like(p), np.zeros_like(p)
+            ei[i], ej[j] = hi, hj
+            H_fd[a, b] = (phi(p + ei + ej) - phi(p + ei - ej) - phi(p - ei + ej)
+                          + phi(p - ei - ej)) / (4 * hi * hj)
+    scale = np.abs(H_fd).max()
+    assert scale > 1e-3  # a curvature worth checking
+    assert np.abs(H - H_fd).max() < 1e-4 * scale
+    assert np.array_equal(H, H.T)
+
+
+def test_multipliers_make_the_lagrangian_stationary_on_the_free_set(problem):
+    p = _point(problem, 1)
+    S = _jacobian(problem, p)
+    free = np.arange(p.size)  # 9 variables, 4 states: an overdetermined system
+    lam = terminal_multipliers(S, problem.N, free)
+    g = np.zeros(p.size)
+    g[-1] = problem.N
+    resid = g + S.T @ lam
+    # least squares: the residual is orthogonal to the range of S^T
+    assert np.abs(S @ resid).max() < 1e-9 * problem.N * np.abs(S).max()
+    # without dt in the free set the objective does not move: lambda = 0
+    assert np.array_equal(terminal_multipliers(S, problem.N, free[:-1]), np.zeros(4))
+
+
+def _random_equality_qp(seed, nv=9, n=3):
+    rng = np.random.default_rng(seed)
+    S = rng.normal(size=(n, nv))
+    r = 0.1 * rng.normal(size=n)
+    A = rng.normal(size=(nv, nv))
+    H = A @ A.T / nv + 0.1 * np.eye(nv)
+    return S, r, H
+
+
+def test_step_is_the_kkt_solution_when_no_bound_binds():
+    S, r, H = _random_equality_qp(0)
+    nv, n, N = S.shape[1], S.shape[0], 5
+    free = np.arange(nv)
+    step = newton_step(S, r, N, H, free, np.full(nv, -1e3), np.full(nv, 1e3), floor=1e-12,
+                       eps_abs=1e-12)
+    g = np.zeros(nv)
+    g[-1] = N
+    K = np.block([[H, S.T], [S, np.zeros((n, n))]])
+    x = np.linalg.solve(K, np.concatenate((-g, -r)))[:nv]
+    assert step.solved
+    assert np.allclose(step.d, x, atol=1e-8 * max(1.0, np.abs(x).max()))
+
+
+def test_step_with_a_binding_bound_and_fixed_variables_against_slsqp():
+    S, r, H = _random_equality_qp(1)
+    nv, N = S.shape[1], 5
+    free = np.array([0, 1, 2, 4, 5, 6, 8])  # variables 3 and 7 stay
+    lo, hi = np.full(nv, -0.05), np.full(nv, 0.05)
+    step = newton_step(S, r, N, H[np.ix_(free, free)], free, lo, hi, floor=1e-12, eps_abs=1e-12)
+    assert step.solved and np.all(step.d[[3, 7]] == 0.0)
+
+    def f(x):
+        return N * x[-1] + 0.5 * x @ H[np.ix_(free, free)] @ x
+
+    ref = minimize(f, np.zeros(free.size), method="SLSQP", bounds=[(-0.05, 0.05)] * free.size,
+                   constraints=[{"type": "eq", "fun": lambda x: r + S[:, free] @ x}],
+                   options={"ftol": 1e-14, "maxiter": 500})
+    assert ref.success
+    assert np.any(np.abs(np.abs(ref.x) - 0.05) < 1e-9)  # a bound binds
+    assert np.allclose(step.d[free], ref.x, atol=1e-6)
+
+
+def test_eigenvalues_below_the_floor_are_raised():
+    S, r, H = _random_equality_qp(2)
+    nv = S.shape[1]
+    w, V = np.linalg.eigh(H)
+    H_ind = (V * np.where(np.arange(nv) < 2, -1.0, w)) @ V.T  # two negative curvatures
+    a = newton_step(S, r, 5, H_ind, np.arange(nv), np.full(nv, -1e3), np.full(nv, 1e3),
+                    floor=0.5, eps_abs=1e-12)
+    b = newton_step(S, r, 5, (V * np.where(np.arange(nv) < 2, 0.5, np.maximum(w, 0.5))) @ V.T,
+                    np.arange(nv), np.full(nv, -1e3), np.full(nv, 1e3), floor=0.0, eps_abs=1e-12)
+    assert a.solved and np.allclose(a.d, b.d, atol=1e-8)
+
+
+def test_free_variables():
+    p = np.array([0.0, 0.5, 1.0, 1e-7, 0.9999])
+    lo, hi = np.zeros(5), np.ones(5)
+    assert free_variables(p, lo, hi, 1e-6).tolist() == [1, 4]
+
+
+@pytest.mark.parametrize("alphas, since, wait, due", [
+    ([0.05, 0.02, 0.01], 3, 3, True),
+    ([0.05, 0.5, 0.01], 3, 3, False),   # one step was not cut
+    ([0.02, 0.01], 3, 3, False),        # not enough Gauss-Newton iterations
+    ([0.05, 0.02, 0.01], 2, 3, False),  # too soon after the last try
+    ([0.9, 0.05, 0.02, 0.01], 6, 3, True),
+    ([0.05, 0.02, 0.01], 3, 0, False),  # off
+])
+def test_newton_due(alphas, since, wait, due):
+    assert newton_due(alphas, since, wait, 0.1) is due
