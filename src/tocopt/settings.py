@@ -134,14 +134,18 @@ class GaussNewtonSettings:
     change of the free controls (same S, one rollout), before alpha is cut. The steps
     are cut because x_N bends away from its linearisation along the model's null space
     (the Lagrangian curvature the Gauss-Newton model lacks)."""
-    newton_wait: int = 3
+    newton_wait: int = 2
     """After this many Gauss-Newton iterations in a row whose line search ended below
     ``alpha = newton_cut``, try one Newton step on the Lagrangian
     (:mod:`tocopt.methods.newton`: the SQP step with the terminal condition as a
     linearised equality and the curvature of x_N on the free variables, one
     linearisation per free variable); kept if J falls, and after a step that is not kept
-    the wait doubles. 0: never (the paper preset). Problems with path constraints (joint
-    limits, clearance) do not take it."""
+    the wait doubles (at most 16x). 0: never (the paper preset). Where path-constraint
+    rows are near binding (joint limits, clearance) it is not taken. On the 52 suite
+    problems with a reference (wait, cut): (3, 0.1) converged 47, median / 90th
+    percentile of iterations 48 / 250, CPU 136 s; (2, 0.1) 48, 36 / 180, 138 s; (3, 0.3)
+    48, 36 / 165, 158 s; (2, 0.3) 48, 36 / 149, 149 s; (3, 0.5) without the early stage
+    end: 47, 40 / 303. Without the step: 44, 48 / 500, 138 s."""
     newton_cut: float = 0.1
     newton_share: float = 1e-6
     """Variables within this share of their range from a bound stay fixed in the Newton

@@ -482,13 +482,15 @@ class _Solver:
             if self.settings.callback is not None:
                 self.settings.callback(rec)
             J_stage.append(current.J)
-            if stopping.stage_stalled(J_stage, current.residual, self.tol,
-                                      sw.stall_window, sw.stall_rtol):
+            if (stopping.stage_stalled(J_stage, current.residual, self.tol,
+                                       sw.stall_window, sw.stall_rtol)
+                    or stopping.newton_landed(mode, ls.alpha, current.residual, self.tol)):
                 # end the stage only at a point the optimality QP accepts: a stalled
                 # status is reserved for residuals above tolerance
                 gain = self._gauss_newton_gain(current)
                 if gain <= sw.stationarity_tol * max(1.0, abs(current.J)):
-                    log.info("stage %d: goal met and J stalled; ending the stage", stage)
+                    log.info("stage %d: goal met and %s; ending the stage", stage,
+                             "a full Newton step landed" if mode == "NT" else "J stalled")
                     self._stalled = True
                     break
                 J_stage = [current.J]  # not an optimum yet: judge after another window

@@ -346,6 +346,19 @@ def stage_stalled(J_history: Sequence[float], residual: np.ndarray, tol: np.ndar
     return float(J_history[-1 - window]) - J <= rtol * max(1.0, abs(J))
 
 
+def newton_landed(method: str, alpha: float, residual: np.ndarray, tol: np.ndarray) -> bool:
+    """End the stage early after a full Newton step that met the goal.
+
+    True when the last iteration was the Newton step on the Lagrangian
+    (:mod:`tocopt.methods.newton`, ``method == "NT"``) taken whole (``alpha == 1``) and the
+    fixed-step final state is within tolerance: the SQP step of the constrained problem
+    landed on its linearised optimum. As for :func:`stage_stalled`, the solver ends the
+    stage only if the optimality QP then finds no real decrease, and the rules above
+    decide on the point.
+    """
+    return method == "NT" and alpha >= 1.0 and bool(np.all(np.abs(residual) <= tol))
+
+
 # ------------------------------------------------------------------ other endings
 def interrupted() -> Decision:
     """Ctrl-C: the best iterate so far is returned."""

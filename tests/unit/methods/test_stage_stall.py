@@ -53,3 +53,13 @@ def test_a_move_that_used_to_creep_to_the_iteration_limit_converges(mk2_half_mov
     ref = direct_min_time(mk2_half_move, sol.controls, sol.dt)
     assert ref.constraint_violation < 1e-8
     assert ref.t_final <= sol.t_final <= ref.t_final * (1 + 2e-3)
+
+
+def test_newton_landed():
+    from tocopt.methods.stopping import newton_landed
+
+    met, missed = np.full(4, 5e-5), np.array([5e-5, 5e-5, 2e-4, 0.0])
+    assert newton_landed("NT", 1.0, met, TOL)
+    assert not newton_landed("NT", 0.5, met, TOL)     # cut: not the step's own optimum
+    assert not newton_landed("NT", 1.0, missed, TOL)  # the goal not met
+    assert not newton_landed("GN", 1.0, met, TOL)
