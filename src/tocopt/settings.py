@@ -147,6 +147,12 @@ class GaussNewtonSettings:
     48, 36 / 165, 158 s; (2, 0.3) 48, 36 / 149, 149 s; (3, 0.5) without the early stage
     end: 47, 40 / 303. Without the step: 44, 48 / 500, 138 s."""
     newton_cut: float = 0.1
+    newton_reach: float = 100.0
+    """The Newton step is tried only once every state's fixed-step residual is within this
+    many times its tolerance (``PenaltySettings.tol_position``, ``tol_velocity``): 1e-2 rad
+    and rad/s by default. Further out it was not kept on the suite (rejected at
+    residuals of 1.1e-2 to 1.5, kept at 4.5e-3 and below), and a rejected try costs one
+    linearisation per free variable (1.2 s on the MK2 paper case)."""
     newton_share: float = 1e-6
     """Variables within this share of their range from a bound stay fixed in the Newton
     step."""
@@ -432,6 +438,7 @@ class SolverSettings:
             raise InputError("gauss_newton.second_order_correction must be True or False, "
                              f"got {gn.second_order_correction!r}")
         whole(gn.newton_wait, "gauss_newton.newton_wait", 0)
+        number(gn.newton_reach, "gauss_newton.newton_reach")
         if not (0 < number(gn.newton_cut, "gauss_newton.newton_cut") <= 1):
             raise InputError(f"gauss_newton.newton_cut must lie in (0, 1], got {gn.newton_cut!r}")
         if not (0 < number(gn.newton_share, "gauss_newton.newton_share") < 0.5):

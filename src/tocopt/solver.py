@@ -439,8 +439,9 @@ class _Solver:
                 d_old = d
             else:
                 newton = None
+                gn = self.settings.gauss_newton
                 if newton_due(self._gn_alphas, self._since_newton, self._newton_wait,
-                              self.settings.gauss_newton.newton_cut):
+                              gn.newton_cut, current.residual, gn.newton_reach * self.tol):
                     self._since_newton = 0
                     newton = self._newton_iteration(current)
                     # a step kept: try again as soon as the steps are cut again; one not

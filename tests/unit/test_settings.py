@@ -149,19 +149,23 @@ def test_newton_settings_reach_the_rule_and_are_validated(monkeypatch, small):
     seen = []
     real = solver_module.newton_due
 
-    def spy(alphas, since, wait, cut):
-        seen.append((wait, cut))
-        return real(alphas, since, wait, cut)
+    def spy(alphas, since, wait, cut, residual, reach):
+        seen.append((wait, cut, tuple(reach)))
+        return real(alphas, since, wait, cut, residual, reach)
 
     monkeypatch.setattr(solver_module, "newton_due", spy)
     tocopt.solve(small, tocopt.SolverSettings(
-        max_iterations=20, gauss_newton=GaussNewtonSettings(newton_wait=5, newton_cut=0.2)))
-    assert seen and {c for _, c in seen} == {0.2} and min(w for w, _ in seen) == 5
+        max_iterations=20,
+        gauss_newton=GaussNewtonSettings(newton_wait=5, newton_cut=0.2, newton_reach=30.0)))
+    assert seen and {c for _, c, _ in seen} == {0.2} and min(w for w, _, _ in seen) == 5
+    # the reach is in units of the final-state tolerances (1e-4 rad and rad/s)
+    assert {r for _, _, r in seen} == {tuple(np.full(10, 30.0 * 1e-4))}
     assert tocopt.SolverSettings.paper().gauss_newton.newton_wait == 0
     for bad, match in (({"newton_wait": -1}, "newton_wait must be >= 0"),
                        ({"newton_wait": 1.5}, "newton_wait must be a whole number"),
                        ({"newton_cut": 0.0}, "newton_cut must be finite and > 0"),
                        ({"newton_cut": 1.5}, "newton_cut must lie in"),
-                       ({"newton_share": 0.7}, "newton_share must lie in")):
+                       ({"newton_share": 0.7}, "newton_share must lie in"),
+                       ({"newton_reach": -1.0}, "newton_reach must be finite and > 0")):
         with pytest.raises(tocopt.InputError, match=match):
             tocopt.solve(small, tocopt.SolverSettings(gauss_newton=GaussNewtonSettings(**bad)))

@@ -109,12 +109,17 @@ def newton_step(S: np.ndarray, residual: np.ndarray, N: int, H: np.ndarray,
     return NewtonStep(d, bool(solved), free)
 
 
-def newton_due(alphas: Sequence[float], since_attempt: int, wait: int, cut: float) -> bool:
-    """Try the Newton step now? When the last ``wait`` Gauss-Newton line searches all
-    ended below ``alpha = cut`` (the model fails along its own steps) and ``wait``
-    iterations have passed since the last attempt. ``alphas``: the stage's Gauss-Newton
-    alphas, oldest first. ``wait = 0``: never."""
+def newton_due(alphas: Sequence[float], since_attempt: int, wait: int, cut: float,
+               residual: np.ndarray, reach: np.ndarray) -> bool:
+    """Try the Newton step now? When the final state is within ``reach`` of the goal
+    (``|r_i| <= reach_i`` for every state: far from it the linearised terminal condition
+    is poor and the step is not kept, at one linearisation per free variable), the last
+    ``wait`` Gauss-Newton line searches all ended below ``alpha = cut`` (the model fails
+    along its own steps) and ``wait`` iterations have passed since the last attempt.
+    ``alphas``: the stage's Gauss-Newton alphas, oldest first. ``wait = 0``: never."""
     if wait <= 0 or since_attempt < wait or len(alphas) < wait:
+        return False
+    if not np.all(np.abs(residual) <= reach):
         return False
     return all(a < cut for a in alphas[-wait:])
 

@@ -152,4 +152,7 @@ def test_free_variables():
     ([0.05, 0.02, 0.01], 3, 0, False),  # off
 ])
 def test_newton_due(alphas, since, wait, due):
-    assert newton_due(alphas, since, wait, 0.1) is due
+    near, reach = np.array([1e-3, -2e-3]), np.full(2, 1e-2)
+    assert newton_due(alphas, since, wait, 0.1, near, reach) is due
+    # far from the goal: never
+    assert newton_due(alphas, since, wait, 0.1, np.array([1e-3, 0.05]), reach) is False
