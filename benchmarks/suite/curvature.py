@@ -1,7 +1,8 @@
 """Why Gauss-Newton steps are cut to alpha ~ 0.01 late in a solve: J along one step.
 
-Solves a suite problem for a given number of iterations (default settings), then at that
-iterate takes the Gauss-Newton step d of the default settings and prints:
+Solves a suite problem for a given number of iterations (default settings without the
+Newton step on the Lagrangian, ``newton_wait = 0``: this is the diagnosis that led to
+it), then at that iterate takes the Gauss-Newton step d of those settings and prints:
 
 - |d|, |S d| and d_dt: how much of the step lies in the null space of S (moves that the
   linearised final state does not see);
@@ -31,6 +32,7 @@ from suite import build, load_problems  # noqa: E402
 
 import tocopt  # noqa: E402
 from tocopt.solver import _Solver  # noqa: E402
+from tocopt.settings import GaussNewtonSettings  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -40,8 +42,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     spec = {p["id"]: p for p in load_problems()}[args.id]
     _robot, problem, _qb, _vl = build(spec)
-    early = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=args.iterations))
-    solver = _Solver(problem, tocopt.SolverSettings())
+    gn_only = tocopt.SolverSettings(gauss_newton=GaussNewtonSettings(newton_wait=0))
+    early = tocopt.solve(problem, gn_only.replace(max_iterations=args.iterations))
+    solver = _Solver(problem, gn_only)
     obj = solver.obj
     p = obj.pack(early.controls, early.dt)
     cur = obj.linearize(p)
