@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from .choices import LineSearchKind
+from .choices import JacobianMethod, LineSearchKind
 from .errors import InputError
 from .methods import stopping
 from .methods.conjugate import conjugate_direction
@@ -217,7 +217,6 @@ class _Solver:
         self._gn_alphas: list[float] = []  # this stage's Gauss-Newton alphas (newton_due)
         self._since_newton = 0
         self._newton_wait = settings.gauss_newton.newton_wait
-        self.newton_steps = [0, 0]  # Newton steps tried, kept
         self._stationary = False
         self._stalled = False  # the last stage was ended by stopping.stage_stalled
         self._check_qp: GaussNewtonQP | None = None
@@ -303,7 +302,6 @@ class _Solver:
         free = free_variables(current.p, lo, hi, gn.newton_share)
         if free.size == 0:
             return None
-        self.newton_steps[0] += 1
         S = current.lin.final_state_jacobian()
         lam = terminal_multipliers(S, self.N, free)
         obj = self.obj
@@ -319,7 +317,11 @@ class _Solver:
             _, A, B, c = dyn.linearize(x0, U, dt, n_sub)
             return final_state_jacobian(A, B, c)
 
-        H = lagrangian_hessian(jacobian, current.p, S, lam, free, hi - lo)
+        # the differences are taken against the same analytic S at p: the iterate's own S
+        # is that one unless the problem asks for perturbation Jacobians
+        analytic = JacobianMethod.parse(obj.jacobians, "jacobians") is JacobianMethod.ANALYTIC
+        S_at_p = S if analytic else jacobian(current.p)
+        H = lagrangian_hessian(jacobian, current.p, S_at_p, lam, free, hi - lo)
         step = newton_step(S, current.residual, self.N, H, free, lo - current.p, hi - current.p,
                            floor=2.0 * gn.eps, eps_abs=gn.qp_eps_abs)
         if not step.solved:
@@ -328,7 +330,6 @@ class _Solver:
         for trial_no in range(1, 7):
             trial = self.obj.evaluate(np.clip(current.p + alpha * step.d, lo, hi))
             if trial.J < current.J:
-                self.newton_steps[1] += 1
                 return LineSearchResult(alpha, trial, trial_no, True), step.d
             alpha *= 0.5
         return None
@@ -447,9 +448,8 @@ class _Solver:
                     # a step kept: try again as soon as the steps are cut again; one not
                     # kept (far from the goal the linearised terminal condition is poor):
                     # wait twice as long, at most 16 times the base wait
-                    base = self.settings.gauss_newton.newton_wait
-                    self._newton_wait = (base if newton is not None
-                                         else min(2 * self._newton_wait, 16 * base))
+                    self._newton_wait = (gn.newton_wait if newton is not None
+                                         else min(2 * self._newton_wait, 16 * gn.newton_wait))
                 if newton is not None:
                     ls, d = newton
                     mode = "NT"

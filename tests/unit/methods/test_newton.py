@@ -156,3 +156,30 @@ def test_newton_due(alphas, since, wait, due):
     assert newton_due(alphas, since, wait, 0.1, near, reach) is due
     # far from the goal: never
     assert newton_due(alphas, since, wait, 0.1, np.array([1e-3, 0.05]), reach) is False
+
+
+def test_with_perturbation_jacobians_the_hessian_is_differenced_against_the_analytic_s(
+        monkeypatch, problem):
+    """The Hessian's forward differences use the analytic S at both ends: with
+    ``jacobians="perturbation"`` the iterate's own S (forward differences of rollouts)
+    is not the base they are taken from."""
+    from tocopt import solver as solver_module
+
+    pert = problem.replace(jacobians="perturbation", state_limits=False)
+    solver = solver_module._Solver(pert, tocopt.SolverSettings())
+    point = _point(problem)
+    current = solver.obj.linearize(point)
+    seen = {}
+    real = solver_module.lagrangian_hessian
+
+    def spy(jacobian, p, S, *args, **kwargs):
+        seen["S"] = S.copy()
+        return real(jacobian, p, S, *args, **kwargs)
+
+    monkeypatch.setattr(solver_module, "lagrangian_hessian", spy)
+    solver._newton_iteration(current)
+    S_analytic = _jacobian(problem, point)
+    S_perturbation = current.lin.final_state_jacobian()
+    scale = np.abs(S_analytic).max()
+    assert np.abs(S_perturbation - S_analytic).max() > 1e-8 * scale  # they differ
+    assert np.allclose(seen["S"], S_analytic, rtol=0, atol=1e-12 * scale)
