@@ -61,8 +61,7 @@ class _StopSignals:
     :meth:`checkpoint`, called between files, raises for one. A KeyboardInterrupt raised
     inside a file's writing would land wherever Python code runs next, possibly inside a
     C extension's argument conversion (matplotlib's pybind11 transforms), which turns it
-    into an unrelated TypeError. :meth:`resume` goes back to raising, first raising for a
-    signal held meanwhile.
+    into an unrelated TypeError.
     """
 
     def __init__(self):
@@ -101,13 +100,6 @@ class _StopSignals:
         if self.pending:
             self.pending = False
             raise KeyboardInterrupt
-
-    def resume(self):
-        """Raise for a signal held while holding; else let the next one raise."""
-        if self.pending:
-            self.pending = False
-            raise KeyboardInterrupt
-        self.holding = False
 
     @property
     def exit_code(self) -> int:

@@ -69,11 +69,10 @@ def lagrangian_hessian(jacobian: Callable[[np.ndarray], np.ndarray], p: np.ndarr
 
 @dataclass(frozen=True)
 class NewtonStep:
-    """d (N m + 1,), zero off the free set; ``solved``: proxsuite's status; ``free``."""
+    """d (N m + 1,), zero off the free set; ``solved``: proxsuite's status."""
 
     d: np.ndarray
     solved: bool
-    free: np.ndarray
 
 
 def newton_step(S: np.ndarray, residual: np.ndarray, N: int, H: np.ndarray,
@@ -106,7 +105,7 @@ def newton_step(S: np.ndarray, residual: np.ndarray, N: int, H: np.ndarray,
         d[free] = np.clip(x, lower[free], upper[free])
     else:
         solved = False
-    return NewtonStep(d, bool(solved), free)
+    return NewtonStep(d, bool(solved))
 
 
 def newton_due(alphas: Sequence[float], since_attempt: int, wait: int, cut: float,

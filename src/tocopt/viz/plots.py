@@ -249,8 +249,9 @@ def save_plots(solution, folder: str | os.PathLike, *, dpi: int = 120,
         Re-simulation samples per control interval.
     between : callable, optional
         Called before each figure is drawn, with the ``{name: Path}`` of the files
-        written so far. An exception it raises stops the writing; those files stay, whole. The command line uses it to honour a stop
-        signal between files rather than inside matplotlib's C extensions.
+        written so far. An exception it raises stops the writing; those files stay,
+        whole. The command line uses it to honour a stop signal between files rather
+        than inside matplotlib's C extensions.
 
     Returns
     -------
