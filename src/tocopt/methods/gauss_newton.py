@@ -234,7 +234,14 @@ class GaussNewtonQP:
             scale = max(1.0, float(residual @ (weights * residual)))
         eps = self.settings.eps
         G, h, E, e = rows.G, rows.h, rows.E, rows.e
-        res = solve_qp(S, residual, weights, N, eps, lower, upper, G, h, E, e, scale=scale)
+        # The interior point stops once its bound is within half the acceptance below: the
+        # other half covers the rounding between its running bound and the certificate
+        # recomputed at the returned x. (On the 96 QPs of the Panda move with joint limits
+        # a bound of 1e-9 took 1.3x the time, spent in the last iterations, where the
+        # Cholesky factor fails and the SVD takes over; it left 3 QPs to proxsuite
+        # instead of 5.)
+        res = solve_qp(S, residual, weights, N, eps, lower, upper, G, h, E, e, scale=scale,
+                       tol=0.5 * _ACCEPT)
         feas = 1e-9 * max(1.0, float(np.abs(h).max(initial=0.0)))
         if res.infeasibility > max(feas, 1e-7):
             # the rows cannot be met within the box: elastic rows, one slack t_i >= 0 per

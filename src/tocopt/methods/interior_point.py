@@ -394,13 +394,13 @@ def _solve_qp(
         s.t.   lo <= x <= hi,   G x <= h  (k rows),   E x = e  (ne rows)
 
     The Newton matrix is ``Dg + [S; G]^T diag(2W, z/s) [S; G]``: the same diagonal plus a
-    low-rank term as in :func:`solve_box_qp`, now of rank ``n + k``, inverted through the
-    thin SVD of the scaled ``(n + k) x (N m + 1)`` matrix; equality rows are eliminated
-    by their ``ne x ne`` Schur complement. The start is infeasible in the rows (their
-    slacks are variables); the box is kept strictly. The answer is certified by
-    :func:`general_certificate` with the interior point's multipliers, or with
-    multipliers refitted at x, whichever is tighter, and by ``infeasibility <= feas_tol *
-    max(1, |h|, |e|)``.
+    low-rank term as in :func:`solve_box_qp`, now of rank ``n + k``, factored by Cholesky
+    in the scaled form ``I + C^T C`` (the thin SVD of C where that factor fails) and
+    refined against the full operator; equality rows are eliminated by their ``ne x ne``
+    Schur complement. The start is infeasible in the rows (their slacks are variables);
+    the box is kept strictly. The answer is certified by :func:`general_certificate` with
+    the interior point's multipliers, or where they fall short with multipliers refitted
+    at x, whichever is tighter, and by ``infeasibility <= feas_tol * max(1, |h|, |e|)``.
 
     Shapes: S (n, nv), residual (n,), weights (n,), lower/upper (nv,), G (k, nv), h (k,),
     E (ne, nv), e (ne,). ``cost`` (nv,) replaces the linear term ``N x_dt`` if given
@@ -433,10 +433,13 @@ def _solve_qp(
         x_full[free] = np.clip(x, lo, hi)
         args = (S, residual, weights, N, eps, lower, upper, x_full)
         b1 = general_certificate(*args, G, h, lam, E, e, nu, cost=g_full)
-        lam2, nu2 = _refit_multipliers(*args, G, h, lam, E, e, nu, cost=g_full)
-        b2 = general_certificate(*args, G, h, lam2, E, e, nu2, cost=g_full)
-        if b2 < b1:
-            b1, lam, nu = b2, lam2, nu2
+        if not b1 <= tol * scale:
+            # (where the interior point's own multipliers already certify x, the
+            # least-squares refit would only cost time)
+            lam2, nu2 = _refit_multipliers(*args, G, h, lam, E, e, nu, cost=g_full)
+            b2 = general_certificate(*args, G, h, lam2, E, e, nu2, cost=g_full)
+            if b2 < b1:
+                b1, lam, nu = b2, lam2, nu2
         infeas = 0.0
         if k:
             infeas = max(infeas, float(np.max(G @ x_full - h, initial=0.0)))
@@ -450,6 +453,7 @@ def _solve_qp(
 
     B0 = np.vstack((np.sqrt(two_w)[:, None] * Sf, Gf))
     n_s = Sf.shape[0]
+    STS = Sf.T @ (two_w[:, None] * Sf)  # constant over the iterations
 
     def gradient(x):
         return _gradient(Sf, r, two_w, g, eps, x)
@@ -491,23 +495,27 @@ def _solve_qp(
         D = 2.0 * eps + z1 / s1 + z2 / s2
         Dh = 1.0 / np.sqrt(D)
         w3 = z3 / s3
-        rowscale = np.concatenate((np.ones(n_s), np.sqrt(w3)))
-        C = (rowscale[:, None] * B0) * Dh
+        # The Newton matrix scaled to I + C^T C, C = diag(sqrt(2W), sqrt(w3)) [S; G] Dh,
+        # factored by Cholesky: a tenth of the cost of the SVD of C. It loses the digits
+        # the SVD keeps where C's singular values exceed ~1e8; the two refinement steps
+        # against the full operator below recover them, and the certificate judges the
+        # answer either way. Only where the factor fails (the rows' z / s beyond ~1e9 in
+        # the last iterations) does the SVD take over.
+        Gw = np.sqrt(w3)[:, None] * Gf
+        M = STS + Gw.T @ Gw
+        M *= np.outer(Dh, Dh)
+        M.flat[:: x.size + 1] += 1.0
         chol = None
-        if C.shape[0] > x.size // 2:
-            # Many rows (a speed held at many substeps): a Cholesky factor of the
-            # nv x nv matrix I + C^T C costs a tenth of the SVD of the tall C. It loses
-            # the digits the SVD keeps where C's singular values exceed ~1e8; the two
-            # refinement steps against the full operator below recover them, and the
-            # certificate judges the answer either way.
-            if np.all(np.isfinite(C)):
-                try:
-                    chol = cho_factor(np.eye(x.size) + C.T @ C, lower=True, check_finite=False)
-                except np.linalg.LinAlgError:
-                    chol = None
-                if chol is not None and not np.all(np.isfinite(chol[0])):
-                    chol = None
+        if np.all(np.isfinite(M)):
+            try:
+                chol = cho_factor(M, lower=True, check_finite=False)
+            except np.linalg.LinAlgError:
+                chol = None
+            if chol is not None and not np.all(np.isfinite(chol[0])):
+                chol = None
         if chol is None:
+            rowscale = np.concatenate((np.ones(n_s), np.sqrt(w3)))
+            C = (rowscale[:, None] * B0) * Dh
             _, sig, Vt = np.linalg.svd(C, full_matrices=False)
             keep = 1.0 / (1.0 + sig * sig)
 
