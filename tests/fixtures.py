@@ -55,6 +55,19 @@ MK2_QF = np.radians([90.0, -90.0, 90.0, 0.0, 0.0])
 _AXES = {"x": "1 0 0", "y": "0 1 0", "z": "0 0 1"}
 
 
+def second_differences(phi, p: np.ndarray, idx: Sequence[int], steps: Sequence[float]) -> np.ndarray:
+    """Central second differences of a scalar phi at p over the variables idx, with the
+    step steps[a] for idx[a]: the (len(idx), len(idx)) Hessian estimate, O(h^2)."""
+    H = np.empty((len(idx), len(idx)))
+    for a, i in enumerate(idx):
+        for b, j in enumerate(idx):
+            ei, ej = np.zeros_like(p), np.zeros_like(p)
+            ei[i], ej[j] = steps[a], steps[b]
+            H[a, b] = (phi(p + ei + ej) - phi(p + ei - ej) - phi(p - ei + ej)
+                       + phi(p - ei - ej)) / (4 * steps[a] * steps[b])
+    return H
+
+
 def random_box_inertia(rng: np.random.Generator, mass: float) -> tuple[float, float, float]:
     """Principal moments of a solid box of random size: they satisfy the triangle
     inequality (Ixx + Iyy >= Izz, ...) by construction, so every draw is physical."""

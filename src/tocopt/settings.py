@@ -140,8 +140,12 @@ class GaussNewtonSettings:
     (:mod:`tocopt.methods.newton`: the SQP step with the terminal condition as a
     linearised equality and the curvature of x_N on the free variables, one
     linearisation per free variable); kept if J falls, and after a step that is not kept
-    the wait doubles (at most 16x). 0: never (the paper preset). Where path-constraint
-    rows are near binding (joint limits, clearance) it is not taken. On the 52 suite
+    the wait doubles (at most 16x). 0: never (the paper preset). With path constraints
+    (joint limits, clearance) their working set enters as linearised rows and the rows
+    near binding bring their curvature (on the 12 UR5 and Panda moves of the suite with
+    their URDF limits on: iterations 1832 -> 751, CPU 48 -> 21 s, all converged where one
+    hit the limit; t_f 0.01-0.05 % higher on four, which meet the terminal state exactly
+    instead of within its tolerance). On the 52 suite
     problems with a reference (wait, cut): (3, 0.1) converged 47, median / 90th
     percentile of iterations 48 / 250, CPU 136 s; (2, 0.1) 48, 36 / 180, 138 s; (3, 0.3)
     48, 36 / 165, 158 s; (2, 0.3) 48, 36 / 149, 149 s; (3, 0.5) without the early stage

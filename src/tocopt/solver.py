@@ -41,8 +41,8 @@ from .methods.gauss_newton import GaussNewtonQP, QPRows, second_order_correction
 from .methods.gradient import clip, projected_direction
 from .methods.linesearch import LineSearchResult, line_search, trust_region_alpha
 from .integration import final_state_jacobian
-from .methods.newton import (free_variables, lagrangian_hessian, newton_due, newton_step,
-                             terminal_multipliers)
+from .methods.newton import (free_variables, lagrange_multipliers, lagrangian_hessian,
+                             newton_due, newton_step, terminal_multipliers)
 from .methods.objective import Evaluation, Objective
 from .methods.stopping import Action, Decision, StageState
 from .methods.switching import SwitchingRule
@@ -294,36 +294,58 @@ class _Solver:
 
     def _newton_iteration(self, current: Evaluation) -> tuple[LineSearchResult, np.ndarray] | None:
         """The Newton step on the Lagrangian (:mod:`tocopt.methods.newton`) with
-        backtracking on J from alpha = 1; None where it is not taken or J does not fall."""
-        if current.violation > 0 or (current.clin is not None and current.clin.G.shape[0]):
-            return None  # path-constraint rows near binding: their curvature is not modelled
+        backtracking on J from alpha = 1; None where it is not taken or J does not fall.
+        With path constraints their working set enters as linearised rows, and the rows
+        within ten times their tolerance of binding bring their curvature."""
         lo, hi = self.obj.lower, self.obj.upper
         gn = self.settings.gauss_newton
         free = free_variables(current.p, lo, hi, gn.newton_share)
         if free.size == 0:
             return None
         S = current.lin.final_state_jacobian()
-        lam = terminal_multipliers(S, self.N, free)
         obj = self.obj
         dyn = obj.problem.workspace().dynamics
         x0 = np.array(obj.problem.x0)
         # the substep count held at p's: it steps with dt (problem.substeps), and a
         # difference across a step would measure the jump, not the curvature
         n_sub = obj.problem.substeps(float(current.p[-1]))
+        clin = current.clin
+        if clin is not None and clin.G.shape[0]:
+            # S and the rows' G from one chain of substep Jacobians, at p and at each
+            # difference point, for the same samples
+            near = clin.g > -10.0 * self.cs.tolerance[clin.rows]
+            samples, which = clin.samples[near], clin.rows[near]
 
-        def jacobian(q):
-            U, dt = obj.unpack(q)
-            obj.linearizations += 1
-            _, A, B, c = dyn.linearize(x0, U, dt, n_sub)
-            return final_state_jacobian(A, B, c)
+            def jacobians(q):
+                U, dt = obj.unpack(q)
+                obj.linearizations += 1
+                Gq, Sq = self.cs.sample_jacobians(obj.problem, U, dt, n_sub, samples, which,
+                                                  final=True)
+                return Sq, Gq
 
-        # the differences are taken against the same analytic S at p: the iterate's own S
-        # is that one unless the problem asks for perturbation Jacobians
-        analytic = JacobianMethod.parse(obj.jacobians, "jacobians") is JacobianMethod.ANALYTIC
-        S_at_p = S if analytic else jacobian(current.p)
-        H = lagrangian_hessian(jacobian, current.p, S_at_p, lam, free, hi - lo)
+            S_at_p, G_near = jacobians(current.p)
+            lam, mu = lagrange_multipliers(S_at_p, G_near, self.N, free)
+            H = lagrangian_hessian(jacobians, current.p, S_at_p, lam, free, hi - lo,
+                                   G=G_near, mu=mu)
+            rows = (clin.G, -clin.g)
+        else:
+            lam = terminal_multipliers(S, self.N, free)
+
+            def jacobian(q):
+                U, dt = obj.unpack(q)
+                obj.linearizations += 1
+                _, A, B, c = dyn.linearize(x0, U, dt, n_sub)
+                return final_state_jacobian(A, B, c)
+
+            # the differences are taken against the same analytic S at p: the iterate's
+            # own S is that one unless the problem asks for perturbation Jacobians
+            analytic = JacobianMethod.parse(obj.jacobians, "jacobians") is JacobianMethod.ANALYTIC
+            S_at_p = S if analytic else jacobian(current.p)
+            H = lagrangian_hessian(jacobian, current.p, S_at_p, lam, free, hi - lo)
+            rows = None
         step = newton_step(S, current.residual, self.N, H, free, lo - current.p, hi - current.p,
-                           floor=2.0 * gn.eps, eps_abs=gn.qp_eps_abs)
+                           floor=2.0 * gn.eps, eps_abs=gn.qp_eps_abs, rows=rows,
+                           scale=max(1.0, abs(current.J)))
         if not step.solved:
             return None
         alpha = 1.0

@@ -1,10 +1,13 @@
 """The Newton step on the Lagrangian in whole solves (tocopt.methods.newton).
 
-A random MK2 move of the benchmark suite (``mk2-random-03``) on which Gauss-Newton steps
-are cut to alpha ~ 0.005 for hundreds of iterations: its best-known t_f comes from
-CasADi + IPOPT (``benchmarks/suite/reference.json``, best of four starts), an
-independent method. With the Newton step the default solve converges to it; without
-(``newton_wait = 0``) the same budget ends at the iteration limit.
+- A random MK2 move of the benchmark suite (``mk2-random-03``) on which Gauss-Newton
+  steps are cut to alpha ~ 0.005 for hundreds of iterations: its best-known t_f comes
+  from CasADi + IPOPT (``benchmarks/suite/reference.json``, best of four starts), an
+  independent method. With the Newton step the default solve converges to it; without
+  (``newton_wait = 0``) the same budget ends at the iteration limit.
+- The UR5 move with its URDF joint limits, where the step carries the constraint rows:
+  against CasADi + IPOPT with the same bounds at every RK4 substep
+  (``benchmarks/results/limits_ipopt.json``, case ``ur5-substeps``).
 """
 
 from __future__ import annotations
@@ -51,3 +54,22 @@ def test_newton_steps_take_a_creeping_move_to_the_independent_optimum(move):
         max_iterations=150, gauss_newton=GaussNewtonSettings(newton_wait=0)))
     assert off.status is tocopt.Status.MAX_ITERATIONS
     assert "NT" not in {r.method for r in off.history}
+
+
+def test_newton_steps_with_joint_limit_rows_reach_the_independent_optimum():
+    robot = tocopt.Robot.from_example_robot_data("ur5", friction=0.5)
+    q0 = np.array([0.0, -1.2, 1.2, 0.0, 0.0, 0.0])  # examples/ur5_move.py
+    problem = tocopt.TimeOptimalProblem(robot, q0, q0 + [1.0, -0.8, 0.8, 0.0, 0.0, 0.0], N=10,
+                                        dt_bounds=(0.005, 0.25))
+    rec = json.loads((ROOT / "benchmarks" / "results" / "limits_ipopt.json").read_text())
+    rec = rec["cases"]["ur5-substeps"]
+    assert rec["status"] == "Solve_Succeeded" and rec["N"] == problem.N
+    sol = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=65))
+    assert sol.status is tocopt.Status.CONVERGED, sol.message
+    assert "NT" in {r.method for r in sol.history}
+    assert sol.limits.within
+    assert sol.t_final == pytest.approx(rec["t_final"], rel=1e-3)
+
+    off = tocopt.solve(problem, tocopt.SolverSettings(
+        max_iterations=65, gauss_newton=GaussNewtonSettings(newton_wait=0)))
+    assert off.status is tocopt.Status.MAX_ITERATIONS

@@ -249,19 +249,59 @@ class ConstraintSet:
         if ts.size == 0:
             return ConstraintLinearization(np.zeros((0, nv)), np.zeros(0), rows, ts,
                                            np.zeros(nv))
-        tmax = int(ts.max())
-        kmax = (tmax - 1) // S + 1  # intervals touched
+        G, _ = self.sample_jacobians(problem, U, dt, S, ts, rows, cv.X_sub, G_sub)
+        g = vals[ts - 1, rows]
+        violated = g > 0
+        vg = 2.0 * g[violated] @ G[violated] if violated.any() else np.zeros(nv)
+        return ConstraintLinearization(G, g, rows, ts, vg)
+
+    def sample_jacobians(self, problem, U: np.ndarray, dt: float, S: int, samples: np.ndarray,
+                         rows: np.ndarray, X_sub: np.ndarray | None = None, G_sub=None,
+                         final: bool = False):
+        """dg/dp of the given (substep, row) samples, and with ``final`` dx_N/dp too.
+
+        The substep sensitivities ``dx_t/dp`` are the exact Jacobians of every RK4 substep
+        chained forward, ``P_{t+1} = A_t P_t + B_t E_k + c_t e_dt`` (``c_t`` per unit of
+        dt), up to the last sample (with ``final``: to the end, where ``P`` is dx_N/dp).
+        The substep count S is given, not taken from dt, so that the Newton step's
+        differences (:mod:`tocopt.methods.newton`) compare the same map.
+
+        Parameters
+        ----------
+        problem : TimeOptimalProblem
+        U : ndarray, shape (N, m); dt : float; S : int
+        samples, rows : ndarray of int, shape (k,)
+            Substep index (1 .. N S) and row of each sample.
+        X_sub : ndarray, shape (N S + 1, n), optional
+            The substep states at (U, dt, S); rolled out if not given.
+        G_sub : ndarray, shape (N S, n + m + 1, n + m + 1), optional
+            The substep Jacobians that :func:`tocopt.integration.linearize` keeps.
+
+        Returns
+        -------
+        G : ndarray, shape (k, N m + 1)
+        P : ndarray, shape (n, N m + 1) or None
+            dx_N/dp with ``final``.
+        """
+        N, m = U.shape
+        nv = N * m + 1
+        samples = np.asarray(samples, dtype=np.intp)
+        tmax = N * S if final else int(samples.max(initial=0))
+        if X_sub is None:
+            X_sub = _substep_rollout(problem.workspace().dynamics, np.array(problem.x0), U, dt, S)
+        n = X_sub.shape[1]
+        if tmax == 0:
+            return np.zeros((samples.size, nv)), None
         if G_sub is not None:
-            n = cv.X_sub.shape[1]
             A, B, c = G_sub[:, :n, :n], G_sub[:, :n, n:n + m], G_sub[:, :n, -1]
         else:
+            kmax = (tmax - 1) // S + 1  # intervals touched
             dyn = problem.workspace().dynamics
             _, A, B, c = _linearize(dyn, np.array(problem.x0),
                                     np.repeat(U[:kmax], S, axis=0), dt / S, 1)
             c = c / S  # d/dh with h = dt / S  ->  d/d dt
-            n = A.shape[1]
         need = np.zeros(tmax + 1, dtype=bool)
-        need[ts] = True
+        need[samples] = True
         sens = {}
         P = np.zeros((n, nv))
         for t in range(tmax):
@@ -271,14 +311,12 @@ class ConstraintSet:
             P[:, -1] += c[t]
             if need[t + 1]:
                 sens[t + 1] = P.copy()
-        Jx = self.state_jacobian(cv.X_sub[ts])  # (k, rows_all, n)
-        G = np.empty((ts.size, nv))
-        for i, (t, r) in enumerate(zip(ts, rows)):
-            G[i] = Jx[i, r] @ sens[int(t)]
-        g = vals[ts - 1, rows]
-        violated = g > 0
-        vg = 2.0 * g[violated] @ G[violated] if violated.any() else np.zeros(nv)
-        return ConstraintLinearization(G, g, rows, ts, vg)
+        G = np.empty((samples.size, nv))
+        if samples.size:
+            Jx = self.state_jacobian(X_sub[samples])  # (k, rows_all, n)
+            for i, (t, r) in enumerate(zip(samples, rows)):
+                G[i] = Jx[i, r] @ sens[int(t)]
+        return G, (P if final else None)
 
     def _none_near(self, cv: ConstraintValues) -> bool:
         """Whether no row is within ``near`` of its limit at an interval's peak nor within

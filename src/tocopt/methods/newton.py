@@ -6,20 +6,27 @@ condition, is missing there (``benchmarks/suite/curvature.py`` measures it). Whe
 curvature matters its steps are cut to alpha ~ 0.01 by the line search for hundreds of
 iterations. This step supplies it on the free variables:
 
-    min_d  N d_dt + 1/2 d^T H d     s.t.   x_N + S d = x_f,   lower <= p + d <= upper
+    min_d  N d_dt + 1/2 d^T H d     s.t.   x_N + S d = x_f,   g + G d <= 0,
+                                           lower <= p + d <= upper
 
 the SQP step of the discrete problem with the terminal condition as a linearised
-equality. Only the variables clear of their bounds move (the others stay where the
+equality and the path constraints' working set (:mod:`tocopt.constraints`) as linearised
+inequalities. Only the variables clear of their bounds move (the others stay where the
 Gauss-Newton steps put them), and on those
 
-- lambda, the terminal multipliers, solve ``N e_dt + S_F^T lambda = 0`` in least squares;
-- H is the Hessian of the Lagrangian ``lambda^T x_N(p)``: forward differences of the exact
-  ``S^T lambda`` along each free variable, one linearisation each;
+- lambda, the terminal multipliers, and mu >= 0, those of the rows within ten times their
+  tolerance of binding, solve ``N e_dt + S_F^T lambda + G_F^T mu = 0`` in least squares;
+- H is the Hessian of the Lagrangian ``lambda^T x_N(p) + mu^T g(p)``: forward differences
+  of the exact ``S^T lambda + G^T mu`` along each free variable, one linearisation each;
 - H's eigenvalues are raised to at least ``2 eps`` (the Gauss-Newton QP's own floor), so
-  the QP is convex; proxsuite (dense, box constraints) solves it.
+  the QP is convex. Without rows proxsuite (dense, box constraints) solves it; with rows
+  the interior point of :mod:`tocopt.methods.interior_point`, with its certificate
+  (proxsuite reported those QPs primal infeasible where they are not: on the UR5 move
+  ``ur5-random-04`` of the benchmark suite with joint limits, 7 of 7).
 
 The solver tries it where Gauss-Newton steps keep being cut (:func:`newton_due`) and
-keeps it only if J falls. Every function here is pure but for the linearisations.
+keeps it only if J (with the path constraints' violation priced in) falls. Every
+function here is pure but for the linearisations.
 """
 
 from __future__ import annotations
@@ -29,8 +36,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-__all__ = ["free_variables", "terminal_multipliers", "lagrangian_hessian", "newton_step",
-           "newton_due", "NewtonStep"]
+__all__ = ["free_variables", "terminal_multipliers", "lagrange_multipliers",
+           "lagrangian_hessian", "newton_step", "newton_due", "NewtonStep"]
 
 
 def free_variables(p: np.ndarray, lower: np.ndarray, upper: np.ndarray, share: float) -> np.ndarray:
@@ -49,21 +56,49 @@ def terminal_multipliers(S: np.ndarray, N: int, free: np.ndarray) -> np.ndarray:
     return -np.linalg.lstsq(S[:, free].T, g[free], rcond=None)[0]
 
 
-def lagrangian_hessian(jacobian: Callable[[np.ndarray], np.ndarray], p: np.ndarray,
-                       S: np.ndarray, lam: np.ndarray, free: np.ndarray,
-                       widths: np.ndarray, rel_step: float = 1e-6) -> np.ndarray:
-    """H (|F|, |F|): the Hessian of ``lambda^T x_N`` on the free variables.
+def lagrange_multipliers(S: np.ndarray, G: np.ndarray, N: int,
+                         free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """lambda (n,) and mu (k,) >= 0 with ``N e_dt + S_F^T lambda + G_F^T mu`` least in
+    norm over the free set F (bounded least squares).
 
-    ``jacobian(p)`` returns S at p (exact, analytic; the solver holds the substep count
-    at p's, as S changes with it). Column j is
-    ``(S(p + h e_j) - S(p))^T lambda / h`` with ``h = rel_step max(1, width_j)``: one
-    linearisation per free variable, truncation error O(h). Symmetrised."""
+    S (n, N m + 1); G (k, N m + 1), the rows ``g(p) <= 0`` that may bind. Without rows
+    it is :func:`terminal_multipliers`."""
+    if G.shape[0] == 0:
+        return terminal_multipliers(S, N, free), np.zeros(0)
+    from scipy.optimize import lsq_linear
+
+    n, k = S.shape[0], G.shape[0]
+    g = np.zeros(S.shape[1])
+    g[-1] = N
+    A = np.hstack((S[:, free].T, G[:, free].T))
+    lb = np.concatenate((np.full(n, -np.inf), np.zeros(k)))
+    x = lsq_linear(A, -g[free], bounds=(lb, np.full(n + k, np.inf))).x
+    return x[:n], x[n:]
+
+
+def lagrangian_hessian(jacobian: Callable[[np.ndarray], object], p: np.ndarray,
+                       S: np.ndarray, lam: np.ndarray, free: np.ndarray,
+                       widths: np.ndarray, rel_step: float = 1e-6,
+                       G: np.ndarray | None = None, mu: np.ndarray | None = None) -> np.ndarray:
+    """H (|F|, |F|): the Hessian of ``lambda^T x_N + mu^T g`` on the free variables.
+
+    ``jacobian(p)`` returns S at p, or with rows ``(S, G)`` (exact, analytic; the solver
+    holds the substep count at p's, as S changes with it). Column j is
+    ``((S(p + h e_j) - S(p))^T lambda + (G(p + h e_j) - G(p))^T mu) / h`` with
+    ``h = rel_step max(1, width_j)``: one linearisation per free variable, truncation
+    error O(h). Symmetrised."""
     H = np.empty((free.size, free.size))
     for a, j in enumerate(free):
         h = rel_step * max(1.0, float(widths[j]))
         q = p.copy()
         q[j] += h
-        H[:, a] = (jacobian(q)[:, free] - S[:, free]).T @ lam / h
+        if G is None:
+            Sq = jacobian(q)
+            H[:, a] = (Sq[:, free] - S[:, free]).T @ lam / h
+        else:
+            Sq, Gq = jacobian(q)
+            H[:, a] = ((Sq[:, free] - S[:, free]).T @ lam
+                       + (Gq[:, free] - G[:, free]).T @ mu) / h
     return 0.5 * (H + H.T)
 
 
@@ -77,20 +112,43 @@ class NewtonStep:
 
 def newton_step(S: np.ndarray, residual: np.ndarray, N: int, H: np.ndarray,
                 free: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                floor: float, eps_abs: float = 1e-10, max_iter: int = 1000) -> NewtonStep:
-    """The SQP step on the free set: min N d_dt + d^T H d / 2, S_F d_F = -r, box.
+                floor: float, eps_abs: float = 1e-10, max_iter: int = 1000,
+                rows: tuple[np.ndarray, np.ndarray] | None = None, scale: float = 1.0,
+                tol: float = 5e-9) -> NewtonStep:
+    """The SQP step on the free set: min N d_dt + d^T H d / 2, S_F d_F = -r, box, and
+    with ``rows = (G, h)`` (G (k, N m + 1), h (k,)) also ``G_F d_F <= h``.
 
     ``lower``/``upper`` (N m + 1,) bound d itself (the variable bounds minus p). H's
-    eigenvalues below ``floor`` are raised to it."""
-    import proxsuite
-
+    eigenvalues below ``floor`` are raised to it. With rows the interior point solves it
+    (stopping once its certificate is within ``tol * scale``, ``scale`` the size of J)
+    and ``solved`` says that the rows and the terminal equality hold within 1e-7;
+    without, proxsuite's status."""
     nv = S.shape[1]
     w, V = np.linalg.eigh(H)
-    Hc = (V * np.maximum(w, floor)) @ V.T
     g = np.zeros(free.size)
     if free.size and free[-1] == nv - 1:
         g[-1] = N
     Sf = S[:, free]
+    if rows is not None:
+        from .interior_point import solve_qp
+
+        # 1/2 d^T V max(w, floor) V^T d written as |C d|^2 / 2 + (floor / 2) |d|^2, the
+        # interior point's (r + S x)^T W (r + S x) + eps |x|^2 with r = 0 and W = 1/2
+        C = np.sqrt(np.maximum(w - floor, 0.0))[:, None] * V.T
+        G, h = rows
+        res = solve_qp(C, np.zeros(free.size), np.full(free.size, 0.5), N, 0.5 * floor,
+                       lower[free], upper[free], G=G[:, free], h=h, E=Sf,
+                       e=-np.asarray(residual, float), scale=scale, tol=tol, cost=g)
+        d = np.zeros(nv)
+        # the step is judged by J alone, as without rows: a feasible answer is taken
+        # even where the certificate stops short of tol (the line search decides)
+        solved = bool(res.infeasibility <= 1e-7 and np.all(np.isfinite(res.x)))
+        if solved:
+            d[free] = res.x
+        return NewtonStep(d, solved)
+    import proxsuite
+
+    Hc = (V * np.maximum(w, floor)) @ V.T
     qp = proxsuite.proxqp.dense.QP(free.size, Sf.shape[0], 0, box_constraints=True)
     qp.settings.eps_abs = eps_abs
     qp.settings.max_iter = max_iter

@@ -18,7 +18,7 @@ import tocopt
 from tocopt.methods.newton import (free_variables, lagrangian_hessian, newton_due, newton_step,
                                    terminal_multipliers)
 
-from fixtures import TWO_LINK_URDF
+from fixtures import TWO_LINK_URDF, second_differences
 
 
 @pytest.fixture(scope="module")
@@ -54,15 +54,7 @@ def test_lagrangian_hessian_against_second_differences_of_the_rollout(problem):
     def phi(q):
         return float(lam @ _final_state(problem, q))
 
-    H_fd = np.empty_like(H)
-    for a, i in enumerate(free):
-        for b, j in enumerate(free):
-            hi = 1e-3 * (1e-2 if i == p.size - 1 else 1.0)
-            hj = 1e-3 * (1e-2 if j == p.size - 1 else 1.0)
-            ei, ej = np.zeros_like(p), np.zeros_like(p)
-            ei[i], ej[j] = hi, hj
-            H_fd[a, b] = (phi(p + ei + ej) - phi(p + ei - ej) - phi(p - ei + ej)
-                          + phi(p - ei - ej)) / (4 * hi * hj)
+    H_fd = second_differences(phi, p, free, [1e-5 if i == p.size - 1 else 1e-3 for i in free])
     scale = np.abs(H_fd).max()
     assert scale > 1e-3  # a curvature worth checking
     assert np.abs(H - H_fd).max() < 1e-4 * scale
