@@ -273,7 +273,8 @@ class ConstraintSet:
         samples, rows : ndarray of int, shape (k,)
             Substep index (1 .. N S) and row of each sample.
         X_sub : ndarray, shape (N S + 1, n), optional
-            The substep states at (U, dt, S); rolled out if not given.
+            The substep states at (U, dt, S); otherwise those of the substep
+            linearisation (or of a substep rollout, with ``G_sub``).
         G_sub : ndarray, shape (N S, n + m + 1, n + m + 1), optional
             The substep Jacobians that :func:`tocopt.integration.linearize` keeps.
 
@@ -287,9 +288,7 @@ class ConstraintSet:
         nv = N * m + 1
         samples = np.asarray(samples, dtype=np.intp)
         tmax = N * S if final else int(samples.max(initial=0))
-        if X_sub is None:
-            X_sub = _substep_rollout(problem.workspace().dynamics, np.array(problem.x0), U, dt, S)
-        n = X_sub.shape[1]
+        n = problem.n
         if tmax == 0:
             return np.zeros((samples.size, nv)), None
         if G_sub is not None:
@@ -297,9 +296,14 @@ class ConstraintSet:
         else:
             kmax = (tmax - 1) // S + 1  # intervals touched
             dyn = problem.workspace().dynamics
-            _, A, B, c = _linearize(dyn, np.array(problem.x0),
-                                    np.repeat(U[:kmax], S, axis=0), dt / S, 1)
+            # one substep per interval of width dt / S: its states are the substep states
+            X_lin, A, B, c = _linearize(dyn, np.array(problem.x0),
+                                        np.repeat(U[:kmax], S, axis=0), dt / S, 1)
             c = c / S  # d/dh with h = dt / S  ->  d/d dt
+            if X_sub is None:
+                X_sub = X_lin
+        if X_sub is None:
+            X_sub = _substep_rollout(problem.workspace().dynamics, np.array(problem.x0), U, dt, S)
         need = np.zeros(tmax + 1, dtype=bool)
         need[samples] = True
         sens = {}
