@@ -344,8 +344,7 @@ class _Solver:
             H = lagrangian_hessian(jacobian, current.p, S_at_p, lam, free, hi - lo)
             rows = None
         step = newton_step(S, current.residual, self.N, H, free, lo - current.p, hi - current.p,
-                           floor=2.0 * gn.eps, eps_abs=gn.qp_eps_abs, rows=rows,
-                           scale=max(1.0, abs(current.J)))
+                           floor=2.0 * gn.eps, rows=rows, scale=max(1.0, abs(current.J)))
         if not step.solved:
             return None
         alpha = 1.0

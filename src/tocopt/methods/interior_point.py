@@ -547,7 +547,12 @@ def _solve_qp(
             rhs = t1 / s1 - t2 / s2 - grad - Ef.T @ nu - Gf.T @ ((t3 + z3 * rg) / s3)
             base = msolve(rhs)
             if ne:
-                dnu = np.linalg.solve(K, Ef @ base + re)
+                try:
+                    dnu = np.linalg.solve(K, Ef @ base + re)
+                except np.linalg.LinAlgError:
+                    # dependent equality rows (a terminal condition on fewer free
+                    # variables than states): the least-squares multiplier step
+                    dnu = np.linalg.lstsq(K, Ef @ base + re, rcond=None)[0]
                 dx = base - MinvEt @ dnu
             else:
                 dnu = np.zeros(0)

@@ -19,10 +19,10 @@ Gauss-Newton steps put them), and on those
 - H is the Hessian of the Lagrangian ``lambda^T x_N(p) + mu^T g(p)``: forward differences
   of the exact ``S^T lambda + G^T mu`` along each free variable, one linearisation each;
 - H's eigenvalues are raised to at least ``2 eps`` (the Gauss-Newton QP's own floor), so
-  the QP is convex. Without rows proxsuite (dense, box constraints) solves it; with rows
-  the interior point of :mod:`tocopt.methods.interior_point`, with its certificate
-  (proxsuite reported those QPs primal infeasible where they are not: on the UR5 move
-  ``ur5-random-04`` of the benchmark suite with joint limits, 7 of 7).
+  the QP is convex; the interior point of :mod:`tocopt.methods.interior_point` solves
+  it, with its certificate. (proxsuite dense did not solve 24 of the 213 such QPs of a
+  run of the benchmark suite, and called those with rows primal infeasible where they
+  are not: 7 of 7 on the UR5 move ``ur5-random-04`` with its joint limits.)
 
 The solver tries it where Gauss-Newton steps keep being cut (:func:`newton_due`) and
 keeps it only if J (with the path constraints' violation priced in) falls. Every
@@ -111,59 +111,37 @@ class NewtonStep:
 
 
 def newton_step(S: np.ndarray, residual: np.ndarray, N: int, H: np.ndarray,
-                free: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                floor: float, eps_abs: float = 1e-10, max_iter: int = 1000,
+                free: np.ndarray, lower: np.ndarray, upper: np.ndarray, floor: float,
                 rows: tuple[np.ndarray, np.ndarray] | None = None, scale: float = 1.0,
                 tol: float = 5e-9) -> NewtonStep:
     """The SQP step on the free set: min N d_dt + d^T H d / 2, S_F d_F = -r, box, and
     with ``rows = (G, h)`` (G (k, N m + 1), h (k,)) also ``G_F d_F <= h``.
 
     ``lower``/``upper`` (N m + 1,) bound d itself (the variable bounds minus p). H's
-    eigenvalues below ``floor`` are raised to it. With rows the interior point solves it
-    (stopping once its certificate is within ``tol * scale``, ``scale`` the size of J)
-    and ``solved`` says that the rows and the terminal equality hold within 1e-7;
-    without, proxsuite's status."""
+    eigenvalues below ``floor`` are raised to it. The interior point of
+    :mod:`tocopt.methods.interior_point` solves it, stopping once its certificate is
+    within ``tol * scale`` (``scale``: the size of J); ``solved`` says that the terminal
+    equality and the rows hold within 1e-7. The step is judged by J alone, so a feasible
+    answer is taken even where the certificate stops short of tol."""
+    from .interior_point import solve_qp
+
     nv = S.shape[1]
     w, V = np.linalg.eigh(H)
     g = np.zeros(free.size)
     if free.size and free[-1] == nv - 1:
         g[-1] = N
-    Sf = S[:, free]
-    if rows is not None:
-        from .interior_point import solve_qp
-
-        # 1/2 d^T V max(w, floor) V^T d written as |C d|^2 / 2 + (floor / 2) |d|^2, the
-        # interior point's (r + S x)^T W (r + S x) + eps |x|^2 with r = 0 and W = 1/2
-        C = np.sqrt(np.maximum(w - floor, 0.0))[:, None] * V.T
-        G, h = rows
-        res = solve_qp(C, np.zeros(free.size), np.full(free.size, 0.5), N, 0.5 * floor,
-                       lower[free], upper[free], G=G[:, free], h=h, E=Sf,
-                       e=-np.asarray(residual, float), scale=scale, tol=tol, cost=g)
-        d = np.zeros(nv)
-        # the step is judged by J alone, as without rows: a feasible answer is taken
-        # even where the certificate stops short of tol (the line search decides)
-        solved = bool(res.infeasibility <= 1e-7 and np.all(np.isfinite(res.x)))
-        if solved:
-            d[free] = res.x
-        return NewtonStep(d, solved)
-    import proxsuite
-
-    Hc = (V * np.maximum(w, floor)) @ V.T
-    qp = proxsuite.proxqp.dense.QP(free.size, Sf.shape[0], 0, box_constraints=True)
-    qp.settings.eps_abs = eps_abs
-    qp.settings.max_iter = max_iter
-    qp.settings.verbose = False
-    qp.init(Hc, g, Sf, -np.asarray(residual, float), None, None, None,
-            lower[free], upper[free])
-    qp.solve()
+    # 1/2 d^T V max(w, floor) V^T d written as |C d|^2 / 2 + (floor / 2) |d|^2: the
+    # interior point's (r + S x)^T W (r + S x) + eps |x|^2 with r = 0 and W = 1/2
+    C = np.sqrt(np.maximum(w - floor, 0.0))[:, None] * V.T
+    G, h = rows if rows is not None else (np.zeros((0, nv)), np.zeros(0))
+    res = solve_qp(C, np.zeros(free.size), np.full(free.size, 0.5), N, 0.5 * floor,
+                   lower[free], upper[free], G=G[:, free], h=h, E=S[:, free],
+                   e=-np.asarray(residual, float), scale=scale, tol=tol, cost=g)
     d = np.zeros(nv)
-    solved = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-    x = np.asarray(qp.results.x)
-    if solved and np.all(np.isfinite(x)):
-        d[free] = np.clip(x, lower[free], upper[free])
-    else:
-        solved = False
-    return NewtonStep(d, bool(solved))
+    solved = bool(res.infeasibility <= 1e-7 and np.all(np.isfinite(res.x)))
+    if solved:
+        d[free] = res.x
+    return NewtonStep(d, solved)
 
 
 def newton_due(alphas: Sequence[float], since_attempt: int, wait: int, cut: float,

@@ -89,7 +89,7 @@ def test_step_is_the_kkt_solution_when_no_bound_binds():
     nv, n, N = S.shape[1], S.shape[0], 5
     free = np.arange(nv)
     step = newton_step(S, r, N, H, free, np.full(nv, -1e3), np.full(nv, 1e3), floor=1e-12,
-                       eps_abs=1e-12)
+                       tol=1e-15)
     g = np.zeros(nv)
     g[-1] = N
     K = np.block([[H, S.T], [S, np.zeros((n, n))]])
@@ -103,7 +103,7 @@ def test_step_with_a_binding_bound_and_fixed_variables_against_slsqp():
     nv, N = S.shape[1], 5
     free = np.array([0, 1, 2, 4, 5, 6, 8])  # variables 3 and 7 stay
     lo, hi = np.full(nv, -0.05), np.full(nv, 0.05)
-    step = newton_step(S, r, N, H[np.ix_(free, free)], free, lo, hi, floor=1e-12, eps_abs=1e-12)
+    step = newton_step(S, r, N, H[np.ix_(free, free)], free, lo, hi, floor=1e-12, tol=1e-15)
     assert step.solved and np.all(step.d[[3, 7]] == 0.0)
 
     def f(x):
@@ -123,9 +123,9 @@ def test_eigenvalues_below_the_floor_are_raised():
     w, V = np.linalg.eigh(H)
     H_ind = (V * np.where(np.arange(nv) < 2, -1.0, w)) @ V.T  # two negative curvatures
     a = newton_step(S, r, 5, H_ind, np.arange(nv), np.full(nv, -1e3), np.full(nv, 1e3),
-                    floor=0.5, eps_abs=1e-12)
+                    floor=0.5, tol=1e-15)
     b = newton_step(S, r, 5, (V * np.where(np.arange(nv) < 2, 0.5, np.maximum(w, 0.5))) @ V.T,
-                    np.arange(nv), np.full(nv, -1e3), np.full(nv, 1e3), floor=0.0, eps_abs=1e-12)
+                    np.arange(nv), np.full(nv, -1e3), np.full(nv, 1e3), floor=0.0, tol=1e-15)
     assert a.solved and np.allclose(a.d, b.d, atol=1e-8)
 
 
