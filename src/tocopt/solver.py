@@ -42,7 +42,8 @@ from .methods.gradient import clip, projected_direction
 from .methods.linesearch import LineSearchResult, line_search, trust_region_alpha
 from .integration import final_state_jacobian
 from .methods.newton import (free_variables, lagrange_multipliers, lagrangian_hessian,
-                             newton_due, newton_step, terminal_multipliers)
+                             newton_due, newton_step, reweighted_hessian,
+                             terminal_multipliers)
 from .methods.objective import Evaluation, Objective
 from .methods.stopping import Action, Decision, StageState
 from .methods.switching import SwitchingRule
@@ -217,6 +218,8 @@ class _Solver:
         self._gn_alphas: list[float] = []  # this stage's Gauss-Newton alphas (newton_due)
         self._since_newton = 0
         self._newton_wait = settings.gauss_newton.newton_wait
+        # (key, iteration, differences) of the last Newton step's Hessian (_cached_hessian)
+        self._nt_differences = None
         self._stationary = False
         self._stalled = False  # the last stage was ended by stopping.stage_stalled
         self._check_qp: GaussNewtonQP | None = None
@@ -325,11 +328,18 @@ class _Solver:
 
             S_at_p, G_near = jacobians(current.p)
             lam, mu = lagrange_multipliers(S_at_p, G_near, self.N, free)
-            H = lagrangian_hessian(jacobians, current.p, S_at_p, lam, free, hi - lo,
-                                   G=G_near, mu=mu)
+            key = (free.tobytes(), n_sub, samples.tobytes(), which.tobytes())
+            H = self._cached_hessian(key, lam, mu)
+            if H is None:
+                keep = {}
+                H = lagrangian_hessian(jacobians, current.p, S_at_p, lam, free, hi - lo,
+                                       G=G_near, mu=mu, keep=keep)
+                self._nt_differences = (key, self.iteration, keep)
             rows = (clin.G, -clin.g)
         else:
             lam = terminal_multipliers(S, self.N, free)
+            mu = None
+            key = (free.tobytes(), n_sub)
 
             def jacobian(q):
                 U, dt = obj.unpack(q)
@@ -339,21 +349,38 @@ class _Solver:
 
             # the differences are taken against the same analytic S at p: the iterate's
             # own S is that one unless the problem asks for perturbation Jacobians
-            analytic = JacobianMethod.parse(obj.jacobians, "jacobians") is JacobianMethod.ANALYTIC
-            S_at_p = S if analytic else jacobian(current.p)
-            H = lagrangian_hessian(jacobian, current.p, S_at_p, lam, free, hi - lo)
+            H = self._cached_hessian(key, lam, mu)
+            if H is None:
+                analytic = (JacobianMethod.parse(obj.jacobians, "jacobians")
+                            is JacobianMethod.ANALYTIC)
+                S_at_p = S if analytic else jacobian(current.p)
+                keep = {}
+                H = lagrangian_hessian(jacobian, current.p, S_at_p, lam, free, hi - lo,
+                                       keep=keep)
+                self._nt_differences = (key, self.iteration, keep)
             rows = None
         step = newton_step(S, current.residual, self.N, H, free, lo - current.p, hi - current.p,
                            floor=2.0 * gn.eps, rows=rows, scale=max(1.0, abs(current.J)))
-        if not step.solved:
-            return None
-        alpha = 1.0
-        for trial_no in range(1, 7):
-            trial = self.obj.evaluate(np.clip(current.p + alpha * step.d, lo, hi))
-            if trial.J < current.J:
-                return LineSearchResult(alpha, trial, trial_no, True), step.d
-            alpha *= 0.5
+        if step.solved:
+            alpha = 1.0
+            for trial_no in range(1, 7):
+                trial = self.obj.evaluate(np.clip(current.p + alpha * step.d, lo, hi))
+                if trial.J < current.J:
+                    return LineSearchResult(alpha, trial, trial_no, True), step.d
+                alpha *= 0.5
+        # not kept: the next try differences afresh
+        self._nt_differences = None
         return None
+
+    def _cached_hessian(self, key: tuple, lam: np.ndarray, mu: np.ndarray | None):
+        """H from the last Newton step's second differences, re-weighted by the current
+        multipliers, if that step had the same free set, substep count and rows and was
+        made at most ``GaussNewtonSettings.newton_reuse`` iterations ago; else None."""
+        cached = self._nt_differences
+        reuse = self.settings.gauss_newton.newton_reuse
+        if cached is None or cached[0] != key or self.iteration - cached[1] > reuse:
+            return None
+        return reweighted_hessian(cached[2]["S"], lam, cached[2]["G"], mu)
 
     def _rows(self, current: Evaluation) -> QPRows | None:
         """The path constraints' working set at ``current`` as QP rows ``G dp <= -g``."""

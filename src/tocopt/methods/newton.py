@@ -37,7 +37,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 __all__ = ["free_variables", "terminal_multipliers", "lagrange_multipliers",
-           "lagrangian_hessian", "newton_step", "newton_due", "NewtonStep"]
+           "lagrangian_hessian", "reweighted_hessian", "newton_step", "newton_due",
+           "NewtonStep"]
 
 
 def free_variables(p: np.ndarray, lower: np.ndarray, upper: np.ndarray, share: float) -> np.ndarray:
@@ -79,26 +80,42 @@ def lagrange_multipliers(S: np.ndarray, G: np.ndarray, N: int,
 def lagrangian_hessian(jacobian: Callable[[np.ndarray], object], p: np.ndarray,
                        S: np.ndarray, lam: np.ndarray, free: np.ndarray,
                        widths: np.ndarray, rel_step: float = 1e-6,
-                       G: np.ndarray | None = None, mu: np.ndarray | None = None) -> np.ndarray:
+                       G: np.ndarray | None = None, mu: np.ndarray | None = None,
+                       keep: dict | None = None) -> np.ndarray:
     """H (|F|, |F|): the Hessian of ``lambda^T x_N + mu^T g`` on the free variables.
 
     ``jacobian(p)`` returns S at p, or with rows ``(S, G)`` (exact, analytic; the solver
     holds the substep count at p's, as S changes with it). Column j is
     ``((S(p + h e_j) - S(p))^T lambda + (G(p + h e_j) - G(p))^T mu) / h`` with
     ``h = rel_step max(1, width_j)``: one linearisation per free variable, truncation
-    error O(h). Symmetrised."""
-    H = np.empty((free.size, free.size))
+    error O(h). Symmetrised. With ``keep`` (a dict) the differences themselves are
+    stored there (``keep["S"]`` (|F|, n, |F|), ``keep["G"]`` (|F|, k, |F|) or None), so
+    that :func:`reweighted_hessian` can give H for other multipliers without them."""
+    DS = np.empty((free.size, S.shape[0], free.size))
+    DG = None if G is None else np.empty((free.size, G.shape[0], free.size))
     for a, j in enumerate(free):
         h = rel_step * max(1.0, float(widths[j]))
         q = p.copy()
         q[j] += h
         if G is None:
             Sq = jacobian(q)
-            H[:, a] = (Sq[:, free] - S[:, free]).T @ lam / h
         else:
             Sq, Gq = jacobian(q)
-            H[:, a] = ((Sq[:, free] - S[:, free]).T @ lam
-                       + (Gq[:, free] - G[:, free]).T @ mu) / h
+            DG[a] = (Gq[:, free] - G[:, free]) / h
+        DS[a] = (Sq[:, free] - S[:, free]) / h
+    if keep is not None:
+        keep["S"], keep["G"] = DS, DG
+    return reweighted_hessian(DS, lam, DG, mu)
+
+
+def reweighted_hessian(DS: np.ndarray, lam: np.ndarray, DG: np.ndarray | None = None,
+                       mu: np.ndarray | None = None) -> np.ndarray:
+    """H from the differences :func:`lagrangian_hessian` keeps: column a is
+    ``DS[a]^T lambda + DG[a]^T mu``, symmetrised. Shapes: DS (|F|, n, |F|), lam (n,),
+    DG (|F|, k, |F|), mu (k,)."""
+    H = np.einsum("ain,i->na", DS, lam)
+    if DG is not None and DG.shape[1]:
+        H = H + np.einsum("akn,k->na", DG, mu)
     return 0.5 * (H + H.T)
 
 

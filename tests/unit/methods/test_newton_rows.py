@@ -3,7 +3,8 @@
 - the chained substep sensitivities at the end of the motion against the problem's own
   final-state Jacobian;
 - the Hessian of ``lambda^T x_N + mu^T g`` (forward differences of the exact S and G)
-  against second differences of the rollout and the constraint values alone;
+  against second differences of the rollout and the constraint values alone, and the
+  same differences re-weighted by other multipliers;
 - the multipliers against a case with known exact ones, and with a row whose
   multiplier would be negative;
 - the step with rows against scipy's SLSQP on the same QP.
@@ -19,7 +20,7 @@ import tocopt
 from tocopt.constraints import ConstraintSet
 from tocopt.integration import rollout
 from tocopt.methods.newton import (lagrange_multipliers, lagrangian_hessian, newton_step,
-                                   terminal_multipliers)
+                                   reweighted_hessian, terminal_multipliers)
 
 from fixtures import second_differences
 
@@ -90,9 +91,15 @@ def test_rows_hessian_against_second_differences_of_the_values(ur5_problem):
     assert scale > 1e-6  # a curvature worth checking
     assert np.abs(H - H_fd).max() < 1e-3 * scale
     # the rows' part matters: without mu the same comparison fails
+    keep = {}
     H_no = lagrangian_hessian(jacobians, p, S0, lam, free, problem.u_upper.max() * np.ones(p.size),
-                              rel_step=1e-8, G=G0, mu=np.zeros(4))
+                              rel_step=1e-8, G=G0, mu=np.zeros(4), keep=keep)
     assert np.abs(H_no - H_fd).max() > 1e-2 * scale
+    # the kept differences re-weighted by other multipliers are the Hessian of those
+    assert keep["S"].shape == (free.size, problem.n, free.size)
+    assert keep["G"].shape == (free.size, 4, free.size)
+    assert np.allclose(reweighted_hessian(keep["S"], lam, keep["G"], mu), H,
+                       rtol=0, atol=1e-12 * np.abs(H).max())
 
 
 def test_multipliers_recover_known_ones():
