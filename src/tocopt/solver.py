@@ -174,6 +174,10 @@ def _portfolio(problem, settings: SolverSettings, guesses) -> Solution:
                    initial_guess={**best.initial_guess, "start": name})
 
 
+#: the most second differences (doubles) a Newton step keeps for reuse (32 MB)
+_KEEP_MAX = 4_000_000
+
+
 class _Solver:
     """The run of one solve: scratch state, counters, history.
 
@@ -331,10 +335,12 @@ class _Solver:
             key = (free.tobytes(), n_sub, samples.tobytes(), which.tobytes())
             H = self._cached_hessian(key, lam, mu)
             if H is None:
-                keep = {}
+                # the rows' differences are kept for reuse only while they are small
+                # (|F|^2 k doubles: 141^2 x 600 on the Panda move would be 95 MB)
+                keep = {} if free.size ** 2 * max(1, which.size) <= _KEEP_MAX else None
                 H = lagrangian_hessian(jacobians, current.p, S_at_p, lam, free, hi - lo,
                                        G=G_near, mu=mu, keep=keep)
-                self._nt_differences = (key, self.iteration, keep)
+                self._nt_differences = (key, self.iteration, keep) if keep else None
             rows = (clin.G, -clin.g)
         else:
             lam = terminal_multipliers(S, self.N, free)
@@ -347,10 +353,11 @@ class _Solver:
                 _, A, B, c = dyn.linearize(x0, U, dt, n_sub)
                 return final_state_jacobian(A, B, c)
 
-            # the differences are taken against the same analytic S at p: the iterate's
-            # own S is that one unless the problem asks for perturbation Jacobians
             H = self._cached_hessian(key, lam, mu)
             if H is None:
+                # the differences are taken against the same analytic S at p: the
+                # iterate's own S is that one unless the problem asks for perturbation
+                # Jacobians
                 analytic = (JacobianMethod.parse(obj.jacobians, "jacobians")
                             is JacobianMethod.ANALYTIC)
                 S_at_p = S if analytic else jacobian(current.p)

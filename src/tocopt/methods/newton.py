@@ -91,21 +91,30 @@ def lagrangian_hessian(jacobian: Callable[[np.ndarray], object], p: np.ndarray,
     error O(h). Symmetrised. With ``keep`` (a dict) the differences themselves are
     stored there (``keep["S"]`` (|F|, n, |F|), ``keep["G"]`` (|F|, k, |F|) or None), so
     that :func:`reweighted_hessian` can give H for other multipliers without them."""
-    DS = np.empty((free.size, S.shape[0], free.size))
-    DG = None if G is None else np.empty((free.size, G.shape[0], free.size))
+    H = np.empty((free.size, free.size))
+    DS = DG = None
+    if keep is not None:
+        DS = np.empty((free.size, S.shape[0], free.size))
+        DG = None if G is None else np.empty((free.size, G.shape[0], free.size))
     for a, j in enumerate(free):
         h = rel_step * max(1.0, float(widths[j]))
         q = p.copy()
         q[j] += h
         if G is None:
-            Sq = jacobian(q)
+            dS = (jacobian(q)[:, free] - S[:, free]) / h
+            H[:, a] = dS.T @ lam
         else:
             Sq, Gq = jacobian(q)
-            DG[a] = (Gq[:, free] - G[:, free]) / h
-        DS[a] = (Sq[:, free] - S[:, free]) / h
+            dS = (Sq[:, free] - S[:, free]) / h
+            dG = (Gq[:, free] - G[:, free]) / h
+            H[:, a] = dS.T @ lam + dG.T @ mu
+            if DG is not None:
+                DG[a] = dG
+        if DS is not None:
+            DS[a] = dS
     if keep is not None:
         keep["S"], keep["G"] = DS, DG
-    return reweighted_hessian(DS, lam, DG, mu)
+    return 0.5 * (H + H.T)
 
 
 def reweighted_hessian(DS: np.ndarray, lam: np.ndarray, DG: np.ndarray | None = None,
