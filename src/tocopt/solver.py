@@ -318,34 +318,28 @@ class _Solver:
         n_sub = obj.problem.substeps(float(current.p[-1]))
         clin = current.clin
         if clin is not None and clin.G.shape[0]:
-            # S and the rows' G from one chain of substep Jacobians, at p and at each
-            # difference point, for the same samples
+            # the rows near binding bring their multipliers and curvature; their
+            # differences take S and G from one chain of substep Jacobians, at p and at
+            # each difference point, for the same samples
             near = clin.g > -10.0 * self.cs.tolerance[clin.rows]
             samples, which = clin.samples[near], clin.rows[near]
+            lam, mu = lagrange_multipliers(S, clin.G[near], self.N, free)
+            key = (free.tobytes(), n_sub, samples.tobytes(), which.tobytes())
+            rows = (clin.G, -clin.g)
 
-            def jacobians(q):
+            def jacobian(q):
                 U, dt = obj.unpack(q)
                 obj.linearizations += 1
                 Gq, Sq = self.cs.sample_jacobians(obj.problem, U, dt, n_sub, samples, which,
                                                   final=True)
                 return Sq, Gq
 
-            S_at_p, G_near = jacobians(current.p)
-            lam, mu = lagrange_multipliers(S_at_p, G_near, self.N, free)
-            key = (free.tobytes(), n_sub, samples.tobytes(), which.tobytes())
-            H = self._cached_hessian(key, lam, mu)
-            if H is None:
-                # the rows' differences are kept for reuse only while they are small
-                # (|F|^2 k doubles: 141^2 x 600 on the Panda move would be 95 MB)
-                keep = {} if free.size ** 2 * max(1, which.size) <= _KEEP_MAX else None
-                H = lagrangian_hessian(jacobians, current.p, S_at_p, lam, free, hi - lo,
-                                       G=G_near, mu=mu, keep=keep)
-                self._nt_differences = (key, self.iteration, keep) if keep else None
-            rows = (clin.G, -clin.g)
+            def base():
+                return jacobian(current.p)
         else:
-            lam = terminal_multipliers(S, self.N, free)
-            mu = None
+            lam, mu = terminal_multipliers(S, self.N, free), None
             key = (free.tobytes(), n_sub)
+            rows = None
 
             def jacobian(q):
                 U, dt = obj.unpack(q)
@@ -353,19 +347,24 @@ class _Solver:
                 _, A, B, c = dyn.linearize(x0, U, dt, n_sub)
                 return final_state_jacobian(A, B, c)
 
-            H = self._cached_hessian(key, lam, mu)
-            if H is None:
+            def base():
                 # the differences are taken against the same analytic S at p: the
                 # iterate's own S is that one unless the problem asks for perturbation
                 # Jacobians
                 analytic = (JacobianMethod.parse(obj.jacobians, "jacobians")
                             is JacobianMethod.ANALYTIC)
-                S_at_p = S if analytic else jacobian(current.p)
-                keep = {}
-                H = lagrangian_hessian(jacobian, current.p, S_at_p, lam, free, hi - lo,
-                                       keep=keep)
-                self._nt_differences = (key, self.iteration, keep)
-            rows = None
+                return (S if analytic else jacobian(current.p)), None
+
+        H = self._cached_hessian(key, lam, mu)
+        if H is None:
+            S_at_p, G_near = base()
+            # the differences are kept for reuse only while they are small (|F|^2 (n + k)
+            # doubles: 141^2 x 600 rows on the Panda move would be 95 MB)
+            k = 0 if G_near is None else G_near.shape[0]
+            keep = {} if free.size ** 2 * (S.shape[0] + k) <= _KEEP_MAX else None
+            H = lagrangian_hessian(jacobian, current.p, S_at_p, lam, free, hi - lo,
+                                   G=G_near, mu=mu, keep=keep)
+            self._nt_differences = (key, self.iteration, keep) if keep is not None else None
         step = newton_step(S, current.residual, self.N, H, free, lo - current.p, hi - current.p,
                            floor=2.0 * gn.eps, rows=rows, scale=max(1.0, abs(current.J)))
         if step.solved:

@@ -130,7 +130,8 @@ def reweighted_hessian(DS: np.ndarray, lam: np.ndarray, DG: np.ndarray | None = 
 
 @dataclass(frozen=True)
 class NewtonStep:
-    """d (N m + 1,), zero off the free set; ``solved``: proxsuite's status."""
+    """d (N m + 1,), zero off the free set; ``solved``: the interior point's answer meets
+    the terminal equality and the rows (see :func:`newton_step`)."""
 
     d: np.ndarray
     solved: bool
