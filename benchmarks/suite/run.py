@@ -10,7 +10,8 @@ iterations). Printed:
   its ratio to IPOPT's (IPOPT's single solve from the ``interpolated`` start, recorded by
   make_reference.py);
 - per solver: the share converged, the share within 0.1 % of the best-known t_f (below it
-  counts as within), iterations (median, 90th percentile, max), wall and CPU time, the
+  counts as within), iterations (median, 90th percentile, max: the kept start's, and
+  over all starts where a start was abandoned for a restart), wall and CPU time, the
   per-problem time ratio to IPOPT (median, 90th percentile);
 - how the misses fail: at the iteration limit, stalled or unreachable, or converged at a
   local optimum above the best-known t_f.
@@ -61,7 +62,10 @@ def solve_one(spec: dict, solver: str, paper_cap: int) -> dict:
     wall, cpu = time.perf_counter() - t, time.process_time() - c
     return dict(id=spec["id"], solver=solver, t_final=float(sol.t_final), dt=float(sol.dt),
                 status=sol.status.value, iterations=int(sol.iterations), wall=wall, cpu=cpu,
-                final_state_error=float(sol.final_state_error.max))
+                final_state_error=float(sol.final_state_error.max),
+                # every start's iterations (an abandoned start and its restart both count)
+                iterations_all=int(sum(r.iterations for r in sol.starts) or sol.iterations),
+                starts=[r.to_dict() for r in sol.starts])
 
 
 def _job(args):
@@ -246,6 +250,8 @@ def main(argv=None) -> int:
         conv = np.array([r["status"] == "converged" for r in rs])
         within = np.array([gap(r["t_final"], b) <= WITHIN for r, b in zip(rs, best)])
         its = np.array([r["iterations"] for r in rs])
+        its_all = np.array([r.get("iterations_all", r["iterations"]) for r in rs])
+        restarted = sum(1 for r in rs if any(x.get("abandoned") for x in r.get("starts", ())))
         cpu = np.array([r["cpu"] for r in rs])
         wall = np.array([r["wall"] for r in rs])
         ratio = np.array([r["cpu"] / ipopt_entry(refs[p["id"]])["cpu"] for r, p in zip(rs, problems)])
@@ -260,6 +266,8 @@ def main(argv=None) -> int:
             converged=int(conv.sum()), within=int(within.sum()),
             converged_and_within=int((conv & within).sum()), n=n,
             iterations=[float(np.median(its)), pct(its, 90), int(its.max())],
+            iterations_all=[float(np.median(its_all)), pct(its_all, 90), int(its_all.max())],
+            restarted=restarted,
             cpu_median=float(np.median(cpu)), cpu_total=float(cpu.sum()),
             wall_median=float(np.median(wall)), wall_total=float(wall.sum()),
             ratio_median=float(np.median(ratio)), ratio_p90=pct(ratio, 90),
@@ -273,7 +281,11 @@ def main(argv=None) -> int:
               f"of best-known {m['within']}/{n} ({100 * m['within'] / n:.0f} %); both "
               f"{m['converged_and_within']}/{n}")
         print(f"  iterations median {m['iterations'][0]:.0f}, 90th pct {m['iterations'][1]:.0f}, "
-              f"max {m['iterations'][2]}")
+              f"max {m['iterations'][2]} (the kept start's)")
+        if m["restarted"]:
+            print(f"  restarted after an abandoned start: {m['restarted']}; iterations over all "
+                  f"starts median {m['iterations_all'][0]:.0f}, 90th pct "
+                  f"{m['iterations_all'][1]:.0f}, max {m['iterations_all'][2]}")
         print(f"  CPU time median {m['cpu_median']:.2f} s, total {m['cpu_total']:.1f} s; wall median "
               f"{m['wall_median']:.2f} s, total {m['wall_total']:.1f} s")
         print(f"  time / IPOPT's per problem: median {m['ratio_median']:.3f}, 90th pct "

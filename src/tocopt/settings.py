@@ -304,6 +304,22 @@ class SolverSettings:
         kept: a count k takes the first k of ``paper, random:1, bang-bang, random:2,
         ...``; or names (``interpolated`` only by name). 1 (default): the paper's start only. Every extra
         start is one more whole solve.
+    restarts : tuple of str
+        Starts to go on from, in order, when a start is abandoned (``abandon_after``);
+        names as for ``starts`` (``'bang-bang'`` is skipped for an ODESystem). None on
+        a problem with path constraints (joint limits, clearance), which the generators
+        ignore (:func:`tocopt.starts.restart_names`). Default ``('bang-bang',)``; ``()``:
+        never restart.
+    abandon_after : int
+        A start whose fixed-step final state is, after this many iterations of its first
+        penalty stage, still farther from the goal than ``gauss_newton.newton_reach``
+        times the tolerance in some state is abandoned when there is another start to
+        try (a later one of ``starts`` or of ``restarts``). If no start converges, the
+        abandoned one with the smallest J is resumed from its iterate to the iteration
+        limit (a start that was slow but on its way still converges, at the cost of the
+        restarts' iterations). Of the 52 torque-bounded suite problems, every one that
+        converged came within that distance in at most 78 iterations; of 24 fresh moves,
+        two came later and converged after being resumed. Default 100; 0: never abandon.
     """
 
     method: Literal["switching", "cg", "gn"] = "switching"
@@ -324,6 +340,8 @@ class SolverSettings:
     jacobians: str | None = None
     starts: Any = 1
     blas_threads: int | None = 1
+    restarts: tuple = ("bang-bang",)
+    abandon_after: int = 100
 
     def __getstate__(self) -> dict:
         """The fields, the callback included if the standard pickler can take it.
@@ -359,6 +377,8 @@ class SolverSettings:
             gauss_newton=GaussNewtonSettings(eps=1e-3, newton_wait=0),
             switching=SwitchingSettings(ftol=0.0, stall_window=0),
             restart_with_cg=True,
+            restarts=(),
+            abandon_after=0,
         )
         return replace(base, **changes)
 
@@ -485,6 +505,12 @@ class SolverSettings:
         from .starts import check_spec
 
         check_spec(self.starts)
+        whole(self.abandon_after, "abandon_after", 0)
+        if isinstance(self.restarts, str) or not isinstance(self.restarts, (tuple, list)):
+            raise InputError(f"restarts must be a tuple of start names (() for none), got "
+                             f"{self.restarts!r}")
+        if self.restarts:
+            check_spec(tuple(self.restarts))
         if self.jacobians is not None:
             JacobianMethod.parse(self.jacobians, "jacobians (None: the problem's)")
 
@@ -504,6 +530,7 @@ class SolverSettings:
             d["jacobians"] = str(d["jacobians"])
         st = d["starts"]
         d["starts"] = int(st) if isinstance(st, (int, np.integer)) else [str(x) for x in st]
+        d["restarts"] = [str(x) for x in d["restarts"]]
         q = d["penalty"]["q_initial"]
         if isinstance(q, np.ndarray):
             d["penalty"]["q_initial"] = q.tolist()

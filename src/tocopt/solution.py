@@ -142,6 +142,9 @@ class StartRecord:
     iterations : int
     wall_time : float
         [s].
+    abandoned : bool
+        Given up far from the goal for another start (``SolverSettings.abandon_after``);
+        its status is then ``stalled``.
     """
 
     name: str
@@ -149,6 +152,7 @@ class StartRecord:
     t_final: float
     iterations: int
     wall_time: float
+    abandoned: bool = False
 
     @property
     def converged(self) -> bool:
@@ -156,12 +160,13 @@ class StartRecord:
 
     def to_dict(self) -> dict:
         return {"name": self.name, "status": self.status.value, "t_final": float(self.t_final),
-                "iterations": int(self.iterations), "wall_time": float(self.wall_time)}
+                "iterations": int(self.iterations), "wall_time": float(self.wall_time),
+                "abandoned": bool(self.abandoned)}
 
     @classmethod
     def from_dict(cls, d: dict) -> "StartRecord":
         return cls(str(d["name"]), Status(d["status"]), float(d["t_final"]),
-                   int(d["iterations"]), float(d["wall_time"]))
+                   int(d["iterations"]), float(d["wall_time"]), bool(d.get("abandoned", False)))
 
 
 def distinct_optima(times, rtol: float = AGREE_RTOL) -> tuple[float, ...]:
@@ -332,11 +337,13 @@ class Solution:
         text = (f"\nbest of {len(self.starts)} starts; "
                 + (f"{k} distinct local optim{'um' if k == 1 else 'a'}: {listing}" if k
                    else "none converged"))
-        failed = sum(1 for r in self.starts if not r.converged)
+        failed = sum(1 for r in self.starts if not r.converged and not r.abandoned)
         chosen = self.initial_guess.get("start")
         text += (f"\n{self.starts_agreed} of {len(self.starts)} starts agree on the best"
                  + (f" (kept: {chosen})" if chosen else "")
                  + (f"; {failed} did not converge" if failed else "")
+                 + "".join(f"; {r.name} abandoned far from the goal after {r.iterations} "
+                           "iterations" for r in self.starts if r.abandoned)
                  + f"; iterations over all starts: {sum(r.iterations for r in self.starts)}")
         return text
 

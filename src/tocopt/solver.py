@@ -122,7 +122,9 @@ def solve(
     settings.validate(problem.n)
     spec = settings.starts if starts is None else starts
     names = _starts.resolve(spec, problem)
-    if len(names) == 1 and (names[0] == "paper" or initial_guess is not None):
+    restarts = _starts.restart_names(settings.restarts, problem, exclude=names)
+    if len(names) == 1 and (names[0] == "paper" or initial_guess is not None) and (
+            not restarts or settings.abandon_after == 0):
         U0, dt0 = _check_guess(problem, initial_guess)
         with _thread_pools(settings.blas_threads):
             return _Solver(problem, settings).run(U0, dt0)
@@ -133,8 +135,10 @@ def solve(
         names = tuple(n for n in names if n != "paper") or names[1:]
     guesses += [(name, _check_guess(problem, _starts.make_start(problem, name)))
                 for name in names]
+    # the restarts are built only when one is needed (their names are checked already)
+    spare = [name for name in restarts if name not in {g[0] for g in guesses}]
     with _thread_pools(settings.blas_threads):
-        return _portfolio(problem, settings, guesses)
+        return _portfolio(problem, settings, guesses, spare)
 
 
 def _thread_pools(threads: int | None):
@@ -145,31 +149,62 @@ def _thread_pools(threads: int | None):
     return threadpool_limits(limits=int(threads))
 
 
-def _portfolio(problem, settings: SolverSettings, guesses) -> Solution:
-    """Run one whole solve from each ``(name, (U, dt))`` in turn; keep the best.
+def _portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solution:
+    """Run one whole solve from each ``(name, (U, dt))`` of ``guesses`` in turn; keep the
+    best. ``spare``: the names of the restarts.
+
+    A start still far from the goal after ``settings.abandon_after`` iterations is
+    abandoned unless it is the only one (:func:`stopping.far_from_goal`); each
+    abandonment queues the next of ``spare`` (the restarts). If no start converged, the
+    abandoned one with the smallest J is resumed from its iterate, its iterations
+    counting on, to the iteration limit.
 
     Best: the converged start with the smallest t_f; if none converged, the one whose
-    re-simulated final state is nearest the goal. The starts run one after another (a
-    process pool would need the problem to pickle); an interrupt ends the remaining ones,
-    and the best of those that ran is returned.
+    re-simulated final state is nearest the goal. A lone start that ran to its end is
+    returned as it is (no records). The starts run one after another (a process pool
+    would need the problem to pickle); an interrupt ends the remaining ones, and the best
+    of those that ran is returned.
     """
     t0 = time.perf_counter()
-    runs: list[tuple[str, Solution]] = []
-    for name, (U0, dt0) in guesses:
-        sol = _Solver(problem, settings).run(U0, dt0)
-        runs.append((name, sol))
-        log.info("start %s: %s, t_f %.6f s, %d iterations", name, sol.status.value,
-                 sol.t_final, sol.iterations)
+    queue, spare = list(guesses), list(spare)
+    runs: list[tuple[str, Solution, bool]] = []  # (name, solution, abandoned)
+    while queue:
+        name, (U0, dt0) = queue.pop(0)
+        # a lone start is never abandoned: there would be nothing else to try
+        after = settings.abandon_after if (queue or spare or runs) else 0
+        solver = _Solver(problem, settings, abandon_after=after)
+        sol = solver.run(U0, dt0)
+        runs.append((name, sol, solver._abandoned))
+        log.info("start %s: %s, t_f %.6f s, %d iterations%s", name, sol.status.value,
+                 sol.t_final, sol.iterations, " (abandoned)" if solver._abandoned else "")
         if sol.status is Status.INTERRUPTED:
             break
-    records = tuple(StartRecord(name, s.status, s.t_final, s.iterations, s.wall_time)
-                    for name, s in runs)
+        if solver._abandoned and spare:
+            name = spare.pop(0)
+            queue.append((name, _check_guess(problem, _starts.make_start(problem, name))))
+    interrupted = runs[-1][1].status is Status.INTERRUPTED
+    left = [i for i, (_, s, gone) in enumerate(runs) if gone]
+    if left and not interrupted and not any(s.converged for _, s, _ in runs):
+        i = min(left, key=lambda j: runs[j][1].history[-1].J)
+        name, prev, _ = runs[i]
+        log.info("no start converged: resuming %s from its iterate", name)
+        sol = _Solver(problem, settings, history=prev.history).run(prev.controls, prev.dt)
+        sol = replace(sol, initial_guess=prev.initial_guess,
+                      rollouts=prev.rollouts + sol.rollouts,
+                      linearizations=prev.linearizations + sol.linearizations,
+                      qp_counts={k: prev.qp_counts.get(k, 0) + sol.qp_counts.get(k, 0)
+                                 for k in {**prev.qp_counts, **sol.qp_counts}})
+        runs[i] = (name, sol, False)
+    if len(runs) == 1:
+        return runs[0][1]
+    records = tuple(StartRecord(name, s.status, s.t_final, s.iterations, s.wall_time, gone)
+                    for name, s, gone in runs)
 
     def key(item):
-        _, s = item
+        _, s, _ = item
         return (0, s.t_final) if s.converged else (1, s.final_state_error.max, s.t_final)
 
-    name, best = min(runs, key=key)
+    name, best, _ = min(runs, key=key)
     return replace(best, starts=records, wall_time=time.perf_counter() - t0,
                    initial_guess={**best.initial_guess, "start": name})
 
@@ -185,9 +220,16 @@ class _Solver:
     :meth:`_accept` sets it.
     """
 
-    def __init__(self, problem: TimeOptimalProblem, settings: SolverSettings) -> None:
+    def __init__(self, problem: TimeOptimalProblem, settings: SolverSettings,
+                 abandon_after: int = 0, history: tuple = ()) -> None:
+        """``abandon_after``: the iteration at which a start still far from the goal is
+        given up (:func:`stopping.far_from_goal`; 0: never). ``history``: the records of
+        an abandoned run of the same problem that this one resumes from its iterate (the
+        iterations go on counting from there, within the same ``max_iterations``)."""
         self.problem = problem
         self.settings = settings
+        self.abandon_after = int(abandon_after)
+        self._abandoned = False
         self.m = problem.m
         self.N = problem.N
         self.penalty = PenaltyContinuation(settings.penalty, problem.n)
@@ -204,8 +246,8 @@ class _Solver:
         self.du_max = settings.trust_region.du_fraction * umax
         self.ddt_max = settings.trust_region.ddt_max
         self.tr_box = np.concatenate((np.tile(self.du_max, self.N), [self.ddt_max]))
-        self.history: list[IterationRecord] = []
-        self.iteration = 0
+        self.history: list[IterationRecord] = list(history)
+        self.iteration = len(self.history)
         self.t_start = 0.0
         # Robots: positions [rad] then velocities [rad/s]. Other ODEs: every state is held
         # to the position tolerance.
@@ -537,6 +579,11 @@ class _Solver:
             if self.settings.callback is not None:
                 self.settings.callback(rec)
             J_stage.append(current.J)
+            if stopping.far_from_goal(self.iteration, stage, current.residual,
+                                      self.settings.gauss_newton.newton_reach * self.tol,
+                                      self.abandon_after):
+                self._abandoned = True
+                return current, False
             if (stopping.stage_stalled(J_stage, current.residual, self.tol,
                                        sw.stall_window, sw.stall_rtol)
                     or stopping.newton_landed(mode, ls.alpha, current.residual, self.tol)):
@@ -553,7 +600,8 @@ class _Solver:
 
     # ------------------------------------------------------------------ the solve
     def run(self, U0: np.ndarray, dt0: float) -> Solution:
-        self.t_start = time.perf_counter()
+        # a resumed run's records go on from the abandoned run's clock
+        self.t_start = time.perf_counter() - (self.history[-1].time if self.history else 0.0)
         self.guess = {"controls": U0.tolist(), "dt": float(dt0)}
         p0 = clip(self.obj.pack(U0, dt0), self.obj.lower, self.obj.upper)
         current = self._accept(self.obj.evaluate(p0))
@@ -563,6 +611,11 @@ class _Solver:
                 start_cg = stage == 0 or self.settings.restart_with_cg
                 current, terminated = self._stage(current, stage, start_cg)
                 current = self._accept(current)
+                if self._abandoned:
+                    decision = stopping.abandoned(
+                        self.iteration, current.residual,
+                        self.settings.gauss_newton.newton_reach * self.tol)
+                    break
                 decision, state = self._decide(current, terminated)
                 if decision.action is Action.STOP:
                     break

@@ -39,11 +39,14 @@ __all__ = [
     "random_start",
     "check_spec",
     "resolve",
+    "restart_names",
     "make_start",
 ]
 
 #: The named generators; ``"random"`` takes a seed (``"random:3"``).
 GENERATORS = ("paper", "interpolated", "bang-bang", "random")
+#: the generators that need a path in joint space (a robot problem)
+_ROBOT_ONLY = ("interpolated", "bang-bang")
 
 
 def paper_start(problem) -> tuple[np.ndarray, float]:
@@ -237,6 +240,27 @@ def resolve(spec, problem) -> tuple[str, ...]:
             seed = nxt
             used.add(seed)
         out.append(base if seed is None else f"{base}:{seed}")
+    return tuple(out)
+
+
+def restart_names(restarts, problem, exclude=()) -> tuple[str, ...]:
+    """The starts of ``SolverSettings.restarts`` that can follow an abandoned start on
+    ``problem``, in order: names as :func:`resolve` reads them, without those in
+    ``exclude`` (the starts already due) and, for an ODESystem, without the ones that need
+    a robot (``interpolated``, ``bang-bang``). None for a problem with path constraints
+    (joint limits, clearance): every generator but the paper's ignores them, and from a
+    start far outside them the constrained Gauss-Newton QPs are elastic and costly (a
+    joint-limited Panda move: 100 iterations from ``bang-bang`` took 140 s, and did not
+    reach the goal)."""
+    if not restarts or (problem.is_robot and problem.constraints()):
+        return ()
+    out = []
+    for name in resolve(tuple(restarts), problem):
+        if name in exclude or name in out:
+            continue
+        if _parse(name)[0] in _ROBOT_ONLY and not problem.is_robot:
+            continue
+        out.append(name)
     return tuple(out)
 
 

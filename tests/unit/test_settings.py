@@ -171,3 +171,18 @@ def test_newton_settings_reach_the_rule_and_are_validated(monkeypatch, small):
                        ({"newton_reuse": 2.5}, "newton_reuse must be a whole number")):
         with pytest.raises(tocopt.InputError, match=match):
             tocopt.solve(small, tocopt.SolverSettings(gauss_newton=GaussNewtonSettings(**bad)))
+
+
+def test_restart_settings_are_validated_and_recorded(small):
+    """abandon_after and restarts are refused before any work when they cannot work;
+    describe() records them as JSON; the paper preset never abandons a start."""
+    d = json.loads(json.dumps(tocopt.SolverSettings(restarts=("random:2", "bang-bang")).describe()))
+    assert d["restarts"] == ["random:2", "bang-bang"] and d["abandon_after"] == 100
+    paper = tocopt.SolverSettings.paper()
+    assert paper.abandon_after == 0 and paper.restarts == ()
+    for bad, match in (({"abandon_after": -1}, "abandon_after must be >= 0"),
+                       ({"abandon_after": 2.5}, "abandon_after must be a whole number"),
+                       ({"restarts": "bang-bang"}, "restarts must be a tuple of start names"),
+                       ({"restarts": ("zigzag",)}, "unknown start 'zigzag'")):
+        with pytest.raises(tocopt.InputError, match=match):
+            tocopt.solve(small, tocopt.SolverSettings(**bad))

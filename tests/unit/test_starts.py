@@ -120,3 +120,27 @@ def test_robot_starts_are_refused_for_an_ode_system():
     _within(problem, *starts.make_start(problem, "random:1"))
     with pytest.raises(tocopt.InputError, match="needs a robot"):
         starts.make_start(problem, "interpolated")
+
+
+def test_restart_names_skip_what_is_due_and_what_needs_a_robot(two_link):
+    free = tocopt.TimeOptimalProblem(two_link, [0, 0], [1.0, -0.5], N=10, state_limits=False)
+    assert starts.restart_names(("bang-bang", "random:1"), free) == ("bang-bang", "random:1")
+    assert starts.restart_names(("bang-bang", "random:1"), free,
+                                exclude=("paper", "random:1")) == ("bang-bang",)
+    assert starts.restart_names((), free) == ()
+    # an ODESystem: the generators that need a path in joint space are left out
+    ode = tocopt.ODESystem(
+        f=lambda x, u: np.array([x[1], u[0]]),
+        jacobian=lambda x, u: (np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]])),
+        state_dim=2, control_dim=1, control_lower=[-1.0], control_upper=[1.0],
+    )
+    p = tocopt.TimeOptimalProblem.from_states(ode, [0.0, 0.0], [1.0, 0.0], N=5)
+    assert starts.restart_names(("bang-bang", "interpolated", "random"), p) == ("random:1",)
+
+
+def test_no_restarts_where_path_constraints_hold(two_link):
+    free = tocopt.TimeOptimalProblem(two_link, [0, 0], [1.0, -0.5], N=10, state_limits=False)
+    held = tocopt.TimeOptimalProblem(two_link, [0, 0], [1.0, -0.5], N=10, state_limits=True)
+    assert held.constraints()  # the two-link URDF has joint ranges and speed limits
+    assert starts.restart_names(("bang-bang",), free) == ("bang-bang",)
+    assert starts.restart_names(("bang-bang",), held) == ()

@@ -39,6 +39,8 @@ __all__ = [
     "RESIMULATED_RESIDUAL",
     "GAUSS_NEWTON_GAIN",
     "PATH_LIMITS",
+    "abandoned",
+    "far_from_goal",
     "interrupted",
     "not_verified",
     "stage_stalled",
@@ -359,7 +361,36 @@ def newton_landed(method: str, alpha: float, residual: np.ndarray, tol: np.ndarr
     return method == "NT" and alpha >= 1.0 and bool(np.all(np.abs(residual) <= tol))
 
 
+def far_from_goal(iteration: int, stage: int, residual: np.ndarray, reach: np.ndarray,
+                  after: int) -> bool:
+    """Abandon this start for another one?
+
+    True at iteration ``after`` of the first penalty stage (``stage == 0``) when the
+    fixed-step final state is still farther than ``reach`` (per state) from the goal in
+    some state. Such starts stall: at Q = 1e4 the Gauss-Newton steps are cut to alpha ~
+    1e-3 for hundreds of iterations while the residual stays at 1e-2-0.5 (a point where
+    the linearised final state promises what the arm cannot give), whereas every
+    converged solve of the benchmark suite came that close within 78 iterations (the
+    solver resumes the best abandoned start if no other converges, so a late one is not
+    lost). ``after = 0``: never.
+    """
+    if after <= 0 or stage != 0 or iteration != after:
+        return False
+    return not bool(np.all(np.abs(residual) <= reach))
+
+
 # ------------------------------------------------------------------ other endings
+def abandoned(iteration: int, residual: np.ndarray, reach: np.ndarray) -> Decision:
+    """A start given up by :func:`far_from_goal`: its iterate is returned as stalled."""
+    i = int(np.argmax(np.abs(residual) / reach))
+    return Decision.stop(
+        Status.STALLED,
+        f"abandoned after {iteration} iterations: state {i} of the final state is still "
+        f"{abs(float(residual[i])):.3g} from the goal (more than {float(reach[i]):.3g}, "
+        f"newton_reach times its tolerance)",
+    )
+
+
 def interrupted() -> Decision:
     """Ctrl-C: the best iterate so far is returned."""
     return Decision.stop(Status.INTERRUPTED, "interrupted by the user; best iterate so far")

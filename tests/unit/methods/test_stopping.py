@@ -124,3 +124,18 @@ def test_a_rule_plugs_in_before_the_others():
 def test_no_rule_answering_is_an_error():
     with pytest.raises(ValueError):
         decide(state(), ())
+
+
+def test_a_start_is_abandoned_only_far_from_the_goal_at_its_iteration():
+    reach = np.full(4, 1e-2)
+    far = np.array([2e-2, 0.0, 0.0, 0.0])
+    near = np.array([9e-3, -9e-3, 0.0, 1e-3])
+    assert stopping.far_from_goal(100, 0, far, reach, 100)
+    assert not stopping.far_from_goal(100, 0, near, reach, 100)
+    assert not stopping.far_from_goal(99, 0, far, reach, 100)  # judged once, at `after`
+    assert not stopping.far_from_goal(101, 0, far, reach, 100)
+    assert not stopping.far_from_goal(100, 1, far, reach, 100)  # the first stage only
+    assert not stopping.far_from_goal(100, 0, far, reach, 0)  # 0: never
+    d = stopping.abandoned(100, far, reach)
+    assert d.action is Action.STOP and d.status is Status.STALLED
+    assert "abandoned after 100 iterations" in d.message and "0.02" in d.message

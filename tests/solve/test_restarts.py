@@ -1,0 +1,121 @@
+"""A start that stays far from the goal is abandoned for another one.
+
+The case: the benchmark suite's `panda-random-03` (the Panda, friction 0.1, a seeded
+random move; `benchmarks/suite/problems.json`). From the paper's start (u = 0,
+dt = dt_min) the final state is still 1.8e-2 from the goal after 100 iterations, and the
+solve then creeps to the iteration limit 0.3 % above the best-known t_f. That t_f,
+0.182877 s, is CasADi + IPOPT's, best of four starts none of which is tocopt's answer
+(`benchmarks/suite/reference.json`, written by `make_reference.py`).
+
+Restarts are made only on problems without path constraints (the start generators
+ignore them). The resumption of an abandoned start is checked on a frictionless planar
+two-link move, with SLSQP on the same discrete problem (the terminal state a hard
+equality, tests/_reference.py) as the independent optimum.
+"""
+
+from __future__ import annotations
+
+import json
+import numpy as np
+import pytest
+
+import tocopt
+from tocopt.examples import ROBOTS_DIR
+
+from _reference import direct_min_time
+from _status_check import dop853_final_state
+from fixtures import ROOT
+
+SUITE = ROOT / "benchmarks" / "suite"
+
+
+def _suite_problem(pid: str):
+    spec = next(p for p in json.loads((SUITE / "problems.json").read_text())["problems"]
+                if p["id"] == pid)
+    robot = tocopt.Robot.from_example_robot_data(spec["robot"]["example_robot_data"],
+                                                 friction=spec["friction"])
+    problem = tocopt.TimeOptimalProblem(robot, spec["q0"], spec["qf"], N=spec["N"],
+                                        dt_bounds=tuple(spec["dt_bounds"]),
+                                        state_limits=False)
+    best = json.loads((SUITE / "reference.json").read_text())["problems"][pid]["t_final"]
+    return problem, best
+
+
+@pytest.fixture(scope="module")
+def panda_move():
+    return _suite_problem("panda-random-03")
+
+
+@pytest.fixture(scope="module")
+def restarted(panda_move):
+    return tocopt.solve(panda_move[0])
+
+
+def test_the_paper_start_is_abandoned_and_the_restart_reaches_the_optimum(panda_move, restarted):
+    problem, best = panda_move
+    sol = restarted
+    assert sol.converged
+    # the best-known optimum, to 0.1 % (below it counts as reaching it)
+    assert sol.t_final <= best * (1 + 1e-3)
+    assert sol.t_final >= best * (1 - 1e-2)
+    # the final state by an integrator of its own (DOP853 on Pinocchio's ABA)
+    xN = dop853_final_state(problem.robot, problem.x0, sol.controls, sol.dt)
+    assert np.max(np.abs(xN - problem.xf)) <= 1e-4
+    first, second = sol.starts
+    assert (first.name, first.abandoned, first.status) == ("paper", True, tocopt.Status.STALLED)
+    assert first.iterations == tocopt.SolverSettings().abandon_after
+    assert (second.name, second.abandoned, second.converged) == ("bang-bang", False, True)
+    assert sol.initial_guess["start"] == "bang-bang"
+    assert sol.iterations == second.iterations == len(sol.history)
+    assert "paper abandoned far from the goal after 100 iterations" in sol.summary()
+
+
+def test_without_abandoning_the_paper_start_does_not_get_there(panda_move, restarted):
+    problem, best = panda_move
+    budget = restarted.starts[0].iterations + restarted.starts[1].iterations + 20
+    plain = tocopt.solve(problem, tocopt.SolverSettings(abandon_after=0,
+                                                        max_iterations=budget))
+    assert plain.status is tocopt.Status.MAX_ITERATIONS
+    assert plain.starts == ()
+    assert plain.t_final > best * (1 + 1e-3)
+
+
+@pytest.fixture(scope="module")
+def two_link():
+    arm = tocopt.Robot.from_urdf(ROBOTS_DIR / "two_link.urdf", friction=0.0)
+    # torque bounds only: on a problem with path constraints no restart is made
+    return tocopt.TimeOptimalProblem(arm, [0, 0], [1.0, -0.5], N=20, dt_bounds=(0.005, 0.15),
+                                     state_limits=False)
+
+
+def test_when_every_start_is_abandoned_the_nearest_is_resumed(two_link):
+    # abandoned after 2 iterations, both starts are still far from the goal there
+    settings = tocopt.SolverSettings(abandon_after=2, restarts=("random:1",))
+    sol = tocopt.solve(two_link, settings)
+    assert sol.converged
+    assert [r.name for r in sol.starts] == ["paper", "random:1"]
+    gone = [r for r in sol.starts if r.abandoned]
+    kept = [r for r in sol.starts if not r.abandoned]
+    assert len(gone) == 1 and gone[0].iterations == 2 and gone[0].status is tocopt.Status.STALLED
+    # the resumed start goes on counting from its abandoned iterate
+    assert len(kept) == 1 and kept[0].converged and kept[0].iterations == sol.iterations
+    assert [r.iteration for r in sol.history] == list(range(1, sol.iterations + 1))
+    assert sol.initial_guess["start"] == kept[0].name
+    # a local optimum of the exact problem: SLSQP started from it stays there
+    ref = direct_min_time(two_link, sol.controls, sol.dt)
+    assert ref.constraint_violation < 1e-8
+    assert ref.t_final == pytest.approx(sol.t_final, rel=1e-3)
+
+
+def test_a_lone_start_is_never_abandoned(two_link):
+    sol = tocopt.solve(two_link, tocopt.SolverSettings(abandon_after=2, restarts=()))
+    assert sol.converged and sol.starts == ()
+    assert sol.iterations > 2
+
+
+def test_no_restart_where_path_constraints_hold():
+    arm = tocopt.Robot.from_urdf(ROBOTS_DIR / "two_link.urdf", friction=0.0)
+    held = tocopt.TimeOptimalProblem(arm, [0, 0], [1.0, -0.5], N=20, dt_bounds=(0.005, 0.15))
+    assert held.constraints()
+    sol = tocopt.solve(held, tocopt.SolverSettings(abandon_after=2))
+    assert sol.starts == () and sol.iterations > 2
