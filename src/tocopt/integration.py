@@ -42,6 +42,7 @@ __all__ = [
     "robot_rollout",
     "robot_linearize",
     "final_state_jacobian",
+    "relinearized_final_state_jacobian",
     "costate_gradient",
     "perturbation_linearize",
     "resimulate",
@@ -618,6 +619,30 @@ def final_state_jacobian(A: np.ndarray, B: np.ndarray, c: np.ndarray) -> np.ndar
         phi = phi @ A[k]
     S[:, -1] = s_dt
     return S
+
+
+def relinearized_final_state_jacobian(dyn: Dynamics, base, U_base: np.ndarray, dt_base: float,
+                                      U: np.ndarray, dt: float, S: int) -> np.ndarray:
+    """S = dx_N / dp at (U, dt), reusing the linearisation ``base`` at (U_base, dt_base).
+
+    ``base``: an object with ``X`` (N + 1, n), ``A``, ``B``, ``c`` (as
+    :func:`linearize` returns them) at the same substep count S. The intervals before the
+    first one whose control differs from U_base are those of ``base`` (they see the same
+    state and inputs), so only the later ones are linearised again, from ``base.X[k]``;
+    a different dt changes every interval. One forward difference of S along u_k thus
+    costs (N - k) / N of a linearisation. Shapes as in :func:`final_state_jacobian`.
+    """
+    U = np.asarray(U, dtype=float)
+    rows = np.flatnonzero(np.any(U != U_base, axis=1))
+    k = 0 if (dt != dt_base or rows.size == 0) else int(rows[0])
+    if dt == dt_base and rows.size == 0:
+        return final_state_jacobian(base.A, base.B, base.c)
+    _, A, B, c = linearize(dyn, np.asarray(base.X[k]), U[k:], dt, S)
+    if k:
+        A = np.concatenate((base.A[:k], A))
+        B = np.concatenate((base.B[:k], B))
+        c = np.concatenate((base.c[:k], c))
+    return final_state_jacobian(A, B, c)
 
 
 def costate_gradient(

@@ -40,14 +40,14 @@ from .constraints.report import DENSE_POINTS
 from .methods.gauss_newton import GaussNewtonQP, QPRows, second_order_correction
 from .methods.gradient import clip, projected_direction
 from .methods.linesearch import LineSearchResult, line_search, trust_region_alpha
-from .integration import final_state_jacobian
+from .integration import final_state_jacobian, relinearized_final_state_jacobian
 from .methods.newton import (free_variables, lagrange_multipliers, lagrangian_hessian,
                              newton_due, newton_step, reweighted_hessian,
                              terminal_multipliers)
 from .methods.objective import Evaluation, Objective
 from .methods.stopping import Action, Decision, StageState
 from .methods.switching import SwitchingRule
-from .problem import TimeOptimalProblem
+from .problem import Linearization, TimeOptimalProblem
 from .settings import SolverSettings
 from .solution import FinalStateError, IterationRecord, Solution, StartRecord, Status
 from . import starts as _starts
@@ -368,12 +368,14 @@ class _Solver:
             lam, mu = lagrange_multipliers(S, clin.G[near], self.N, free)
             key = (free.tobytes(), n_sub, samples.tobytes(), which.tobytes())
             rows = (clin.G, -clin.g)
+            at_p: dict = {}  # filled by the first call (at p): a difference along u_k
+            # then relinearises and chains the substeps of intervals k .. N-1 only
 
             def jacobian(q):
                 U, dt = obj.unpack(q)
                 obj.linearizations += 1
                 Gq, Sq = self.cs.sample_jacobians(obj.problem, U, dt, n_sub, samples, which,
-                                                  final=True)
+                                                  final=True, reuse=at_p)
                 return Sq, Gq
 
             def base():
@@ -382,20 +384,30 @@ class _Solver:
             lam, mu = terminal_multipliers(S, self.N, free), None
             key = (free.tobytes(), n_sub)
             rows = None
+            U_p, dt_p = obj.unpack(current.p)
+            at_p: list = []  # the analytic linearisation at p, made once
+
+            def linearized_at_p():
+                if not at_p:
+                    # the iterate's own unless the problem asks for perturbation Jacobians
+                    if (JacobianMethod.parse(obj.jacobians, "jacobians")
+                            is JacobianMethod.ANALYTIC):
+                        at_p.append(current.lin)
+                    else:
+                        obj.linearizations += 1
+                        at_p.append(Linearization(*dyn.linearize(x0, U_p, dt_p, n_sub)))
+                return at_p[0]
 
             def jacobian(q):
+                # a difference along u_k relinearises intervals k .. N-1 only
                 U, dt = obj.unpack(q)
                 obj.linearizations += 1
-                _, A, B, c = dyn.linearize(x0, U, dt, n_sub)
-                return final_state_jacobian(A, B, c)
+                return relinearized_final_state_jacobian(dyn, linearized_at_p(), U_p, dt_p,
+                                                         U, dt, n_sub)
 
             def base():
-                # the differences are taken against the same analytic S at p: the
-                # iterate's own S is that one unless the problem asks for perturbation
-                # Jacobians
-                analytic = (JacobianMethod.parse(obj.jacobians, "jacobians")
-                            is JacobianMethod.ANALYTIC)
-                return (S if analytic else jacobian(current.p)), None
+                lin = linearized_at_p()
+                return final_state_jacobian(lin.A, lin.B, lin.c), None
 
         H = self._cached_hessian(key, lam, mu)
         if H is None:

@@ -155,3 +155,27 @@ def test_stiffness_is_fastest_friction_rate(mk2):
         h = dt / problem.substeps(dt)
         assert h * expected <= integ.step_rate * (1 + 1e-9)
         assert h <= integ.max_substep * (1 + 1e-9)
+
+
+def test_relinearized_final_state_jacobian_is_the_whole_linearisation(mk2):
+    """S at a point that differs from a linearised one in u_k only (or in dt), from the
+    intervals k .. N-1 relinearised, equals S from the whole horizon linearised again."""
+    from tocopt.integration import (final_state_jacobian, linearize,
+                                    relinearized_final_state_jacobian)
+    from tocopt.problem import Linearization
+
+    problem = tocopt.TimeOptimalProblem(mk2, MK2_Q0, MK2_QF, N=8)
+    dyn = problem.workspace().dynamics
+    x0 = np.array(problem.x0)
+    U = bang_bang(mk2, 8, seed=3) * 0.6
+    dt, S = 0.03, 12
+    X, A, B, c = linearize(dyn, x0, U, dt, S)
+    base = Linearization(X, A, B, c)
+    for k, dt_q in ((0, dt), (3, dt), (7, dt), (5, dt * (1 + 1e-6))):
+        Uq = U.copy()
+        Uq[k, 1] += 1e-3
+        full = final_state_jacobian(*linearize(dyn, x0, Uq, dt_q, S)[1:])
+        fast = relinearized_final_state_jacobian(dyn, base, U, dt, Uq, dt_q, S)
+        assert np.max(np.abs(fast - full)) <= 1e-12 * np.max(np.abs(full))
+    same = relinearized_final_state_jacobian(dyn, base, U, dt, U.copy(), dt, S)
+    assert np.array_equal(same, final_state_jacobian(A, B, c))

@@ -257,7 +257,7 @@ class ConstraintSet:
 
     def sample_jacobians(self, problem, U: np.ndarray, dt: float, S: int, samples: np.ndarray,
                          rows: np.ndarray, X_sub: np.ndarray | None = None, G_sub=None,
-                         final: bool = False):
+                         final: bool = False, reuse: dict | None = None):
         """dg/dp of the given (substep, row) samples, and with ``final`` dx_N/dp too.
 
         The substep sensitivities ``dx_t/dp`` are the exact Jacobians of every RK4 substep
@@ -277,6 +277,12 @@ class ConstraintSet:
             linearisation (or of a substep rollout, with ``G_sub``).
         G_sub : ndarray, shape (N S, n + m + 1, n + m + 1), optional
             The substep Jacobians that :func:`tocopt.integration.linearize` keeps.
+        reuse : dict, optional
+            For differences around one point (the Newton step's), with ``final`` and
+            neither X_sub nor G_sub: an empty dict is filled with this call's substep
+            Jacobians, states and sensitivities; a filled one lets a call whose controls
+            differ from that point's from interval k on (same dt and S, same samples)
+            take the first k S substeps from it, linearising and chaining only the rest.
 
         Returns
         -------
@@ -291,30 +297,57 @@ class ConstraintSet:
         n = problem.n
         if tmax == 0:
             return np.zeros((samples.size, nv)), None
+        use = reuse if (reuse is not None and final and X_sub is None and G_sub is None) else None
+        k0 = 0  # the intervals before k0 are the reused point's
+        if use:
+            changed = np.flatnonzero(np.any(U != use["U"], axis=1))
+            if (use["S"] == S and use["dt"] == dt and np.array_equal(use["samples"], samples)):
+                k0 = N if changed.size == 0 else int(changed[0])
         if G_sub is not None:
             A, B, c = G_sub[:, :n, :n], G_sub[:, :n, n:n + m], G_sub[:, :n, -1]
         else:
             kmax = (tmax - 1) // S + 1  # intervals touched
             dyn = problem.workspace().dynamics
-            # one substep per interval of width dt / S: its states are the substep states
-            X_lin, A, B, c = _linearize(dyn, np.array(problem.x0),
-                                        np.repeat(U[:kmax], S, axis=0), dt / S, 1)
-            c = c / S  # d/dh with h = dt / S  ->  d/d dt
+            t0 = k0 * S
+            if k0:
+                A, B, c, X_lin = use["A"][:t0], use["B"][:t0], use["c"][:t0], use["X"][:t0 + 1]
+            if k0 < kmax:
+                # one substep per interval of width dt / S: its states are the substep states
+                x_start = use["X"][t0] if k0 else np.array(problem.x0)
+                X2, A2, B2, c2 = _linearize(dyn, x_start, np.repeat(U[k0:kmax], S, axis=0),
+                                            dt / S, 1)
+                c2 = c2 / S  # d/dh with h = dt / S  ->  d/d dt
+                if k0:
+                    A, B, c = (np.concatenate((A, A2)), np.concatenate((B, B2)),
+                               np.concatenate((c, c2)))
+                    X_lin = np.concatenate((X_lin, X2[1:]))
+                else:
+                    A, B, c, X_lin = A2, B2, c2, X2
             if X_sub is None:
                 X_sub = X_lin
         if X_sub is None:
             X_sub = _substep_rollout(problem.workspace().dynamics, np.array(problem.x0), U, dt, S)
         need = np.zeros(tmax + 1, dtype=bool)
         need[samples] = True
-        sens = {}
-        P = np.zeros((n, nv))
-        for t in range(tmax):
+        t0 = k0 * S
+        sens = {int(t): use["sens"][int(t)] for t in samples if t <= t0} if k0 else {}
+        P = use["P"][k0].copy() if k0 else np.zeros((n, nv))
+        P_bounds = None
+        if use is not None and not use:
+            P_bounds = np.empty((N + 1, n, nv))
+        for t in range(t0, tmax):
             k = t // S
+            if P_bounds is not None and t % S == 0:
+                P_bounds[k] = P
             P = A[t] @ P
             P[:, k * m:(k + 1) * m] += B[t]
             P[:, -1] += c[t]
             if need[t + 1]:
                 sens[t + 1] = P.copy()
+        if P_bounds is not None:
+            P_bounds[N] = P
+            use.update(U=np.array(U, copy=True), dt=dt, S=S, samples=samples.copy(), A=A, B=B,
+                       c=c, X=X_sub, P=P_bounds, sens=sens)
         G = np.empty((samples.size, nv))
         if samples.size:
             Jx = self.state_jacobian(X_sub[samples])  # (k, rows_all, n)

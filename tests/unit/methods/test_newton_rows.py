@@ -54,6 +54,33 @@ def test_chained_sensitivities_end_at_the_final_state_jacobian(ur5_problem):
     assert P2 is None and np.allclose(G, G2, rtol=1e-12, atol=1e-12)
 
 
+def test_reused_substeps_give_the_whole_chain(ur5_problem):
+    """sample_jacobians around one point (``reuse``): at a point whose controls differ
+    from interval k on, the reused first k S substeps give the same G and dx_N/dp as the
+    whole horizon linearised and chained again."""
+    problem = ur5_problem
+    cs = ConstraintSet(problem.constraints())
+    U, dt = _point(problem)
+    S = problem.substeps(dt)
+    samples, which = np.array([1, S, S + 2, 2 * S + 1, 3 * S]), np.array([7, 0, 9, 2, 11])
+    reuse: dict = {}
+    G0, P0 = cs.sample_jacobians(problem, U, dt, S, samples, which, final=True, reuse=reuse)
+    assert reuse and reuse["P"].shape == (problem.N + 1, problem.n, U.size + 1)
+    for k, dt_q in ((0, dt), (1, dt), (2, dt), (1, dt * (1 + 1e-6))):
+        Uq = U.copy()
+        Uq[k, 2] += 1e-2
+        G, P = cs.sample_jacobians(problem, Uq, dt_q, S, samples, which, final=True)
+        Gr, Pr = cs.sample_jacobians(problem, Uq, dt_q, S, samples, which, final=True,
+                                     reuse=reuse)
+        assert np.max(np.abs(Gr - G)) <= 1e-12 * np.abs(G).max()
+        assert np.max(np.abs(Pr - P)) <= 1e-12 * np.abs(P).max()
+        assert not np.allclose(P, P0)  # the point did move
+    # the point itself: everything reused
+    Gs, Ps = cs.sample_jacobians(problem, U.copy(), dt, S, samples, which, final=True,
+                                 reuse=reuse)
+    assert np.array_equal(Gs, G0) and np.array_equal(Ps, P0)
+
+
 def test_rows_hessian_against_second_differences_of_the_values(ur5_problem):
     """H of lambda^T x_N + mu^T g at fixed samples: the solver's forward differences of
     the analytic Jacobians against central second differences of x_N and g themselves."""
