@@ -4,6 +4,7 @@
 
     tocopt solve ROBOT --q0 A B ... --qf A B ... [--deg] [-N 20] [--dt-bounds MIN MAX]
                  [--preset default|paper] [--friction K] [--starts K|NAME ...]
+                 [--restarts NAME ...|none] [--abandon-after K]
                  [--out DIR] [--no-replay]
     tocopt solve --example mk2|2dof|mk2-narrow|2dof-narrow [-N ...] [--out DIR]
     tocopt replay RESULT.json [--html FILE]
@@ -176,6 +177,13 @@ def _build_parser() -> _Parser:
                    help="solve from several initial guesses and keep the best: a count, or "
                    "names among paper, interpolated, bang-bang, random:SEED (default 1: the "
                    "paper's start only; each extra start is one more whole solve)")
+    s.add_argument("--restarts", nargs="+", metavar="NAME", default=None,
+                   help="starts to go on from when a start is abandoned far from the goal, "
+                   "in order (default bang-bang; 'none': never restart; not made on problems "
+                   "with joint limits or obstacles)")
+    s.add_argument("--abandon-after", type=int, default=None, metavar="K",
+                   help="abandon a start still far from the goal after K iterations "
+                   "(default 100; 0: never)")
     s.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default results/<example> or results/<robot name>)")
     s.add_argument("--no-replay", action="store_true", help="do not write replay.html")
@@ -413,6 +421,17 @@ def _solve(args) -> int:
             spec = int(spec[0])
         check_spec(spec)
         changes["starts"] = spec if isinstance(spec, int) else tuple(spec)
+    if args.abandon_after is not None:
+        if args.abandon_after < 0:
+            raise _UsageError(f"--abandon-after must be >= 0 (0: never), got {args.abandon_after}")
+        changes["abandon_after"] = args.abandon_after
+    if args.restarts is not None:
+        from .starts import check_spec
+
+        names = () if args.restarts == ["none"] else tuple(args.restarts)
+        if names:
+            check_spec(names)
+        changes["restarts"] = names
     settings = settings.replace(**changes)
     robot = problem.robot
     if not args.no_replay:

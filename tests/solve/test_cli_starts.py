@@ -33,3 +33,27 @@ def test_bad_starts_exit_2_before_solving(tmp_path, capsys, bad):
     err = capsys.readouterr().err
     assert "start" in err
     assert not (tmp_path / "x").exists()
+
+
+def test_restart_options_reach_the_settings(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["solve", "--example", "2dof", "--restarts", "none", "--abandon-after", "0",
+                 "--out", str(out), "--no-replay"])
+    assert code == 0
+    data = json.loads((out / "result.json").read_text())
+    assert data["settings"]["restarts"] == [] and data["settings"]["abandon_after"] == 0
+    out2 = tmp_path / "run2"
+    assert main(["solve", "--example", "2dof", "--restarts", "random:3", "bang-bang",
+                 "--out", str(out2), "--no-replay"]) == 0
+    data = json.loads((out2 / "result.json").read_text())
+    assert data["settings"]["restarts"] == ["random:3", "bang-bang"]
+    assert data["settings"]["abandon_after"] == 100
+
+
+@pytest.mark.parametrize("bad, text", [(["--abandon-after", "-1"], "--abandon-after must be >= 0"),
+                                       (["--restarts", "zigzag"], "unknown start 'zigzag'")])
+def test_bad_restart_options_exit_2_before_solving(tmp_path, capsys, bad, text):
+    code = main(["solve", "--example", "2dof", *bad, "--out", str(tmp_path / "x")])
+    assert code == 2
+    assert text in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
