@@ -634,9 +634,9 @@ def relinearized_final_state_jacobian(dyn: Dynamics, base, U_base: np.ndarray, d
     """
     U = np.asarray(U, dtype=float)
     rows = np.flatnonzero(np.any(U != U_base, axis=1))
-    k = 0 if (dt != dt_base or rows.size == 0) else int(rows[0])
     if dt == dt_base and rows.size == 0:
         return final_state_jacobian(base.A, base.B, base.c)
+    k = int(rows[0]) if dt == dt_base else 0
     _, A, B, c = linearize(dyn, np.asarray(base.X[k]), U[k:], dt, S)
     if k:
         A = np.concatenate((base.A[:k], A))

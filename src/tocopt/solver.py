@@ -258,6 +258,8 @@ class _Solver:
             )
         else:
             self.tol = np.full(problem.n, pen.tol_position)
+        # how near the goal the Newton step is tried, and a start counts as on its way
+        self.reach = settings.gauss_newton.newton_reach * self.tol
         self.guess: dict = {}
         self.refinements = 0
         self._last_gn_alpha = 1.0
@@ -550,7 +552,7 @@ class _Solver:
                 newton = None
                 gn = self.settings.gauss_newton
                 if newton_due(self._gn_alphas, self._since_newton, self._newton_wait,
-                              gn.newton_cut, current.residual, gn.newton_reach * self.tol):
+                              gn.newton_cut, current.residual, self.reach):
                     self._since_newton = 0
                     newton = self._newton_iteration(current)
                     # a step kept: try again as soon as the steps are cut again; one not
@@ -591,8 +593,7 @@ class _Solver:
             if self.settings.callback is not None:
                 self.settings.callback(rec)
             J_stage.append(current.J)
-            if stopping.far_from_goal(self.iteration, stage, current.residual,
-                                      self.settings.gauss_newton.newton_reach * self.tol,
+            if stopping.far_from_goal(self.iteration, stage, current.residual, self.reach,
                                       self.abandon_after):
                 self._abandoned = True
                 return current, False
@@ -624,9 +625,7 @@ class _Solver:
                 current, terminated = self._stage(current, stage, start_cg)
                 current = self._accept(current)
                 if self._abandoned:
-                    decision = stopping.abandoned(
-                        self.iteration, current.residual,
-                        self.settings.gauss_newton.newton_reach * self.tol)
+                    decision = stopping.abandoned(self.iteration, current.residual, self.reach)
                     break
                 decision, state = self._decide(current, terminated)
                 if decision.action is Action.STOP:

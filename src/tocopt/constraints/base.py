@@ -299,16 +299,15 @@ class ConstraintSet:
             return np.zeros((samples.size, nv)), None
         use = reuse if (reuse is not None and final and X_sub is None and G_sub is None) else None
         k0 = 0  # the intervals before k0 are the reused point's
-        if use:
+        if use and use["S"] == S and use["dt"] == dt and np.array_equal(use["samples"], samples):
             changed = np.flatnonzero(np.any(U != use["U"], axis=1))
-            if (use["S"] == S and use["dt"] == dt and np.array_equal(use["samples"], samples)):
-                k0 = N if changed.size == 0 else int(changed[0])
+            k0 = N if changed.size == 0 else int(changed[0])
+        t0 = k0 * S  # the substeps taken from the reused point
         if G_sub is not None:
             A, B, c = G_sub[:, :n, :n], G_sub[:, :n, n:n + m], G_sub[:, :n, -1]
         else:
             kmax = (tmax - 1) // S + 1  # intervals touched
             dyn = problem.workspace().dynamics
-            t0 = k0 * S
             if k0:
                 A, B, c, X_lin = use["A"][:t0], use["B"][:t0], use["c"][:t0], use["X"][:t0 + 1]
             if k0 < kmax:
@@ -329,7 +328,6 @@ class ConstraintSet:
             X_sub = _substep_rollout(problem.workspace().dynamics, np.array(problem.x0), U, dt, S)
         need = np.zeros(tmax + 1, dtype=bool)
         need[samples] = True
-        t0 = k0 * S
         sens = {int(t): use["sens"][int(t)] for t in samples if t <= t0} if k0 else {}
         P = use["P"][k0].copy() if k0 else np.zeros((n, nv))
         P_bounds = None

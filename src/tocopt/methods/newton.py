@@ -87,9 +87,9 @@ def lagrangian_hessian(jacobian: Callable[[np.ndarray], object], p: np.ndarray,
     ``jacobian(p)`` returns S at p, or with rows ``(S, G)`` (exact, analytic; the solver
     holds the substep count at p's, as S changes with it). Column j is
     ``((S(p + h e_j) - S(p))^T lambda + (G(p + h e_j) - G(p))^T mu) / h`` with
-    ``h = rel_step max(1, width_j)``: one ``jacobian`` call per free variable (the solver's
-    relinearises only the intervals from the perturbed one on), truncation error O(h). Symmetrised. With ``keep`` (a dict) the differences themselves are
-    stored there (``keep["S"]`` (|F|, n, |F|), ``keep["G"]`` (|F|, k, |F|) or None), so
+    ``h = rel_step max(1, width_j)``: one ``jacobian`` call per free variable (the
+    solver's relinearises only the intervals from the perturbed one on), truncation error
+    O(h). Symmetrised. With ``keep`` (a dict) the differences themselves are stored there (``keep["S"]`` (|F|, n, |F|), ``keep["G"]`` (|F|, k, |F|) or None), so
     that :func:`reweighted_hessian` can give H for other multipliers without them."""
     H = np.empty((free.size, free.size))
     DS = DG = None
