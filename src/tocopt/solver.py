@@ -135,10 +135,9 @@ def solve(
         names = tuple(n for n in names if n != "paper") or names[1:]
     guesses += [(name, _check_guess(problem, _starts.make_start(problem, name)))
                 for name in names]
-    # the restarts are built only when one is needed (their names are checked already)
-    spare = [name for name in restarts if name not in {g[0] for g in guesses}]
+    # the restarts (none of them due already) are built only when one is needed
     with _thread_pools(settings.blas_threads):
-        return _portfolio(problem, settings, guesses, spare)
+        return _portfolio(problem, settings, guesses, restarts)
 
 
 def _thread_pools(threads: int | None):
