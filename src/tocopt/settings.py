@@ -157,6 +157,16 @@ class GaussNewtonSettings:
     and rad/s by default. Further out it was not kept on the suite (rejected at
     residuals of 1.1e-2 to 1.5, kept at 4.5e-3 and below), and a rejected try costs one
     linearisation per free variable (1.2 s on the MK2 paper case)."""
+    newton_correction: bool = True
+    """Where the whole Newton step is rejected, try once its second-order correction
+    before alpha is cut: the same QP with the terminal condition shifted by the final
+    state's miss (:func:`tocopt.methods.newton.newton_correction_residual`), one QP and
+    one rollout. The whole step lands on the linearised goal, but x_N's second-order
+    term along it misses the goal by ~|d|^2, and the penalty prices that miss above the
+    step's gain (the Maratos effect): on ``ur5-random-04`` the whole step ended 2.5e-4
+    from the goal, halving it left 1/4 of that, and steps of alpha = 1/8 were kept 34
+    times over 110 iterations. Corrected, the step lands (|r| 3e-6) and the move
+    converges in 59 iterations instead of 153."""
     newton_share: float = 1e-6
     """Variables within this share of their range from a bound stay fixed in the Newton
     step."""
@@ -195,6 +205,12 @@ class SwitchingSettings:
     """That QP's ``eps`` is at least this (the paper's value): any eps > 0 gives a descent
     step wherever one exists, and a large one keeps the QP well conditioned at the largest
     weights (at Q = 1e9 and eps = 1e-8 proxsuite stops at its iteration limit)."""
+    skip_repeats: bool = True
+    """A CG iteration that takes no step ends its run of CG iterations: the rest would
+    repeat it exactly from the same point (:class:`tocopt.methods.switching.SwitchingRule`).
+    The result is the same; only the iterations the record counts differ (2 fewer at
+    each failed check). False in the paper preset, which counts them as the paper
+    does."""
     stall_window: int = 10
     stall_rtol: float = 1e-5
     """End a stage whose fixed-step final state is within tolerance once J fell by at most
@@ -375,7 +391,7 @@ class SolverSettings:
             cg_line_search=LineSearchSettings(kind="grid"),
             gn_line_search=LineSearchSettings(kind="grid"),
             gauss_newton=GaussNewtonSettings(eps=1e-3, newton_wait=0),
-            switching=SwitchingSettings(ftol=0.0, stall_window=0),
+            switching=SwitchingSettings(ftol=0.0, stall_window=0, skip_repeats=False),
             restart_with_cg=True,
             restarts=(),
             abandon_after=0,
@@ -471,6 +487,9 @@ class SolverSettings:
         whole(gn.newton_wait, "gauss_newton.newton_wait", 0)
         whole(gn.newton_reuse, "gauss_newton.newton_reuse", 0)
         number(gn.newton_reach, "gauss_newton.newton_reach")
+        if not isinstance(gn.newton_correction, (bool, np.bool_)):
+            raise InputError("gauss_newton.newton_correction must be True or False, "
+                             f"got {gn.newton_correction!r}")
         if not (0 < number(gn.newton_cut, "gauss_newton.newton_cut") <= 1):
             raise InputError(f"gauss_newton.newton_cut must lie in (0, 1], got {gn.newton_cut!r}")
         if not (0 < number(gn.newton_share, "gauss_newton.newton_share") < 0.5):
@@ -498,6 +517,8 @@ class SolverSettings:
         number(st.check_rtol, "stopping.check_rtol")
         number(st.check_atol, "stopping.check_atol")
         whole(sw.stall_window, "switching.stall_window", 0)
+        if not isinstance(sw.skip_repeats, (bool, np.bool_)):
+            raise InputError(f"switching.skip_repeats must be True or False, got {sw.skip_repeats!r}")
         number(sw.stall_rtol, "switching.stall_rtol", strict=False)
         whole(self.max_iterations, "max_iterations", 1)
         if self.callback is not None and not callable(self.callback):

@@ -42,8 +42,8 @@ from .methods.gradient import clip, projected_direction
 from .methods.linesearch import LineSearchResult, line_search, trust_region_alpha
 from .integration import final_state_jacobian, relinearized_final_state_jacobian
 from .methods.newton import (free_variables, lagrange_multipliers, lagrangian_hessian,
-                             newton_due, newton_step, reweighted_hessian,
-                             terminal_multipliers)
+                             newton_correction_residual, newton_due, newton_step,
+                             reweighted_hessian, terminal_multipliers)
 from .methods.objective import Evaluation, Objective
 from .methods.stopping import Action, Decision, StageState
 from .methods.switching import SwitchingRule
@@ -420,14 +420,31 @@ class _Solver:
             H = lagrangian_hessian(jacobian, current.p, S_at_p, lam, free, hi - lo,
                                    G=G_near, mu=mu, keep=keep)
             self._nt_differences = (key, self.iteration, keep) if keep is not None else None
-        step = newton_step(S, current.residual, self.N, H, free, lo - current.p, hi - current.p,
-                           floor=2.0 * gn.eps, rows=rows, scale=max(1.0, abs(current.J)))
+        def solve_step(residual):
+            return newton_step(S, residual, self.N, H, free, lo - current.p, hi - current.p,
+                               floor=2.0 * gn.eps, rows=rows, scale=max(1.0, abs(current.J)))
+
+        step = solve_step(current.residual)
         if step.solved:
             alpha = 1.0
+            trials = 0
             for trial_no in range(1, 7):
                 trial = self.obj.evaluate(np.clip(current.p + alpha * step.d, lo, hi))
+                trials += 1
                 if trial.J < current.J:
-                    return LineSearchResult(alpha, trial, trial_no, True), step.d
+                    return LineSearchResult(alpha, trial, trials, True), step.d
+                if trial_no == 1 and gn.newton_correction and np.all(np.isfinite(trial.residual)):
+                    # the whole step missed the goal by x_N's second-order term along it
+                    # (the Maratos effect: the penalty then rejects a good SQP step); the
+                    # same QP with the terminal condition shifted by that miss
+                    # (newton_correction_residual) gives a step that lands, for one QP and
+                    # one rollout
+                    soc = solve_step(newton_correction_residual(trial.residual, S, step.d))
+                    if soc.solved:
+                        corrected = self.obj.evaluate(np.clip(current.p + soc.d, lo, hi))
+                        trials += 1
+                        if corrected.J < current.J:
+                            return LineSearchResult(1.0, corrected, trials, True), soc.d
                 alpha *= 0.5
         # not kept: the next try differences afresh
         self._nt_differences = None
@@ -527,7 +544,8 @@ class _Solver:
     def _stage(self, current: Evaluation, stage: int, start_with_cg: bool) -> tuple[Evaluation, bool]:
         """Run the switching rule at fixed weights. Returns (iterate, terminated)."""
         sw = self.settings.switching
-        rule = SwitchingRule(self.settings.method, sw.n_cg, sw.tol, start_with_cg)
+        rule = SwitchingRule(self.settings.method, sw.n_cg, sw.tol, start_with_cg,
+                             sw.skip_repeats)
         d_old = None
         prev_mode = None
         J_stage = [current.J]

@@ -5,6 +5,10 @@
   from CasADi + IPOPT (``benchmarks/suite/reference.json``, best of four starts), an
   independent method. With the Newton step the default solve converges to it; without
   (``newton_wait = 0``) the same budget ends at the iteration limit.
+- A random UR5 move of the suite (``ur5-random-04``) where the whole Newton step misses
+  the goal by x_N's second-order term and the penalty rejects it (the Maratos effect):
+  with its second-order correction the step lands and the solve reaches the IPOPT
+  optimum in far fewer iterations than with halved steps.
 - The UR5 move with its URDF joint limits, where the step carries the constraint rows:
   against CasADi + IPOPT with the same bounds at every RK4 substep
   (``benchmarks/results/limits_ipopt.json``, case ``ur5-substeps``).
@@ -28,17 +32,21 @@ pytestmark = pytest.mark.slow
 SUITE = ROOT / "benchmarks" / "suite"
 
 
-@pytest.fixture(scope="module")
-def move():
+def _suite_move(pid: str):
     sys.path.insert(0, str(SUITE))
     try:
         from suite import build, load_problems
     finally:
         sys.path.remove(str(SUITE))
-    spec = next(p for p in load_problems() if p["id"] == "mk2-random-03")
+    spec = next(p for p in load_problems() if p["id"] == pid)
     best = json.loads((SUITE / "reference.json").read_text())
-    best = best.get("problems", best)["mk2-random-03"]["t_final"]
+    best = best.get("problems", best)[pid]["t_final"]
     return build(spec)[1], best
+
+
+@pytest.fixture(scope="module")
+def move():
+    return _suite_move("mk2-random-03")
 
 
 def test_newton_steps_take_a_creeping_move_to_the_independent_optimum(move):
@@ -54,6 +62,25 @@ def test_newton_steps_take_a_creeping_move_to_the_independent_optimum(move):
         max_iterations=150, gauss_newton=GaussNewtonSettings(newton_wait=0)))
     assert off.status is tocopt.Status.MAX_ITERATIONS
     assert "NT" not in {r.method for r in off.history}
+
+
+def test_the_corrected_newton_step_lands_where_halved_steps_creep():
+    problem, best = _suite_move("ur5-random-04")
+    sol = tocopt.solve(problem)
+    assert sol.status is tocopt.Status.CONVERGED, sol.message
+    assert abs(sol.t_final / best - 1) < 1e-3  # the IPOPT optimum, to the suite's 0.1 %
+    ep, ev = resimulated_error(sol)
+    assert ep <= 1e-4 and ev <= 1e-4
+    # the stage ends on a whole Newton step that met the goal
+    last = sol.history[-1]
+    assert last.method == "NT" and last.alpha == 1.0 and last.residual <= 1e-4
+
+    halved = tocopt.solve(problem, tocopt.SolverSettings(
+        gauss_newton=GaussNewtonSettings(newton_correction=False)))
+    assert halved.status is tocopt.Status.CONVERGED
+    cut = [r.alpha for r in halved.history if r.method == "NT"]
+    assert len(cut) > 10 and np.median(cut) < 1.0  # kept only halved, again and again
+    assert sol.iterations < 0.6 * halved.iterations
 
 
 def test_newton_steps_with_joint_limit_rows_reach_the_independent_optimum():

@@ -186,3 +186,20 @@ def test_restart_settings_are_validated_and_recorded(small):
                        ({"restarts": ("zigzag",)}, "unknown start 'zigzag'")):
         with pytest.raises(tocopt.InputError, match=match):
             tocopt.solve(small, tocopt.SolverSettings(**bad))
+
+
+def test_the_newton_correction_and_the_cg_repeat_skip_are_switches(small):
+    """newton_correction and switching.skip_repeats are True or False, refused otherwise
+    before any work; the paper preset counts every CG iteration as the paper does."""
+    from tocopt.settings import SwitchingSettings
+
+    assert GaussNewtonSettings().newton_correction is True
+    assert SwitchingSettings().skip_repeats is True
+    assert tocopt.SolverSettings.paper().switching.skip_repeats is False
+    with pytest.raises(tocopt.InputError, match="newton_correction must be True or False"):
+        tocopt.solve(small, tocopt.SolverSettings(
+            gauss_newton=GaussNewtonSettings(newton_correction=1)))
+    with pytest.raises(tocopt.InputError, match="skip_repeats must be True or False"):
+        tocopt.solve(small, tocopt.SolverSettings(switching=SwitchingSettings(skip_repeats=None)))
+    d = tocopt.SolverSettings().describe()
+    assert d["gauss_newton"]["newton_correction"] is True and d["switching"]["skip_repeats"] is True

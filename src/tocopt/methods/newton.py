@@ -25,7 +25,9 @@ Gauss-Newton steps put them), and on those
   are not: 7 of 7 on the UR5 move ``ur5-random-04`` with its joint limits.)
 
 The solver tries it where Gauss-Newton steps keep being cut (:func:`newton_due`) and
-keeps it only if J (with the path constraints' violation priced in) falls. Every
+keeps it only if J (with the path constraints' violation priced in) falls. Where the
+whole step misses the goal by x_N's second-order term, the same QP with the goal shifted
+by that miss (:func:`newton_correction_residual`) is tried before the step is halved. Every
 function here is pure but for the linearisations.
 """
 
@@ -38,7 +40,7 @@ import numpy as np
 
 __all__ = ["free_variables", "terminal_multipliers", "lagrange_multipliers",
            "lagrangian_hessian", "reweighted_hessian", "newton_step", "newton_due",
-           "NewtonStep"]
+           "newton_correction_residual", "NewtonStep"]
 
 
 def free_variables(p: np.ndarray, lower: np.ndarray, upper: np.ndarray, share: float) -> np.ndarray:
@@ -171,6 +173,19 @@ def newton_step(S: np.ndarray, residual: np.ndarray, N: int, H: np.ndarray,
     return NewtonStep(d, solved)
 
 
+def newton_correction_residual(trial_residual: np.ndarray, S: np.ndarray,
+                               d: np.ndarray) -> np.ndarray:
+    """The residual to give :func:`newton_step` again for its second-order correction.
+
+    The whole step d (N m + 1,) was meant to land on the goal (``r + S d = 0``) but its
+    final state missed it by ``trial_residual`` (n,): x_N's second-order term along d,
+    which a penalty on the miss then prices above what the step gains (the Maratos
+    effect; Nocedal & Wright, sec. 15.4 and 18.3). The same QP with the condition
+    ``S d' = -(trial_residual - S d)`` keeps the step's gain and also cancels that
+    term to first order: its step lands within the square of the miss."""
+    return np.asarray(trial_residual, float) - S @ d
+
+
 def newton_due(alphas: Sequence[float], since_attempt: int, wait: int, cut: float,
                residual: np.ndarray, reach: np.ndarray) -> bool:
     """Try the Newton step now? When the final state is within ``reach`` of the goal
@@ -184,4 +199,3 @@ def newton_due(alphas: Sequence[float], since_attempt: int, wait: int, cut: floa
     if not np.all(np.abs(residual) <= reach):
         return False
     return all(a < cut for a in alphas[-wait:])
-

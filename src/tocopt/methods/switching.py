@@ -23,10 +23,18 @@ class SwitchingRule:
     start_with_cg : bool
         Begin with the n_CG initial CG iterations (the paper) or go straight to
         Gauss-Newton (a warm restart).
+    skip_repeats : bool
+        A CG iteration that took no step at all (its line search found no decrease) ends
+        its run of CG iterations as if the rest had been taken: they would start from
+        the same point along the same direction (eq. 12 gives twice the steepest-descent
+        direction there, and the line searches scale with it) and repeat it exactly.
+        False counts them one by one, as the paper does.
     """
 
-    def __init__(self, method: str, n_cg: int, tol: float, start_with_cg: bool = True) -> None:
+    def __init__(self, method: str, n_cg: int, tol: float, start_with_cg: bool = True,
+                 skip_repeats: bool = False) -> None:
         self.method_kind = method
+        self.skip_repeats = skip_repeats
         self.n_cg = n_cg
         self.tol = tol
         self.terminated = False
@@ -52,6 +60,7 @@ class SwitchingRule:
         decrease of J: it counts as a small step.
         """
         small_cg = step <= self.tol
+        repeats = self.skip_repeats and step == 0.0
         if self.phase == "gn":
             if step < self.tol or stationary:
                 if self.method_kind == SolverMethod.GN:
@@ -61,17 +70,17 @@ class SwitchingRule:
             return
         if self.phase == "cg-only":
             self._count = self._count + 1 if small_cg else 0
-            if self._count >= self.n_cg:
+            if self._count >= self.n_cg or repeats:
                 self.terminated = True
             return
         self._count += 1
         if self.phase == "initial":
-            if self._count >= self.n_cg:
+            if self._count >= self.n_cg or repeats:
                 self.mode, self.phase = "GN", "gn"
             return
         # phase == "check": the n_CG CG iterations after Gauss-Newton
         self._all_small = self._all_small and small_cg
-        if self._count >= self.n_cg:
+        if self._count >= self.n_cg or repeats:
             if self._all_small:
                 self.terminated = True
             else:

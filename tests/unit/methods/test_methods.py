@@ -348,6 +348,50 @@ def test_switching_rule_single_methods_and_warm_restart():
     assert _run(warm, [1e-6, 1e-6, 1e-6, 1e-6]) == "GCCC" and warm.terminated
 
 
+def test_switching_rule_a_cg_iteration_without_a_step_ends_its_run():
+    """skip_repeats: a CG iteration that took no step (its line search found no decrease)
+    ends its run of CG iterations, which would repeat it from the same point; a small
+    but nonzero step does not."""
+    rule = SwitchingRule("switching", 3, 1e-5, skip_repeats=True)
+    assert _run(rule, [1.0, 1.0, 1.0, 1e-6, 0.0]) == "CCCGC" and rule.terminated
+    # a nonzero small step first, then none: the check ends there, all small
+    rule = SwitchingRule("switching", 3, 1e-5, skip_repeats=True)
+    assert _run(rule, [1.0, 1.0, 1.0, 1e-6, 1e-7, 0.0]) == "CCCGCC" and rule.terminated
+    # a large step in the check, then none: back to Gauss-Newton, not terminated
+    rule = SwitchingRule("switching", 3, 1e-5, skip_repeats=True)
+    assert _run(rule, [1.0, 1.0, 1.0, 1e-6, 1.0, 0.0]) == "CCCGCC"
+    assert not rule.terminated and rule.current == "GN"
+    # the initial CG iterations: one without a step hands over to Gauss-Newton
+    rule = SwitchingRule("switching", 3, 1e-5, skip_repeats=True)
+    assert _run(rule, [0.0, 1.0]) == "CG" and rule.current == "GN"
+    cg = SwitchingRule("cg", 3, 1e-5, skip_repeats=True)
+    assert _run(cg, [1.0, 0.0, 1.0]) == "CC" and cg.terminated
+    # without skip_repeats (the paper preset) every iteration is counted
+    rule = SwitchingRule("switching", 3, 1e-5)
+    assert _run(rule, [1.0, 1.0, 1.0, 1e-6, 0.0, 0.0, 0.0]) == "CCCGCCC" and rule.terminated
+
+
+def test_the_cg_iterations_skipped_after_a_failed_one_would_repeat_it():
+    """What skip_repeats relies on: from the point where a CG line search found no
+    decrease, eq. 12 gives twice the steepest-descent direction, and the model line
+    search from it tries the same points (so it fails the same way)."""
+    problem = example_problem("2dof")
+    obj = Objective(problem, np.full(problem.n, 1e4))
+    U, dt = tocopt.solver.initial_guess(problem)
+    e = obj.linearize(obj.pack(U, dt))
+    lo, hi = obj.lower, obj.upper
+    # as the solver's CG iteration makes them, at the same point each time
+    d1 = projected_direction(e.p, -e.gradient, lo, hi)
+    d2 = conjugate_direction(d1, projected_direction(e.p, d1, lo, hi))
+    d3 = conjugate_direction(d1, projected_direction(e.p, d2, lo, hi))
+    assert np.any(d1) and np.allclose(d2, 2 * d1) and np.allclose(d3, 2 * d1)
+    du_max, ddt_max, m = np.full(problem.m, 1.0), 0.01, problem.m
+    for d in (d2, d3):
+        assert model_alpha(obj, e, d) * d == pytest.approx(model_alpha(obj, e, d1) * d1)
+        assert (trust_region_alpha(d, du_max, ddt_max, m) * d
+                == pytest.approx(trust_region_alpha(d1, du_max, ddt_max, m) * d1))
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("example", ["2dof", "mk2"])
 def test_gauss_newton_backtracking_start_does_not_change_the_answer(example):

@@ -15,8 +15,8 @@ import pytest
 from scipy.optimize import minimize
 
 import tocopt
-from tocopt.methods.newton import (free_variables, lagrangian_hessian, newton_due, newton_step,
-                                   terminal_multipliers)
+from tocopt.methods.newton import (free_variables, lagrangian_hessian, newton_correction_residual,
+                                   newton_due, newton_step, terminal_multipliers)
 
 from fixtures import TWO_LINK_URDF, second_differences
 
@@ -115,6 +115,32 @@ def test_step_with_a_binding_bound_and_fixed_variables_against_slsqp():
     assert ref.success
     assert np.any(np.abs(np.abs(ref.x) - 0.05) < 1e-9)  # a bound binds
     assert np.allclose(step.d[free], ref.x, atol=1e-6)
+
+
+@pytest.mark.parametrize("size", [3e-3, 1e-2])
+def test_the_second_order_correction_lands_where_the_whole_step_missed(problem, size):
+    """A whole Newton step meets the linearised goal but its rollout misses it by x_N's
+    second-order term; the same QP with the goal shifted by that miss
+    (newton_correction_residual) gives a step whose rollout (problem.rollout, not the
+    linearisation) lands at least ten times closer, with nearly the same change of dt."""
+    p = _point(problem)
+    S = _jacobian(problem, p)
+    xN = _final_state(problem, p)
+    lo = np.concatenate((np.tile(problem.u_lower, problem.N), [0.02])) - p
+    hi = np.concatenate((np.tile(problem.u_upper, problem.N), [0.08])) - p
+    free = np.arange(p.size)
+    H = np.eye(p.size)
+    goal = xN + size * np.array([1.0, -1.0, 2.0, 1.0])  # a goal the step must move to
+    step = newton_step(S, xN - goal, problem.N, H, free, lo, hi, floor=1e-12, tol=1e-15)
+    assert step.solved
+    miss = _final_state(problem, p + step.d) - goal
+    assert np.abs(miss).max() > 1e-7  # the second-order term is there to correct
+    soc = newton_step(S, newton_correction_residual(miss, S, step.d), problem.N, H, free,
+                      lo, hi, floor=1e-12, tol=1e-15)
+    assert soc.solved
+    landed = _final_state(problem, p + soc.d) - goal
+    assert np.abs(landed).max() <= 0.1 * np.abs(miss).max()
+    assert soc.d[-1] == pytest.approx(step.d[-1], rel=0.05, abs=1e-6)
 
 
 def test_eigenvalues_below_the_floor_are_raised():
