@@ -3,7 +3,8 @@
 The case: the benchmark suite's `panda-random-03` (the Panda, friction 0.1, a seeded
 random move; `benchmarks/suite/problems.json`). From the paper's start (u = 0,
 dt = dt_min) the final state is still 1.8e-2 from the goal after 100 iterations, and the
-solve then creeps to the iteration limit 0.3 % above the best-known t_f. That t_f,
+solve then ends 0.3 % above the best-known t_f (a local optimum, or the iteration limit
+where its Newton steps are only kept halved). That t_f,
 0.182877 s, is CasADi + IPOPT's, best of four starts none of which is tocopt's answer
 (`benchmarks/suite/reference.json`, written by `make_reference.py`).
 
@@ -75,7 +76,9 @@ def test_without_abandoning_the_paper_start_does_not_get_there(panda_move, resta
     budget = restarted.starts[0].iterations + restarted.starts[1].iterations + 20
     plain = tocopt.solve(problem, tocopt.SolverSettings(abandon_after=0,
                                                         max_iterations=budget))
-    assert plain.status is tocopt.Status.MAX_ITERATIONS
+    # the paper start alone ends above the optimum: at a local optimum 0.3 % high once it
+    # comes near the goal after iteration 100, or at the iteration limit
+    assert plain.status in (tocopt.Status.CONVERGED, tocopt.Status.MAX_ITERATIONS)
     assert plain.starts == ()
     assert plain.t_final > best * (1 + 1e-3)
 
