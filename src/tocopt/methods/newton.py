@@ -182,7 +182,8 @@ def newton_correction_residual(trial_residual: np.ndarray, S: np.ndarray,
     which a penalty on the miss then prices above what the step gains (the Maratos
     effect; Nocedal & Wright, sec. 15.4 and 18.3). The same QP with the condition
     ``S d' = -(trial_residual - S d)`` keeps the step's gain and also cancels that
-    term to first order: its step lands within the square of the miss."""
+    term: what its rollout misses by is of higher order (17-60x less on the two-link
+    arm of the unit test)."""
     return np.asarray(trial_residual, float) - S @ d
 
 
