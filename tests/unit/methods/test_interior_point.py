@@ -105,7 +105,12 @@ def test_small_qps_match_exhaustive_kkt(seed, eps):
     if res.certified:
         assert excess <= 1e-9 * scale
     if eps == 1e-3:
-        assert res.certified
+        # well conditioned: certified, unless rounding holds even the exact minimiser's
+        # bound above the tolerance (the gradient's entries, ~|H| |x| ~ 1e6 here, carry
+        # 1e-16 relative error each, times box widths of ~3: seed 4 gives 1.35e-9 on AMD
+        # EPYC's OpenBLAS kernels); then the interior point must reach that floor
+        floor = certificate(S, r, w, N, eps, lo, hi, ref)
+        assert res.certified or (floor > 1e-9 * scale and res.bound <= 2 * floor)
 
 
 @pytest.mark.slow
