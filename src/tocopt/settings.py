@@ -150,7 +150,25 @@ class GaussNewtonSettings:
     percentile of iterations 48 / 250, CPU 136 s; (2, 0.1) 48, 36 / 180, 138 s; (3, 0.3)
     48, 36 / 165, 158 s; (2, 0.3) 48, 36 / 149, 149 s; (3, 0.5) without the early stage
     end: 47, 40 / 303. Without the step: 44, 48 / 500, 138 s."""
-    newton_cut: float = 0.1
+    newton_cut: float = 0.3
+    """The line-search alpha below which a Gauss-Newton step counts as cut (see
+    ``newton_wait``). The Gauss-Newton line search starts at twice the last alpha, so
+    where the model fails its accepted alphas alternate between c and 2c (0.056, 0.11,
+    0.056, ... for 25 iterations on ``mk2-random-05``, the goal already within its
+    tolerance): with the cut at 0.1 two in a row below it are rare. At 0.3, with the
+    Newton step's second-order correction, on the 52 suite problems (two pairs of runs
+    against 0.1): iterations median 38 -> 30, 90th percentile 86 -> 82, converged 49 ->
+    50, the same 44 within 0.1 % of the best-known t_f, CPU per problem 0.96x and 1.01x
+    at the median; on 32 fresh moves iterations median 30 -> 26.5, CPU 57.0 -> 58.6 s,
+    t_f within 0.007 %. On problems with path constraints ``newton_cut_constrained``
+    applies instead."""
+    newton_cut_constrained: float = 0.1
+    """``newton_cut`` on a problem with path constraints (joint limits, clearance). There
+    the Gauss-Newton steps are also cut while the rows' active set changes, which the
+    Newton step does not mend, and each try costs more (S and the rows' G differenced
+    together): on the 12 UR5 and Panda suite moves with their URDF limits on, a cut of
+    0.3 took iterations 735 -> 643 but CPU 23.2 -> 32.5 s (``panda-random-05``: 11 Newton
+    steps kept against 1, 114 -> 127 iterations, 4.5 -> 11.3 s)."""
     newton_reach: float = 100.0
     """The Newton step is tried only once every state's fixed-step residual is within this
     many times its tolerance (``PenaltySettings.tol_position``, ``tol_velocity``): 1e-2 rad
@@ -490,8 +508,10 @@ class SolverSettings:
         if not isinstance(gn.newton_correction, (bool, np.bool_)):
             raise InputError("gauss_newton.newton_correction must be True or False, "
                              f"got {gn.newton_correction!r}")
-        if not (0 < number(gn.newton_cut, "gauss_newton.newton_cut") <= 1):
-            raise InputError(f"gauss_newton.newton_cut must lie in (0, 1], got {gn.newton_cut!r}")
+        for cut in ("newton_cut", "newton_cut_constrained"):
+            value = getattr(gn, cut)
+            if not (0 < number(value, f"gauss_newton.{cut}") <= 1):
+                raise InputError(f"gauss_newton.{cut} must lie in (0, 1], got {value!r}")
         if not (0 < number(gn.newton_share, "gauss_newton.newton_share") < 0.5):
             raise InputError(
                 f"gauss_newton.newton_share must lie in (0, 0.5), got {gn.newton_share!r}")

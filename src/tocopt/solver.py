@@ -42,7 +42,7 @@ from .methods.gradient import clip, projected_direction
 from .methods.linesearch import LineSearchResult, line_search, trust_region_alpha
 from .integration import final_state_jacobian, relinearized_final_state_jacobian
 from .methods.newton import (free_variables, lagrange_multipliers, lagrangian_hessian,
-                             newton_correction_residual, newton_due, newton_step,
+                             newton_correction_residual, newton_cut, newton_due, newton_step,
                              reweighted_hessian, terminal_multipliers)
 from .methods.objective import Evaluation, Objective
 from .methods.stopping import Action, Decision, StageState
@@ -265,6 +265,7 @@ class _Solver:
         self._gn_alphas: list[float] = []  # this stage's Gauss-Newton alphas (newton_due)
         self._since_newton = 0
         self._newton_wait = settings.gauss_newton.newton_wait
+        self._newton_cut = newton_cut(settings.gauss_newton, bool(self.cs))
         # (key, iteration, differences) of the last Newton step's Hessian (_cached_hessian)
         self._nt_differences = None
         self._stationary = False
@@ -569,7 +570,7 @@ class _Solver:
                 newton = None
                 gn = self.settings.gauss_newton
                 if newton_due(self._gn_alphas, self._since_newton, self._newton_wait,
-                              gn.newton_cut, current.residual, self.reach):
+                              self._newton_cut, current.residual, self.reach):
                     self._since_newton = 0
                     newton = self._newton_iteration(current)
                     # a step kept: try again as soon as the steps are cut again; one not

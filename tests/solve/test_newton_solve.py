@@ -64,6 +64,31 @@ def test_newton_steps_take_a_creeping_move_to_the_independent_optimum(move):
     assert "NT" not in {r.method for r in off.history}
 
 
+def test_newton_steps_are_tried_where_the_cut_alphas_alternate():
+    """``mk2-random-05``: from about iteration 27 the goal is met within its tolerance
+    and the Gauss-Newton line search, starting from twice the last alpha, accepts 0.06,
+    0.11, 0.06, ...; with the cut at 0.1 two in a row below it came only at iteration 51.
+    At the default cut the Newton step comes as soon as the steps are cut, at the same
+    optimum: IPOPT's, to the suite's 0.1 %, the final state checked by DOP853."""
+    problem, best = _suite_move("mk2-random-05")
+    sol = tocopt.solve(problem)
+    late = tocopt.solve(problem, tocopt.SolverSettings(
+        gauss_newton=GaussNewtonSettings(newton_cut=0.1)))
+    assert sol.status is tocopt.Status.CONVERGED, sol.message
+    assert late.status is tocopt.Status.CONVERGED, late.message
+    assert abs(sol.t_final / best - 1) < 1e-3
+    ep, ev = resimulated_error(sol)
+    assert ep <= 1e-4 and ev <= 1e-4
+    assert sol.t_final == pytest.approx(late.t_final, rel=1e-5)
+    assert sol.iterations <= 0.75 * late.iterations
+    # with the cut at 0.1 the creep is there: Gauss-Newton steps cut below alpha 0.3
+    # with the goal already met, before the first Newton step
+    first_nt = next(r.iteration for r in late.history if r.method == "NT")
+    creep = [r for r in late.history[:first_nt - 1]
+             if r.method == "GN" and r.alpha < 0.3 and r.residual <= 1e-4]
+    assert len(creep) >= 10
+
+
 def test_the_corrected_newton_step_lands_where_halved_steps_creep():
     problem, best = _suite_move("ur5-random-04")
     sol = tocopt.solve(problem)

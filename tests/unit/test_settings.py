@@ -154,12 +154,18 @@ def test_newton_settings_reach_the_rule_and_are_validated(monkeypatch, small):
         return real(alphas, since, wait, cut, residual, reach)
 
     monkeypatch.setattr(solver_module, "newton_due", spy)
-    tocopt.solve(small, tocopt.SolverSettings(
-        max_iterations=20,
-        gauss_newton=GaussNewtonSettings(newton_wait=5, newton_cut=0.2, newton_reach=30.0)))
+    gn = GaussNewtonSettings(newton_wait=5, newton_cut=0.25, newton_cut_constrained=0.2,
+                             newton_reach=30.0)
+    # the MK2's joint ranges are path constraints: newton_cut_constrained applies
+    tocopt.solve(small, tocopt.SolverSettings(max_iterations=20, gauss_newton=gn))
     assert seen and {c for _, c, _ in seen} == {0.2} and min(w for w, _, _ in seen) == 5
     # the reach is in units of the final-state tolerances (1e-4 rad and rad/s)
     assert {r for _, _, r in seen} == {tuple(np.full(10, 30.0 * 1e-4))}
+    seen.clear()
+    torque_only = tocopt.TimeOptimalProblem(small.robot, small.x0[:5], small.xf[:5], N=4,
+                                            state_limits=False)
+    tocopt.solve(torque_only, tocopt.SolverSettings(max_iterations=20, gauss_newton=gn))
+    assert seen and {c for _, c, _ in seen} == {0.25}
     assert tocopt.SolverSettings.paper().gauss_newton.newton_wait == 0
     for bad, match in (({"newton_wait": -1}, "newton_wait must be >= 0"),
                        ({"newton_wait": 1.5}, "newton_wait must be a whole number"),
@@ -168,6 +174,10 @@ def test_newton_settings_reach_the_rule_and_are_validated(monkeypatch, small):
                        ({"newton_share": 0.7}, "newton_share must lie in"),
                        ({"newton_reach": -1.0}, "newton_reach must be finite and > 0"),
                        ({"newton_reuse": -1}, "newton_reuse must be >= 0"),
+                       ({"newton_cut_constrained": 0.0},
+                        r"newton_cut_constrained must be finite and > 0"),
+                       ({"newton_cut_constrained": 1.5},
+                        r"newton_cut_constrained must lie in \(0, 1\]"),
                        ({"newton_reuse": 2.5}, "newton_reuse must be a whole number")):
         with pytest.raises(tocopt.InputError, match=match):
             tocopt.solve(small, tocopt.SolverSettings(gauss_newton=GaussNewtonSettings(**bad)))

@@ -39,7 +39,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 __all__ = ["free_variables", "terminal_multipliers", "lagrange_multipliers",
-           "lagrangian_hessian", "reweighted_hessian", "newton_step", "newton_due",
+           "lagrangian_hessian", "reweighted_hessian", "newton_step", "newton_due", "newton_cut",
            "newton_correction_residual", "NewtonStep"]
 
 
@@ -185,6 +185,13 @@ def newton_correction_residual(trial_residual: np.ndarray, S: np.ndarray,
     term: what its rollout misses by is of higher order (17-60x less on the two-link
     arm of the unit test)."""
     return np.asarray(trial_residual, float) - S @ d
+
+
+def newton_cut(settings, constrained: bool) -> float:
+    """The alpha below which a Gauss-Newton step counts as cut for :func:`newton_due`:
+    ``settings.newton_cut``, or ``settings.newton_cut_constrained`` on a problem with path
+    constraints (``settings``: a :class:`tocopt.GaussNewtonSettings`)."""
+    return float(settings.newton_cut_constrained if constrained else settings.newton_cut)
 
 
 def newton_due(alphas: Sequence[float], since_attempt: int, wait: int, cut: float,

@@ -16,7 +16,8 @@ from scipy.optimize import minimize
 
 import tocopt
 from tocopt.methods.newton import (free_variables, lagrangian_hessian, newton_correction_residual,
-                                   newton_due, newton_step, terminal_multipliers)
+                                   newton_cut, newton_due, newton_step,
+                                   terminal_multipliers)
 
 from fixtures import TWO_LINK_URDF, second_differences
 
@@ -201,3 +202,19 @@ def test_with_perturbation_jacobians_the_hessian_is_differenced_against_the_anal
     scale = np.abs(S_analytic).max()
     assert np.abs(S_perturbation - S_analytic).max() > 1e-8 * scale  # they differ
     assert np.allclose(seen["S"], S_analytic, rtol=0, atol=1e-12 * scale)
+
+
+def test_the_cut_sees_the_alternating_alphas_of_an_expanding_line_search():
+    """The Gauss-Newton line search starts at twice the last alpha, so where the model
+    fails its accepted alphas alternate between c and 2c: the default cut (0.3) counts
+    both as cut, 0.1 does not; on a problem with path constraints the cut is 0.1."""
+    gn = tocopt.GaussNewtonSettings()
+    reach = np.full(4, 1e-2)
+    near = np.full(4, 5e-5)
+    alternating = [0.1, 0.2, 0.056, 0.111]
+    assert newton_due(alternating, 2, 2, newton_cut(gn, constrained=False), near, reach)
+    assert not newton_due(alternating, 2, 2, 0.1, near, reach)
+    assert newton_cut(gn, constrained=True) == gn.newton_cut_constrained == 0.1
+    assert newton_cut(gn, constrained=False) == gn.newton_cut == 0.3
+    # far from the goal it still waits
+    assert not newton_due(alternating, 2, 2, 0.3, np.full(4, 0.5), reach)
