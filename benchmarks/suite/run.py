@@ -24,6 +24,13 @@ success status), cost the CPU time. Results go to ``--out`` (``results.json``,
 ``profile.png``).
 
     nice -n 19 python benchmarks/suite/run.py [--only ID ...] [--jobs 2] [--skip-paper]
+        [--ipopt-times FILE]
+
+IPOPT's times in ``reference.json`` are those of the machine that made it (its
+``machine`` entry). On another machine the ratios mean little: re-time IPOPT's
+``interpolated`` start there with ``make_reference.py --starts interpolated --force
+--output FILE`` (the best-known t_f stays that of ``reference.json``) and pass
+``--ipopt-times FILE``.
 
 Problems with ``limits`` (knot-bounded) are not run here: their IPOPT optima are in
 ``benchmarks/results/limits_ipopt.json``, and ``benchmarks/limits.py`` compares tocopt's
@@ -152,11 +159,22 @@ def main(argv=None) -> int:
     ap.add_argument("--resume", action="store_true",
                     help="keep the problems already in --out/results.json (same paper cap)")
     ap.add_argument("--out", default=str(HERE / "results"))
+    ap.add_argument("--ipopt-times", metavar="FILE",
+                    help="IPOPT's runs from FILE instead of reference.json (the best-known "
+                         "t_f stays): a re-timing on this machine by make_reference.py "
+                         "--starts interpolated --force --output FILE")
     args = ap.parse_args(argv)
     import tocopt
 
     problems = load_problems()
     refs = load_reference()
+    ipopt_source = "make_reference.py's run"
+    if args.ipopt_times:
+        timing = load_reference(Path(args.ipopt_times))
+        # the time ratios only mean something against IPOPT timed on the same machine
+        refs = {pid: (dict(ref, runs=timing[pid]["runs"]) if pid in timing else ref)
+                for pid, ref in refs.items()}
+        ipopt_source = f"re-timed in {args.ipopt_times}, {len(timing)} problems"
     if args.only:
         unknown = set(args.only) - {p["id"] for p in problems}
         if unknown:
@@ -294,13 +312,13 @@ def main(argv=None) -> int:
     n = len(problems)
     ip_cpu = np.array([ipopt_entry(refs[p["id"]])["cpu"] for p in problems])
     ip_it = np.array([ipopt_entry(refs[p["id"]])["iterations"] for p in problems])
-    print(f"IPOPT from '{IPOPT_START}' (make_reference.py's run): within 0.1 % of best-known "
+    print(f"IPOPT from '{IPOPT_START}' ({ipopt_source}): within 0.1 % of best-known "
           f"{sum(ipopt_ok)}/{n}; iterations median {np.median(ip_it):.0f}, 90th pct "
           f"{pct(ip_it, 90):.0f}, max {ip_it.max()}; CPU time median {np.median(ip_cpu):.1f} s")
     print(f"\nsuite run took {elapsed:.0f} s wall with {args.jobs} job(s)")
 
-    write_json(out / "results.json", dict(paper_cap=args.paper_cap, summary=summary,
-                                          results=results))
+    write_json(out / "results.json", dict(paper_cap=args.paper_cap, ipopt_times=ipopt_source,
+                                          summary=summary, results=results))
     profile_png(out / "profile.png", costs, list(costs))
     print(f"written: {out / 'results.json'}, {out / 'profile.png'}")
     return 0
