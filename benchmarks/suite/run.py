@@ -174,7 +174,6 @@ def main(argv=None) -> int:
         # the time ratios only mean something against IPOPT timed on the same machine
         refs = {pid: (dict(ref, runs=timing[pid]["runs"]) if pid in timing else ref)
                 for pid, ref in refs.items()}
-        ipopt_source = f"re-timed in {args.ipopt_times}, {len(timing)} problems"
     if args.only:
         unknown = set(args.only) - {p["id"] for p in problems}
         if unknown:
@@ -183,6 +182,12 @@ def main(argv=None) -> int:
     skipped_limits = [p["id"] for p in problems if p.get("limits")]
     no_ref = [p["id"] for p in problems if not p.get("limits") and p["id"] not in refs]
     problems = [p for p in problems if not p.get("limits") and p["id"] in refs]
+    if args.ipopt_times:
+        # a ratio to a time from another machine would be mixed in silently otherwise
+        recorded = [p["id"] for p in problems if p["id"] not in timing]
+        ipopt_source = (f"re-timed in {args.ipopt_times} on {len(problems) - len(recorded)} "
+                        f"of {len(problems)} problems"
+                        + (f"; recorded times for {', '.join(recorded)}" if recorded else ""))
     solvers = ["default"] + ([] if args.skip_paper else ["paper"])
     print(f"# tocopt benchmark suite: {len(problems)} problems with a best-known t_f "
           f"(tocopt {getattr(tocopt, '__version__', '?')}, solvers: {', '.join(solvers)}"
