@@ -187,7 +187,18 @@ class GaussNewtonSettings:
     converges in 59 iterations instead of 153."""
     newton_share: float = 1e-6
     """Variables within this share of their range from a bound stay fixed in the Newton
-    step."""
+    step (unless ``newton_release`` frees them)."""
+    newton_release: float | None = 1e-6
+    """A variable at a bound joins the Newton step's free set where the Lagrangian's
+    gradient there, with the multipliers of the free set, points inside the box by more
+    than ``newton_release * N`` (N: the objective's slope in dt): the bound's multiplier
+    has the wrong sign, so it does not bind (:func:`tocopt.methods.newton.released_variables`).
+    Without it only the Gauss-Newton steps move a variable off its bound, and near the
+    goal those are cut to alpha ~ 1e-4: on ``mk2-nofriction`` of the benchmark suite the
+    goal was met at iteration 268 and 210 Gauss-Newton iterations followed, J falling
+    1e-8 each, until the solve ended ``stalled``; with the release it converged at 212
+    iterations (the same t_f), and no other suite problem changed its iterations or t_f.
+    None: never release."""
     newton_reuse: int = 10
     """A Newton step within this many iterations of the last one, on the same free
     variables (and rows), takes that step's second differences of S (and G) re-weighted
@@ -512,6 +523,8 @@ class SolverSettings:
             value = getattr(gn, cut)
             if not (0 < number(value, f"gauss_newton.{cut}") <= 1):
                 raise InputError(f"gauss_newton.{cut} must lie in (0, 1], got {value!r}")
+        if gn.newton_release is not None:
+            number(gn.newton_release, "gauss_newton.newton_release", strict=False)
         if not (0 < number(gn.newton_share, "gauss_newton.newton_share") < 0.5):
             raise InputError(
                 f"gauss_newton.newton_share must lie in (0, 0.5), got {gn.newton_share!r}")

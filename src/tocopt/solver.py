@@ -43,7 +43,7 @@ from .methods.linesearch import LineSearchResult, line_search, trust_region_alph
 from .integration import final_state_jacobian, relinearized_final_state_jacobian
 from .methods.newton import (free_variables, lagrange_multipliers, lagrangian_hessian,
                              newton_correction_residual, newton_cut, newton_due, newton_step,
-                             reweighted_hessian, terminal_multipliers)
+                             released_variables, reweighted_hessian, terminal_multipliers)
 from .methods.objective import Evaluation, Objective
 from .methods.stopping import Action, Decision, StageState
 from .methods.switching import SwitchingRule
@@ -354,18 +354,22 @@ class _Solver:
         if free.size == 0:
             return None
         S = current.lin.final_state_jacobian()
+        clin = current.clin
+        near = None
+        if clin is not None and clin.G.shape[0]:
+            # the rows near binding bring their multipliers and curvature
+            near = clin.g > -10.0 * self.cs.tolerance[clin.rows]
+        if gn.newton_release is not None:
+            free = self._released(current, S, free, near, gn.newton_release)
         obj = self.obj
         dyn = obj.problem.workspace().dynamics
         x0 = np.array(obj.problem.x0)
         # the substep count held at p's: it steps with dt (problem.substeps), and a
         # difference across a step would measure the jump, not the curvature
         n_sub = obj.problem.substeps(float(current.p[-1]))
-        clin = current.clin
-        if clin is not None and clin.G.shape[0]:
-            # the rows near binding bring their multipliers and curvature; their
-            # differences take S and G from one chain of substep Jacobians, at p and at
-            # each difference point, for the same samples
-            near = clin.g > -10.0 * self.cs.tolerance[clin.rows]
+        if near is not None:
+            # the near rows' differences take S and G from one chain of substep
+            # Jacobians, at p and at each difference point, for the same samples
             samples, which = clin.samples[near], clin.rows[near]
             lam, mu = lagrange_multipliers(S, clin.G[near], self.N, free)
             key = (free.tobytes(), n_sub, samples.tobytes(), which.tobytes())
@@ -450,6 +454,22 @@ class _Solver:
         # not kept: the next try differences afresh
         self._nt_differences = None
         return None
+
+    def _released(self, current: Evaluation, S: np.ndarray, free: np.ndarray,
+                  near: np.ndarray | None, tol: float) -> np.ndarray:
+        """``free`` with the variables at a bound whose multiplier has the wrong sign
+        (:func:`released_variables`, ``GaussNewtonSettings.newton_release``)."""
+        G = (current.clin.G[near] if near is not None
+             else np.zeros((0, S.shape[1])))
+        lam, mu = lagrange_multipliers(S, G, self.N, free)
+        gradient = S.T @ lam + G.T @ mu
+        gradient[-1] += self.N
+        extra = released_variables(current.p, self.obj.lower, self.obj.upper, free,
+                                   gradient, tol * self.N)
+        if extra.size == 0:
+            return free
+        log.debug("Newton step: %d variables released from their bounds", extra.size)
+        return np.union1d(free, extra)
 
     def _cached_hessian(self, key: tuple, lam: np.ndarray, mu: np.ndarray | None):
         """H from the last Newton step's second differences, re-weighted by the current

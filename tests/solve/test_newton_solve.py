@@ -9,6 +9,10 @@
   the goal by x_N's second-order term and the penalty rejects it (the Maratos effect):
   with its second-order correction the step lands and the solve reaches the IPOPT
   optimum in far fewer iterations than with halved steps.
+- The MK2 paper move without friction (``mk2-nofriction``), where the goal is met while
+  the Newton step holds bound variables that should leave their bounds: released by
+  their multipliers' sign, the solve converges to a point whose first-order conditions
+  hold on the problem's own S.
 - The UR5 move with its URDF joint limits, where the step carries the constraint rows:
   against CasADi + IPOPT with the same bounds at every RK4 substep
   (``benchmarks/results/limits_ipopt.json``, case ``ur5-substeps``).
@@ -125,3 +129,33 @@ def test_newton_steps_with_joint_limit_rows_reach_the_independent_optimum():
     off = tocopt.solve(problem, tocopt.SolverSettings(
         max_iterations=65, gauss_newton=GaussNewtonSettings(newton_wait=0)))
     assert off.status is tocopt.Status.MAX_ITERATIONS
+
+
+def test_bound_variables_released_by_their_multipliers_end_a_stalled_move():
+    # mk2-nofriction met its goal, then crept for 210 Gauss-Newton iterations (alpha
+    # ~1e-4) to a `stalled` end while the Newton step held its bound variables fixed; with
+    # the release (the default) it converges. Checked independently of the solver's path:
+    # DOP853 re-simulation, and the first-order conditions at the answer from the
+    # problem's own S: stationary on the free variables, and every bound's multiplier of
+    # the right sign (nothing left to release)
+    problem, best = _suite_move("mk2-nofriction")
+    sol = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=300))
+    assert sol.status is tocopt.Status.CONVERGED, sol.message
+    ep, ev = resimulated_error(sol)
+    assert ep <= 1e-4 and ev <= 1e-4
+    # a local optimum: IPOPT's best of four starts is 1.0 % faster
+    assert best < sol.t_final < 1.011 * best
+
+    from tocopt.methods.newton import free_variables, released_variables, terminal_multipliers
+    p = np.concatenate((sol.controls.ravel(), [sol.dt]))
+    lo = np.concatenate((np.tile(problem.u_lower, problem.N), [problem.dt_bounds[0]]))
+    hi = np.concatenate((np.tile(problem.u_upper, problem.N), [problem.dt_bounds[1]]))
+    S = sol.problem.final_state_jacobian(sol.controls, sol.dt)[1]
+    free = free_variables(p, lo, hi, 1e-6)
+    lam = terminal_multipliers(S, problem.N, free)
+    gradient = S.T @ lam
+    gradient[-1] += problem.N
+    # measured: 1e-8 N and no wrong sign; the creeping end without the release (300
+    # iterations) had 3e-5 N and six joint-1 torques held at a bound against 743 N
+    assert np.abs(gradient[free]).max() < 1e-6 * problem.N
+    assert released_variables(p, lo, hi, free, gradient, 1e-4 * problem.N).size == 0

@@ -11,8 +11,9 @@ iterations. This step supplies it on the free variables:
 
 the SQP step of the discrete problem with the terminal condition as a linearised
 equality and the path constraints' working set (:mod:`tocopt.constraints`) as linearised
-inequalities. Only the variables clear of their bounds move (the others stay where the
-Gauss-Newton steps put them), and on those
+inequalities. Only the variables clear of their bounds move, and those at a bound whose
+multiplier has the wrong sign (:func:`released_variables`); the others stay where the
+Gauss-Newton steps put them. On those free variables
 
 - lambda, the terminal multipliers, and mu >= 0, those of the rows within ten times their
   tolerance of binding, solve ``N e_dt + S_F^T lambda + G_F^T mu = 0`` in least squares;
@@ -38,7 +39,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-__all__ = ["free_variables", "terminal_multipliers", "lagrange_multipliers",
+__all__ = ["free_variables", "released_variables", "terminal_multipliers", "lagrange_multipliers",
            "lagrangian_hessian", "reweighted_hessian", "newton_step", "newton_due", "newton_cut",
            "newton_correction_residual", "NewtonStep"]
 
@@ -47,6 +48,22 @@ def free_variables(p: np.ndarray, lower: np.ndarray, upper: np.ndarray, share: f
     """Indices of the variables more than ``share`` of their range from both bounds."""
     margin = share * (upper - lower)
     return np.flatnonzero((p - lower > margin) & (upper - p > margin))
+
+
+def released_variables(p: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                       free: np.ndarray, gradient: np.ndarray, tol: float) -> np.ndarray:
+    """The variables at a bound (not in ``free``) that the Lagrangian would move inside.
+
+    ``gradient`` (N m + 1,): the Lagrangian's gradient ``N e_dt + S^T lambda (+ G^T mu)``
+    at p with the multipliers of the free set. At a KKT point it is >= 0 at a lower bound
+    and <= 0 at an upper one (the bound's multiplier); a component of the other sign,
+    beyond ``tol``, says that bound does not bind: the variable belongs in the free set
+    (an active-set release, Nocedal & Wright sec. 16.5). Returns their indices."""
+    mid = 0.5 * (lower + upper)
+    bound = np.ones(p.size, bool)
+    bound[free] = False
+    wrong = np.where(p < mid, gradient < -tol, gradient > tol)
+    return np.flatnonzero(bound & wrong)
 
 
 def terminal_multipliers(S: np.ndarray, N: int, free: np.ndarray) -> np.ndarray:

@@ -16,7 +16,7 @@ from scipy.optimize import minimize
 
 import tocopt
 from tocopt.methods.newton import (free_variables, lagrangian_hessian, newton_correction_residual,
-                                   newton_cut, newton_due, newton_step,
+                                   newton_cut, newton_due, newton_step, released_variables,
                                    terminal_multipliers)
 
 from fixtures import TWO_LINK_URDF, second_differences
@@ -160,6 +160,48 @@ def test_free_variables():
     p = np.array([0.0, 0.5, 1.0, 1e-7, 0.9999])
     lo, hi = np.zeros(5), np.ones(5)
     assert free_variables(p, lo, hi, 1e-6).tolist() == [1, 4]
+
+
+@pytest.mark.parametrize("seed", range(8))
+@pytest.mark.parametrize("side", ["lower", "upper"])
+def test_released_variables_are_those_the_full_qp_moves_off_their_bound(seed, side):
+    # min g^T d + d^T H d / 2, S d = -r, with one variable j bounded on one side: its
+    # optimum with d_j held at the bound (numpy's KKT solve) gives the multipliers, and
+    # the Lagrangian's gradient there releases j exactly where the whole QP, solved by
+    # SLSQP, moves d_j off the bound
+    rng = np.random.default_rng(seed)
+    nv, n, j = 6, 2, 2
+    S, r = rng.normal(size=(n, nv)), 0.1 * rng.normal(size=n)
+    A = rng.normal(size=(nv, nv))
+    H, g = A @ A.T / nv + 0.1 * np.eye(nv), rng.normal(size=nv)
+    lo, hi = np.full(nv, -1e3), np.full(nv, 1e3)
+    (lo if side == "lower" else hi)[j] = 0.0
+    F = np.delete(np.arange(nv), j)
+    K = np.block([[H[np.ix_(F, F)], S[:, F].T], [S[:, F], np.zeros((n, n))]])
+    sol = np.linalg.solve(K, np.concatenate((-g[F], -r)))
+    d = np.zeros(nv)
+    d[F], lam = sol[:F.size], sol[F.size:]
+    gradient = g + H @ d + S.T @ lam
+    assert np.abs(gradient[F]).max() < 1e-9  # stationary on the free set
+    released = released_variables(d, lo, hi, F, gradient, 1e-9)
+
+    ref = minimize(lambda x: g @ x + 0.5 * x @ H @ x, d, jac=lambda x: g + H @ x,
+                   method="SLSQP", bounds=list(zip(lo, hi)),
+                   constraints=[{"type": "eq", "fun": lambda x: r + S @ x,
+                                 "jac": lambda x: S}],
+                   options={"ftol": 1e-14, "maxiter": 500})
+    assert ref.success
+    moved = abs(ref.x[j]) > 1e-6
+    assert released.tolist() == ([j] if moved else [])
+
+
+def test_released_variables_keep_the_bound_of_the_right_sign():
+    p = np.array([0.0, 1.0, 0.0, 1.0, 0.5])
+    lo, hi = np.zeros(5), np.ones(5)
+    gradient = np.array([-1.0, 1.0, 1.0, -1.0, 5.0])  # wrong, wrong, right, right, free
+    assert released_variables(p, lo, hi, np.array([4]), gradient, 1e-3).tolist() == [0, 1]
+    # below the threshold a wrong sign is rounding
+    assert released_variables(p, lo, hi, np.array([4]), 1e-4 * gradient, 1e-3).size == 0
 
 
 @pytest.mark.parametrize("alphas, since, wait, due", [
