@@ -171,10 +171,22 @@ class GaussNewtonSettings:
     steps kept against 1, 114 -> 127 iterations, 4.5 -> 11.3 s)."""
     newton_reach: float = 100.0
     """The Newton step is tried only once every state's fixed-step residual is within this
-    many times its tolerance (``PenaltySettings.tol_position``, ``tol_velocity``): 1e-2 rad
+    many times its tolerance (until ``newton_far_after`` iterations) (``PenaltySettings.tol_position``, ``tol_velocity``): 1e-2 rad
     and rad/s by default. Further out it was not kept on the suite (rejected at
     residuals of 1.1e-2 to 1.5, kept at 4.5e-3 and below), and a rejected try costs one
     linearisation per free variable (1.2 s on the MK2 paper case)."""
+    newton_far_after: int | None = 100
+    """Once a start has run this many iterations, the Newton step is tried beyond
+    ``newton_reach`` as well (:func:`tocopt.methods.newton.newton_reach_now`); None:
+    never. A start still creeping by then pays for the tries that are not kept (one
+    linearisation per free variable; each doubles the wait before the next, up to 32
+    Gauss-Newton iterations). On ``chain-09`` of the benchmark suite the residual
+    hovered at 1.0-1.1e-2, just outside the reach, for 300 iterations: it converged in
+    475-500 iterations or hit the limit, and converges in 120 with this. On the 52 suite
+    problems and 32 fresh moves no t_f changed; ``mk2-nofriction`` 212 -> 159
+    iterations; the two moves that stay far to the limit (``panda-random-06``,
+    ``panda-fresh-04``) took 1.1-1.5x their CPU. The suite's CPU total, the two
+    variants run side by side: 145.6 -> 141.9 s."""
     newton_correction: bool = True
     """Where the whole Newton step is rejected, try once its second-order correction
     before alpha is cut: the same QP with the terminal condition shifted by the final
@@ -516,6 +528,8 @@ class SolverSettings:
         whole(gn.newton_wait, "gauss_newton.newton_wait", 0)
         whole(gn.newton_reuse, "gauss_newton.newton_reuse", 0)
         number(gn.newton_reach, "gauss_newton.newton_reach")
+        if gn.newton_far_after is not None:
+            whole(gn.newton_far_after, "gauss_newton.newton_far_after", 1)
         if not isinstance(gn.newton_correction, (bool, np.bool_)):
             raise InputError("gauss_newton.newton_correction must be True or False, "
                              f"got {gn.newton_correction!r}")

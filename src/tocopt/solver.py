@@ -42,8 +42,9 @@ from .methods.gradient import clip, projected_direction
 from .methods.linesearch import LineSearchResult, line_search, trust_region_alpha
 from .integration import final_state_jacobian, relinearized_final_state_jacobian
 from .methods.newton import (free_variables, lagrange_multipliers, lagrangian_hessian,
-                             newton_correction_residual, newton_cut, newton_due, newton_step,
-                             released_variables, reweighted_hessian, terminal_multipliers)
+                             newton_correction_residual, newton_cut, newton_due,
+                             newton_reach_now, newton_step, released_variables,
+                             reweighted_hessian, terminal_multipliers)
 from .methods.objective import Evaluation, Objective
 from .methods.stopping import Action, Decision, StageState
 from .methods.switching import SwitchingRule
@@ -590,7 +591,9 @@ class _Solver:
                 newton = None
                 gn = self.settings.gauss_newton
                 if newton_due(self._gn_alphas, self._since_newton, self._newton_wait,
-                              self._newton_cut, current.residual, self.reach):
+                              self._newton_cut, current.residual,
+                              newton_reach_now(self.reach, self.iteration,
+                                               gn.newton_far_after)):
                     self._since_newton = 0
                     newton = self._newton_iteration(current)
                     # a step kept: try again as soon as the steps are cut again; one not

@@ -13,6 +13,10 @@
   the Newton step holds bound variables that should leave their bounds: released by
   their multipliers' sign, the solve converges to a point whose first-order conditions
   hold on the problem's own S.
+- A random chain of the suite (``chain-09``) whose residual hovers just outside the
+  Newton step's reach for hundreds of iterations: after ``newton_far_after`` iterations
+  the step is tried there too, and the solve converges well inside the budget that it
+  exhausts without.
 - The UR5 move with its URDF joint limits, where the step carries the constraint rows:
   against CasADi + IPOPT with the same bounds at every RK4 substep
   (``benchmarks/results/limits_ipopt.json``, case ``ur5-substeps``).
@@ -131,31 +135,60 @@ def test_newton_steps_with_joint_limit_rows_reach_the_independent_optimum():
     assert off.status is tocopt.Status.MAX_ITERATIONS
 
 
-def test_bound_variables_released_by_their_multipliers_end_a_stalled_move():
-    # mk2-nofriction met its goal, then crept for 210 Gauss-Newton iterations (alpha
-    # ~1e-4) to a `stalled` end while the Newton step held its bound variables fixed; with
-    # the release (the default) it converges. Checked independently of the solver's path:
-    # DOP853 re-simulation, and the first-order conditions at the answer from the
-    # problem's own S: stationary on the free variables, and every bound's multiplier of
-    # the right sign (nothing left to release)
-    problem, best = _suite_move("mk2-nofriction")
-    sol = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=300))
+def _local_optimum(pid: str, max_iterations: int, above: float):
+    """Solve a suite move with the default settings within ``max_iterations``: it must
+    converge, DOP853 must confirm its final state, and its t_f must lie above the
+    best-known (IPOPT's best of four starts) by less than the share ``above``: a local
+    optimum."""
+    problem, best = _suite_move(pid)
+    sol = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=max_iterations))
     assert sol.status is tocopt.Status.CONVERGED, sol.message
     ep, ev = resimulated_error(sol)
     assert ep <= 1e-4 and ev <= 1e-4
-    # a local optimum: IPOPT's best of four starts is 1.0 % faster
-    assert best < sol.t_final < 1.011 * best
+    assert best < sol.t_final < (1.0 + above) * best
+    return problem, sol
 
+
+def _first_order_conditions(problem, sol) -> tuple[float, np.ndarray]:
+    """At the answer, from the problem's own S: the largest Lagrangian gradient on the
+    free variables (in units of N) and the bound variables whose multiplier has the
+    wrong sign by more than 1e-4 N."""
     from tocopt.methods.newton import free_variables, released_variables, terminal_multipliers
+
     p = np.concatenate((sol.controls.ravel(), [sol.dt]))
     lo = np.concatenate((np.tile(problem.u_lower, problem.N), [problem.dt_bounds[0]]))
     hi = np.concatenate((np.tile(problem.u_upper, problem.N), [problem.dt_bounds[1]]))
     S = sol.problem.final_state_jacobian(sol.controls, sol.dt)[1]
     free = free_variables(p, lo, hi, 1e-6)
-    lam = terminal_multipliers(S, problem.N, free)
-    gradient = S.T @ lam
+    gradient = S.T @ terminal_multipliers(S, problem.N, free)
     gradient[-1] += problem.N
+    return (float(np.abs(gradient[free]).max()) / problem.N,
+            released_variables(p, lo, hi, free, gradient, 1e-4 * problem.N))
+
+
+def test_bound_variables_released_by_their_multipliers_end_a_stalled_move():
+    # mk2-nofriction met its goal, then crept for 210 Gauss-Newton iterations (alpha
+    # ~1e-4) to a `stalled` end while the Newton step held its bound variables fixed; with
+    # the release (the default) it converges, at a local optimum 1.0 % above IPOPT's best
+    problem, sol = _local_optimum("mk2-nofriction", 300, 0.011)
     # measured: 1e-8 N and no wrong sign; the creeping end without the release (300
     # iterations) had 3e-5 N and six joint-1 torques held at a bound against 743 N
-    assert np.abs(gradient[free]).max() < 1e-6 * problem.N
-    assert released_variables(p, lo, hi, free, gradient, 1e-4 * problem.N).size == 0
+    stationarity, wrong_sign = _first_order_conditions(problem, sol)
+    assert stationarity < 1e-6 and wrong_sign.size == 0
+
+
+def test_a_start_creeping_outside_the_reach_gets_the_newton_step_after_far_after():
+    # chain-09's residual hovers at 1.0-1.1e-2, just outside the Newton step's reach
+    # (1e-2), for some 300 iterations: without the far tries it converged at 475-500
+    # iterations or hit the limit in every run measured; with them (after 100
+    # iterations) it converges in about 120, at a local optimum 0.85 % above IPOPT's best
+    problem, sol = _local_optimum("chain-09", 250, 0.01)
+    stationarity, wrong_sign = _first_order_conditions(problem, sol)
+    assert stationarity < 1e-6 and wrong_sign.size == 0
+    # a Newton step kept from a point outside the reach (measured: from 3.6e-2 to 7.9e-3)
+    H = sol.history
+    assert any(b.method == "NT" and a.residual > 1e-2 for a, b in zip(H, H[1:]))
+
+    off = tocopt.solve(problem, tocopt.SolverSettings(
+        max_iterations=250, gauss_newton=GaussNewtonSettings(newton_far_after=None)))
+    assert off.status is tocopt.Status.MAX_ITERATIONS

@@ -173,6 +173,8 @@ def test_newton_settings_reach_the_rule_and_are_validated(monkeypatch, small):
                        ({"newton_cut": 1.5}, "newton_cut must lie in"),
                        ({"newton_share": 0.7}, "newton_share must lie in"),
                        ({"newton_release": -1e-6}, "newton_release must be finite and >= 0"),
+                       ({"newton_far_after": 0}, "newton_far_after must be >= 1"),
+                       ({"newton_far_after": 2.5}, "newton_far_after must be a whole number"),
                        ({"newton_release": "yes"}, "newton_release must be a number"),
                        ({"newton_reach": -1.0}, "newton_reach must be finite and > 0"),
                        ({"newton_reuse": -1}, "newton_reuse must be >= 0"),

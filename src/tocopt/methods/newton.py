@@ -39,9 +39,10 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-__all__ = ["free_variables", "released_variables", "terminal_multipliers", "lagrange_multipliers",
-           "lagrangian_hessian", "reweighted_hessian", "newton_step", "newton_due", "newton_cut",
-           "newton_correction_residual", "NewtonStep"]
+__all__ = ["free_variables", "released_variables", "terminal_multipliers",
+           "lagrange_multipliers", "lagrangian_hessian", "reweighted_hessian", "newton_step",
+           "newton_due", "newton_cut", "newton_correction_residual", "newton_reach_now",
+           "NewtonStep"]
 
 
 def free_variables(p: np.ndarray, lower: np.ndarray, upper: np.ndarray, share: float) -> np.ndarray:
@@ -209,6 +210,16 @@ def newton_cut(settings, constrained: bool) -> float:
     ``settings.newton_cut``, or ``settings.newton_cut_constrained`` on a problem with path
     constraints (``settings``: a :class:`tocopt.GaussNewtonSettings`)."""
     return float(settings.newton_cut_constrained if constrained else settings.newton_cut)
+
+
+def newton_reach_now(reach: np.ndarray, iteration: int, far_after: int | None) -> np.ndarray:
+    """The reach (n,) :func:`newton_due` applies at this iteration of a start: ``reach``,
+    or no bound at all (inf) once ``far_after`` iterations have run (None: never). A
+    start still outside the reach by then is creeping anyway, and the Newton step may
+    get it there; a try that is not kept doubles the wait."""
+    if far_after is not None and iteration >= far_after:
+        return np.full_like(np.asarray(reach, float), np.inf)
+    return np.asarray(reach, float)
 
 
 def newton_due(alphas: Sequence[float], since_attempt: int, wait: int, cut: float,

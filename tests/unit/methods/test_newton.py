@@ -16,8 +16,8 @@ from scipy.optimize import minimize
 
 import tocopt
 from tocopt.methods.newton import (free_variables, lagrangian_hessian, newton_correction_residual,
-                                   newton_cut, newton_due, newton_step, released_variables,
-                                   terminal_multipliers)
+                                   newton_cut, newton_due, newton_reach_now, newton_step,
+                                   released_variables, terminal_multipliers)
 
 from fixtures import TWO_LINK_URDF, second_differences
 
@@ -260,3 +260,14 @@ def test_the_cut_sees_the_alternating_alphas_of_an_expanding_line_search():
     assert newton_cut(gn, constrained=False) == gn.newton_cut == 0.3
     # far from the goal it still waits
     assert not newton_due(alternating, 2, 2, 0.3, np.full(4, 0.5), reach)
+
+
+def test_the_reach_is_lifted_once_a_start_has_run_far_after_iterations():
+    reach = np.full(4, 1e-2)
+    assert np.array_equal(newton_reach_now(reach, 99, 100), reach)
+    assert np.all(np.isinf(newton_reach_now(reach, 100, 100)))
+    assert np.array_equal(newton_reach_now(reach, 10_000, None), reach)
+    # and newton_due then takes a residual far outside the reach
+    far = np.array([0.5, -0.2, 1e-3, 0.0])
+    assert not newton_due([0.05, 0.02], 2, 2, 0.3, far, newton_reach_now(reach, 99, 100))
+    assert newton_due([0.05, 0.02], 2, 2, 0.3, far, newton_reach_now(reach, 100, 100))
