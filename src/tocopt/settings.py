@@ -170,11 +170,12 @@ class GaussNewtonSettings:
     0.3 took iterations 735 -> 643 but CPU 23.2 -> 32.5 s (``panda-random-05``: 11 Newton
     steps kept against 1, 114 -> 127 iterations, 4.5 -> 11.3 s)."""
     newton_reach: float = 100.0
-    """The Newton step is tried only once every state's fixed-step residual is within this
-    many times its tolerance (until ``newton_far_after`` iterations) (``PenaltySettings.tol_position``, ``tol_velocity``): 1e-2 rad
-    and rad/s by default. Further out it was not kept on the suite (rejected at
-    residuals of 1.1e-2 to 1.5, kept at 4.5e-3 and below), and a rejected try costs one
-    linearisation per free variable (1.2 s on the MK2 paper case)."""
+    """Until ``newton_far_after`` iterations, the Newton step is tried only once every
+    state's fixed-step residual is within this many times its tolerance
+    (``PenaltySettings.tol_position``, ``tol_velocity``): 1e-2 rad and rad/s by default.
+    Further out it was not kept on the suite (rejected at residuals of 1.1e-2 to 1.5,
+    kept at 4.5e-3 and below), and a rejected try costs one linearisation per free
+    variable (1.2 s on the MK2 paper case)."""
     newton_far_after: int | None = 100
     """Once a start has run this many iterations, the Newton step is tried beyond
     ``newton_reach`` as well (:func:`tocopt.methods.newton.newton_reach_now`); None:
@@ -209,8 +210,8 @@ class GaussNewtonSettings:
     goal those are cut to alpha ~ 1e-4: on ``mk2-nofriction`` of the benchmark suite the
     goal was met at iteration 268 and 210 Gauss-Newton iterations followed, J falling
     1e-8 each, until the solve ended ``stalled``; with the release it converged at 212
-    iterations (the same t_f), and no other suite problem changed its iterations or t_f.
-    None: never release."""
+    iterations (the same t_f), and no other suite problem changed its iterations or t_f
+    beyond run-to-run noise. None: never release."""
     newton_reuse: int = 10
     """A Newton step within this many iterations of the last one, on the same free
     variables (and rows), takes that step's second differences of S (and G) re-weighted
