@@ -5,7 +5,9 @@
 - the MK2 read with standard DH (``mk2_standard_dh.urdf``) has the forward kinematics of
   the standard-DH product RotZ(q) TransX(a) RotX(alpha), computed here with numpy;
 - the other MK2 readings change exactly what they say: link 1's inertia about the joint
-  axis is 0.333 kg m^2, link 3's x and z moments are swapped, link 5's COM is moved.
+  axis is 0.333 kg m^2, link 3's x and z moments are swapped, link 5's COM is moved;
+- the side-by-side comparator (``compare.py``) counts a difference in status, iterations
+  or t_f but not in CPU time, and its totals count "within 0.1 %" as the runner does.
 """
 
 from __future__ import annotations
@@ -114,3 +116,26 @@ def test_mk2_reading_urdfs_change_what_they_say():
             assert np.allclose(variant.jointPlacements[j].homogeneous,
                                base.jointPlacements[j].homogeneous)
             assert variant.inertias[j].mass == base.inertias[j].mass
+
+
+def test_compare_reports_what_differs_and_counts_within_as_the_runner_does():
+    import sys
+
+    sys.path.insert(0, str(SUITE))
+    try:
+        from compare import _differs, _totals
+    finally:
+        sys.path.remove(str(SUITE))
+    a = dict(status="converged", iterations=30, t_final=0.3, cpu=1.0)
+    assert not _differs(a, dict(a, t_final=0.3 * (1 + 1e-7), cpu=2.0))  # CPU is not a result
+    assert _differs(a, dict(a, t_final=0.3 * (1 + 1e-5)))
+    assert _differs(a, dict(a, iterations=31))
+    assert _differs(a, dict(a, status="stalled"))
+    assert _differs(a, dict(a, t_final=float("nan")))
+    ref = {"p": {"t_final": 0.3}, "q": {"t_final": 0.2}, "r": {"t_final": 0.5}}
+    rows = {"p": dict(a, t_final=0.3 * (1 + 0.9e-3)),  # within 0.1 %
+            "q": dict(a, t_final=0.2 * (1 + 1.1e-3)),  # a local optimum
+            "r": dict(a, status="max_iterations", iterations=500, t_final=0.4)}
+    t = _totals(rows, ref)
+    assert (t["converged"], t["within"], t["at_limit"]) == (2, 1, 1)
+    assert t["iterations_median"] == 30 and t["cpu_total"] == 3.0
