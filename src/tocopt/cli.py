@@ -4,7 +4,7 @@
 
     tocopt solve ROBOT --q0 A B ... --qf A B ... [--deg] [-N 20] [--dt-bounds MIN MAX]
                  [--preset default|paper] [--friction K] [--starts K|NAME ...]
-                 [--restarts NAME ...|none] [--abandon-after K]
+                 [--restarts NAME ...|none] [--abandon-after K] [--second-opinion K]
                  [--out DIR] [--no-replay]
     tocopt solve --example mk2|2dof|mk2-narrow|2dof-narrow [-N ...] [--out DIR]
     tocopt replay RESULT.json [--html FILE]
@@ -184,6 +184,10 @@ def _build_parser() -> _Parser:
     s.add_argument("--abandon-after", type=int, default=None, metavar="K",
                    help="abandon a start still far from the goal after K iterations "
                    "(default 100; 0: never)")
+    s.add_argument("--second-opinion", type=int, default=None, metavar="K",
+                   help="after a first start that converged within K iterations, solve from "
+                   "the first restart too (within 3K iterations) and keep the better "
+                   "(default 0: never)")
     s.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default results/<example> or results/<robot name>)")
     s.add_argument("--no-replay", action="store_true", help="do not write replay.html")
@@ -425,6 +429,11 @@ def _solve(args) -> int:
         if args.abandon_after < 0:
             raise _UsageError(f"--abandon-after must be >= 0 (0: never), got {args.abandon_after}")
         changes["abandon_after"] = args.abandon_after
+    if args.second_opinion is not None:
+        if args.second_opinion < 0:
+            raise _UsageError(
+                f"--second-opinion must be >= 0 (0: never), got {args.second_opinion}")
+        changes["second_opinion"] = args.second_opinion
     if args.restarts is not None:
         from .starts import check_spec
 

@@ -378,6 +378,22 @@ class SolverSettings:
         restarts' iterations). Of the 52 torque-bounded suite problems, every one that
         converged came within that distance in at most 78 iterations; of 24 fresh moves,
         two came later and converged after being resumed. Default 100; 0: never abandon.
+    second_opinion : int
+        A single first start that converged within this many iterations is followed by
+        the first of ``restarts`` (the ``bang-bang`` start) with an iteration limit of
+        three times this, the better converged result kept
+        (:func:`tocopt.methods.stopping.second_opinion_due`): a quick solve is cheap to
+        check from another start, and on bang-bang problems the start decides which local
+        optimum is found. On the 52 torque-bounded suite problems (30, against 0, the two
+        side by side): within 0.1 % of the best-known t_f 44 -> 48 (``mk2-random-04``
+        +1.7 %, ``mk2-link5-com-x5`` +0.2 %, ``planar3-friction-03`` +18.5 % and
+        ``two-link-nofriction-01`` +5.9 % now at the best-known), CPU total 136.3 ->
+        139.3 s, per problem 1.18x at the median and 2.6x at the 90th percentile (the
+        cheap problems pay for it). But on 32 fresh moves it found no better optimum on
+        any (none by more than 0.1 %) at 1.6x the CPU total: the suite's four are the
+        moves already known to need the bang-bang start, so it is not the default. No
+        second opinion where there are no restarts (path constraints, the paper preset).
+        Default 0: never.
     """
 
     method: Literal["switching", "cg", "gn"] = "switching"
@@ -400,6 +416,7 @@ class SolverSettings:
     blas_threads: int | None = 1
     restarts: tuple = ("bang-bang",)
     abandon_after: int = 100
+    second_opinion: int = 0
 
     def __getstate__(self) -> dict:
         """The fields, the callback included if the standard pickler can take it.
@@ -575,6 +592,7 @@ class SolverSettings:
 
         check_spec(self.starts)
         whole(self.abandon_after, "abandon_after", 0)
+        whole(self.second_opinion, "second_opinion", 0)
         if isinstance(self.restarts, str) or not isinstance(self.restarts, (tuple, list)):
             raise InputError(f"restarts must be a tuple of start names (() for none), got "
                              f"{self.restarts!r}")

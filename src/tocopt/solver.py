@@ -46,7 +46,8 @@ from .methods.newton import (free_variables, lagrange_multipliers, lagrangian_he
                              newton_reach_now, newton_step, released_variables,
                              reweighted_hessian, terminal_multipliers)
 from .methods.objective import Evaluation, Objective
-from .methods.stopping import Action, Decision, StageState
+from .methods.stopping import (Action, Decision, StageState, second_opinion_budget,
+                               second_opinion_due)
 from .methods.switching import SwitchingRule
 from .problem import Linearization, TimeOptimalProblem
 from .settings import SolverSettings
@@ -168,11 +169,13 @@ def _portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solution
     t0 = time.perf_counter()
     queue, spare = list(guesses), list(spare)
     runs: list[tuple[str, Solution, bool]] = []  # (name, solution, abandoned)
+    budget = None  # the iteration limit of a second opinion (None: the settings')
     while queue:
         name, (U0, dt0) = queue.pop(0)
         # a lone start is never abandoned: there would be nothing else to try
         after = settings.abandon_after if (queue or spare or runs) else 0
-        solver = _Solver(problem, settings, abandon_after=after)
+        run_settings = settings if budget is None else replace(settings, max_iterations=budget)
+        solver = _Solver(problem, run_settings, abandon_after=after)
         sol = solver.run(U0, dt0)
         runs.append((name, sol, solver._abandoned))
         log.info("start %s: %s, t_f %.6f s, %d iterations%s", name, sol.status.value,
@@ -182,6 +185,12 @@ def _portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solution
         if solver._abandoned and spare:
             name = spare.pop(0)
             queue.append((name, _check_guess(problem, _starts.make_start(problem, name))))
+        elif (len(runs) == 1 and not queue and spare
+              and second_opinion_due(sol.status, sol.iterations, settings.second_opinion)):
+            # a quick converged first start: the next restart too, within a budget
+            name = spare.pop(0)
+            queue.append((name, _check_guess(problem, _starts.make_start(problem, name))))
+            budget = second_opinion_budget(settings.second_opinion)
     interrupted = runs[-1][1].status is Status.INTERRUPTED
     left = [i for i, (_, s, gone) in enumerate(runs) if gone]
     if left and not interrupted and not any(s.converged for _, s, _ in runs):

@@ -19,6 +19,7 @@ from tocopt import starts
 from tocopt.examples import ROBOTS_DIR
 
 from _reference import direct_min_time
+from fixtures import ROOT
 
 
 @pytest.fixture(scope="module")
@@ -107,3 +108,37 @@ def test_bad_starts_are_refused_before_any_work(problem):
         tocopt.solve(problem, starts=("paper", "interpolate"))
     with pytest.raises(tocopt.InputError, match="starts must be"):
         tocopt.solve(problem, starts=0)
+
+
+def test_a_quick_solve_gets_a_second_opinion_that_finds_the_better_optimum():
+    # the suite's frictionless horizontal two-link move `two-link-nofriction-01`: the
+    # paper's start converges in ~15 iterations at a local optimum 5.9 % slower than the
+    # best-known t_f (CasADi + IPOPT, best of four starts, benchmarks/suite/reference.json);
+    # with a second opinion it is followed by the bang-bang start and the better optimum
+    # is kept
+    import sys
+
+    suite_dir = ROOT / "benchmarks" / "suite"
+    sys.path.insert(0, str(suite_dir))
+    try:
+        from suite import build, load_problems, load_reference
+    finally:
+        sys.path.remove(str(suite_dir))
+    spec = next(s for s in load_problems() if s["id"] == "two-link-nofriction-01")
+    move, best = build(spec)[1], load_reference()[spec["id"]]["t_final"]
+
+    sol = tocopt.solve(move, tocopt.SolverSettings(second_opinion=30))
+    assert sol.converged
+    assert [r.name for r in sol.starts] == ["paper", "bang-bang"]
+    assert sol.initial_guess["start"] == "bang-bang"
+    assert sol.t_final == pytest.approx(best, rel=1e-3)
+    # independently: SLSQP on the same discrete problem, started at the answer, stays
+    ref = direct_min_time(move, sol.controls, sol.dt)
+    assert ref.constraint_violation < 1e-8
+    assert ref.t_final == pytest.approx(sol.t_final, rel=1e-3)
+
+    alone = tocopt.solve(move)  # the default: no second opinion
+    assert alone.converged and alone.starts == ()
+    assert alone.t_final > 1.05 * best
+    paper_record = sol.starts[0]
+    assert paper_record.t_final == pytest.approx(alone.t_final, rel=1e-6)

@@ -194,7 +194,10 @@ def test_restart_settings_are_validated_and_recorded(small):
     assert d["restarts"] == ["random:2", "bang-bang"] and d["abandon_after"] == 100
     paper = tocopt.SolverSettings.paper()
     assert paper.abandon_after == 0 and paper.restarts == ()
-    for bad, match in (({"abandon_after": -1}, "abandon_after must be >= 0"),
+    assert tocopt.SolverSettings().second_opinion == 0  # opt-in
+    for bad, match in (({"second_opinion": -1}, "second_opinion must be >= 0"),
+                       ({"second_opinion": 2.5}, "second_opinion must be a whole number"),
+                       ({"abandon_after": -1}, "abandon_after must be >= 0"),
                        ({"abandon_after": 2.5}, "abandon_after must be a whole number"),
                        ({"restarts": "bang-bang"}, "restarts must be a tuple of start names"),
                        ({"restarts": ("zigzag",)}, "unknown start 'zigzag'")):

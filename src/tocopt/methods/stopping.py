@@ -399,3 +399,17 @@ def interrupted() -> Decision:
 def not_verified() -> Decision:
     """A converged claim that the re-simulated final state contradicts."""
     return Decision.stop(Status.STALLED, "re-simulated final state above tolerance")
+
+
+def second_opinion_due(status, iterations: int, within: int) -> bool:
+    """Run a second start after a first one that converged within ``within`` iterations
+    (``SolverSettings.second_opinion``; 0: never)? A quick solve is cheap to check from
+    another start, and on bang-bang problems the start decides the local optimum."""
+    return within > 0 and status is Status.CONVERGED and iterations <= within
+
+
+def second_opinion_budget(within: int) -> int:
+    """The iteration limit of that second start: three times ``within``. A start that
+    needs more than that on a problem another start solved within ``within`` is not
+    worth its cost."""
+    return 3 * int(within)
