@@ -182,15 +182,14 @@ def _portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solution
                  sol.t_final, sol.iterations, " (abandoned)" if solver._abandoned else "")
         if sol.status is Status.INTERRUPTED:
             break
-        if solver._abandoned and spare:
+        # a quick converged first start: the next restart too, within a budget
+        second = (not solver._abandoned and len(runs) == 1 and not queue
+                  and second_opinion_due(sol.status, sol.iterations, settings.second_opinion))
+        if spare and (solver._abandoned or second):
             name = spare.pop(0)
             queue.append((name, _check_guess(problem, _starts.make_start(problem, name))))
-        elif (len(runs) == 1 and not queue and spare
-              and second_opinion_due(sol.status, sol.iterations, settings.second_opinion)):
-            # a quick converged first start: the next restart too, within a budget
-            name = spare.pop(0)
-            queue.append((name, _check_guess(problem, _starts.make_start(problem, name))))
-            budget = second_opinion_budget(settings.second_opinion)
+            if second:
+                budget = second_opinion_budget(settings.second_opinion)
     interrupted = runs[-1][1].status is Status.INTERRUPTED
     left = [i for i, (_, s, gone) in enumerate(runs) if gone]
     if left and not interrupted and not any(s.converged for _, s, _ in runs):
@@ -369,8 +368,9 @@ class _Solver:
         if clin is not None and clin.G.shape[0]:
             # the rows near binding bring their multipliers and curvature
             near = clin.g > -10.0 * self.cs.tolerance[clin.rows]
+        multipliers = None  # (lambda, mu) of the free set, where the release made them
         if gn.newton_release is not None:
-            free = self._released(current, S, free, near, gn.newton_release)
+            free, multipliers = self._released(current, S, free, near, gn.newton_release)
         obj = self.obj
         dyn = obj.problem.workspace().dynamics
         x0 = np.array(obj.problem.x0)
@@ -381,7 +381,7 @@ class _Solver:
             # the near rows' differences take S and G from one chain of substep
             # Jacobians, at p and at each difference point, for the same samples
             samples, which = clin.samples[near], clin.rows[near]
-            lam, mu = lagrange_multipliers(S, clin.G[near], self.N, free)
+            lam, mu = multipliers or lagrange_multipliers(S, clin.G[near], self.N, free)
             key = (free.tobytes(), n_sub, samples.tobytes(), which.tobytes())
             rows = (clin.G, -clin.g)
             at_p: dict = {}  # filled by the first call (at p): a difference along u_k
@@ -397,7 +397,8 @@ class _Solver:
             def base():
                 return jacobian(current.p)
         else:
-            lam, mu = terminal_multipliers(S, self.N, free), None
+            lam = multipliers[0] if multipliers else terminal_multipliers(S, self.N, free)
+            mu = None
             key = (free.tobytes(), n_sub)
             rows = None
             U_p, dt_p = obj.unpack(current.p)
@@ -466,9 +467,11 @@ class _Solver:
         return None
 
     def _released(self, current: Evaluation, S: np.ndarray, free: np.ndarray,
-                  near: np.ndarray | None, tol: float) -> np.ndarray:
+                  near: np.ndarray | None, tol: float) -> tuple[np.ndarray, tuple | None]:
         """``free`` with the variables at a bound whose multiplier has the wrong sign
-        (:func:`released_variables`, ``GaussNewtonSettings.newton_release``)."""
+        (:func:`released_variables`, ``GaussNewtonSettings.newton_release``), and the
+        multipliers ``(lambda, mu)`` of ``free`` where it is returned unchanged (None
+        where variables joined it: theirs differ)."""
         G = (current.clin.G[near] if near is not None
              else np.zeros((0, S.shape[1])))
         lam, mu = lagrange_multipliers(S, G, self.N, free)
@@ -477,9 +480,9 @@ class _Solver:
         extra = released_variables(current.p, self.obj.lower, self.obj.upper, free,
                                    gradient, tol * self.N)
         if extra.size == 0:
-            return free
+            return free, (lam, mu)
         log.debug("Newton step: %d variables released from their bounds", extra.size)
-        return np.union1d(free, extra)
+        return np.union1d(free, extra), None
 
     def _cached_hessian(self, key: tuple, lam: np.ndarray, mu: np.ndarray | None):
         """H from the last Newton step's second differences, re-weighted by the current
