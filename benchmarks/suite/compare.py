@@ -15,6 +15,7 @@ Printed:
 - the per-problem ratio of CPU times, B / A (median, 10th and 90th percentiles).
 
     nice -n 19 python benchmarks/suite/compare.py REV_A REV_B [--only ID ...] [--out FILE]
+        [--holdout]            # the holdout set instead of the suite
 
 Two processes, one per revision: on a 2-core machine the whole suite takes about as long
 as one ``run.py --jobs 2 --skip-paper``. The knot-bounded problems are left out, as in
@@ -38,15 +39,15 @@ ROOT = HERE.parents[1]
 sys.path.insert(0, str(HERE))
 
 from run import WITHIN, classify, gap, pct, solve_one  # noqa: E402
-from suite import load_problems, load_reference, write_json  # noqa: E402
+from suite import load_problems, load_reference, problem_set, write_json  # noqa: E402
 
 #: relative change of t_f that counts as a difference
 T_RTOL = 1e-6
 
 
-def _worker(ids: list[str]) -> int:
+def _worker(ids: list[str], holdout: bool = False) -> int:
     """Solve the problems ``ids`` in this process, one JSON line each on stdout."""
-    specs = {s["id"]: s for s in load_problems()}
+    specs = {s["id"]: s for s in load_problems(problem_set(holdout)[0])}
     for pid in ids:
         try:
             row = solve_one(specs[pid], "default", 0)
@@ -82,13 +83,15 @@ def main(argv=None) -> int:
                     help="two git revisions (hashes, tags, HEAD), or . for this checkout")
     ap.add_argument("--only", nargs="*", help="these problem ids")
     ap.add_argument("--out", type=Path, help="write both revisions' rows to this JSON file")
+    ap.add_argument("--holdout", action="store_true", help="the holdout set instead of the suite")
     ap.add_argument("--worker", nargs="*", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker is not None:
-        return _worker(args.worker)
+        return _worker(args.worker, args.holdout)
 
-    ref = load_reference()
-    ids = [s["id"] for s in load_problems()
+    problems_path, reference_path = problem_set(args.holdout)
+    ref = load_reference(reference_path)
+    ids = [s["id"] for s in load_problems(problems_path)
            if s["id"] in ref and not s.get("limits") and (not args.only or s["id"] in args.only)]
     if not ids:
         raise SystemExit("no problem with a best-known t_f matches --only")
@@ -108,7 +111,8 @@ def main(argv=None) -> int:
                                 str(path), rev], check=True, capture_output=True)
                 trees[k], added = path, added + [path]
             procs = {k: subprocess.Popen(
-                [sys.executable, str(Path(__file__).resolve()), ".", ".", "--worker", *ids],
+                [sys.executable, str(Path(__file__).resolve()), ".", ".",
+                 *(["--holdout"] if args.holdout else []), "--worker", *ids],
                 env=dict(os.environ, PYTHONPATH=str(tree / "src")), cwd=str(ROOT),
                 stdout=subprocess.PIPE, text=True) for k, tree in trees.items()}
             outs = {k: p.communicate()[0] for k, p in procs.items()}

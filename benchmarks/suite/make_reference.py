@@ -27,6 +27,8 @@ Resumable: each problem is written to ``reference.json`` (atomically) as it fini
 finished problems are skipped. The cheap problems go first (cost ~ N M m^2).
 
     nice -n 19 python benchmarks/suite/make_reference.py [--only ID ...] [--force]
+    nice -n 19 python benchmarks/suite/make_reference.py --problems benchmarks/suite/holdout/problems.json \
+        --output benchmarks/suite/holdout/reference.json      # the holdout set
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ except ImportError:
     sys.exit(0)
 
 import ipopt_baseline as ib  # noqa: E402
-from suite import REFERENCE, build, load_problems, write_json  # noqa: E402
+from suite import PROBLEMS, REFERENCE, build, load_problems, write_json  # noqa: E402
 
 STARTS = ("interpolated", "simulated", "bang-bang", "random")
 
@@ -108,6 +110,7 @@ def main(argv=None) -> int:
     ap.add_argument("--coarse-above", type=float, default=1500.0,
                     help="problems costlier than this (N M m^2) run their starts on a coarser "
                          "RK4 and re-solve the best with tocopt's substeps")
+    ap.add_argument("--problems", default=str(PROBLEMS), help="the problem list (problems.json)")
     ap.add_argument("--output", default=str(REFERENCE))
     args = ap.parse_args(argv)
     out = Path(args.output)
@@ -119,7 +122,7 @@ def main(argv=None) -> int:
         "benchmarks/suite/make_reference.py, never by hand"
     )
     data.setdefault("problems", {})
-    problems = load_problems()
+    problems = load_problems(Path(args.problems))
     if args.only:
         unknown = set(args.only) - {p["id"] for p in problems}
         if unknown:

@@ -24,7 +24,12 @@ success status), cost the CPU time. Results go to ``--out`` (``results.json``,
 ``profile.png``).
 
     nice -n 19 python benchmarks/suite/run.py [--only ID ...] [--jobs 2] [--skip-paper]
-        [--ipopt-times FILE]
+        [--ipopt-times FILE] [--holdout]
+
+``--holdout`` runs the holdout set instead (``holdout/problems.json`` against
+``holdout/reference.json``, results to ``holdout/results``): problems drawn like the
+suite's random groups from another seed, for checking that what a change did on the suite
+carries over.
 
 IPOPT's times in ``reference.json`` are those of the machine that made it (its
 ``machine`` entry). On another machine the ratios mean little: re-time IPOPT's
@@ -51,7 +56,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from suite import build, load_problems, load_reference, write_json  # noqa: E402
+from suite import build, load_problems, load_reference, problem_set, write_json  # noqa: E402
 
 WITHIN = 1e-3  # 0.1 %
 IPOPT_START = "interpolated"
@@ -158,7 +163,9 @@ def main(argv=None) -> int:
                     help="max_iterations of the paper preset (default 30)")
     ap.add_argument("--resume", action="store_true",
                     help="keep the problems already in --out/results.json (same paper cap)")
-    ap.add_argument("--out", default=str(HERE / "results"))
+    ap.add_argument("--out", default=None,
+                    help="results directory (default results/, holdout/results/ with --holdout)")
+    ap.add_argument("--holdout", action="store_true", help="the holdout set instead of the suite")
     ap.add_argument("--ipopt-times", metavar="FILE",
                     help="IPOPT's runs from FILE instead of reference.json (the best-known "
                          "t_f stays): a re-timing on this machine by make_reference.py "
@@ -166,8 +173,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     import tocopt
 
-    problems = load_problems()
-    refs = load_reference()
+    problems_path, reference_path = problem_set(args.holdout)
+    if args.out is None:
+        args.out = str(problems_path.parent / "results")
+    problems = load_problems(problems_path)
+    refs = load_reference(reference_path)
     ipopt_source = "make_reference.py's run"
     if args.ipopt_times:
         timing = load_reference(Path(args.ipopt_times))
@@ -189,7 +199,8 @@ def main(argv=None) -> int:
                         f"of {len(problems)} problems"
                         + (f"; recorded times for {', '.join(recorded)}" if recorded else ""))
     solvers = ["default"] + ([] if args.skip_paper else ["paper"])
-    print(f"# tocopt benchmark suite: {len(problems)} problems with a best-known t_f "
+    print(f"# tocopt benchmark {'holdout set' if args.holdout else 'suite'}: {len(problems)} "
+          f"problems with a best-known t_f "
           f"(tocopt {getattr(tocopt, '__version__', '?')}, solvers: {', '.join(solvers)}"
           f"{'' if args.skip_paper else f'; paper preset capped at {args.paper_cap} iterations'})")
     if skipped_limits:

@@ -19,6 +19,14 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 PROBLEMS = HERE / "problems.json"
 REFERENCE = HERE / "reference.json"
+#: the holdout set (``make_suite.py --holdout``): problems no change is judged on first
+HOLDOUT_PROBLEMS = HERE / "holdout" / "problems.json"
+HOLDOUT_REFERENCE = HERE / "holdout" / "reference.json"
+
+
+def problem_set(holdout: bool) -> tuple[Path, Path]:
+    """(problems.json, reference.json) of the suite or of the holdout set."""
+    return (HOLDOUT_PROBLEMS, HOLDOUT_REFERENCE) if holdout else (PROBLEMS, REFERENCE)
 
 
 def load_problems(path: Path = PROBLEMS) -> list[dict]:

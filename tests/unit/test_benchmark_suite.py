@@ -2,6 +2,8 @@
 
 - every problem is a valid tocopt problem (inside the ranges, holdable), ids are unique,
   and every group the suite promises is there;
+- the holdout set (``holdout/problems.json``) has the suite's random groups, none of its
+  moves, ids of its own, and a best-known t_f for every problem;
 - the MK2 read with standard DH (``mk2_standard_dh.urdf``) has the forward kinematics of
   the standard-DH product RotZ(q) TransX(a) RotX(alpha), computed here with numpy;
 - the other MK2 readings change exactly what they say: link 1's inertia about the joint
@@ -24,6 +26,7 @@ from fixtures import MK2_URDF, ROOT
 
 SUITE = ROOT / "benchmarks" / "suite"
 PROBLEMS = json.loads((SUITE / "problems.json").read_text())["problems"]
+HOLDOUT = json.loads((SUITE / "holdout" / "problems.json").read_text())["problems"]
 
 
 def _robot(spec, cache={}):
@@ -54,7 +57,21 @@ def test_problem_list_covers_the_suite():
     assert sizes <= set(range(2, 7)) and len(sizes) >= 3
 
 
-@pytest.mark.parametrize("spec", PROBLEMS, ids=[p["id"] for p in PROBLEMS])
+def test_holdout_set_is_the_random_groups_on_other_moves():
+    ids = [p["id"] for p in HOLDOUT]
+    assert len(ids) == len(set(ids)) and not set(ids) & {p["id"] for p in PROBLEMS}
+    random_groups = {"mk2-random", "ur5-random", "panda-random", "planar2", "planar3",
+                     "two-link-nofriction", "chain"}
+    assert {p["group"] for p in HOLDOUT} == random_groups
+    assert not any(p["limits"] for p in HOLDOUT)
+    suite_moves = {json.dumps([p["robot"], p["q0"], p["qf"]]) for p in PROBLEMS}
+    assert not any(json.dumps([p["robot"], p["q0"], p["qf"]]) in suite_moves for p in HOLDOUT)
+    reference = json.loads((SUITE / "holdout" / "reference.json").read_text())["problems"]
+    assert set(reference) == set(ids)
+    assert all(reference[i]["success"] and reference[i]["t_final"] > 0 for i in ids)
+
+
+@pytest.mark.parametrize("spec", PROBLEMS + HOLDOUT, ids=[p["id"] for p in PROBLEMS + HOLDOUT])
 def test_every_problem_is_a_valid_tocopt_problem(spec):
     robot = _robot(spec)
     problem = tocopt.TimeOptimalProblem(robot, spec["q0"], spec["qf"], N=spec["N"],
