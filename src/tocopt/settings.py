@@ -377,7 +377,10 @@ class SolverSettings:
         limit (a start that was slow but on its way still converges, at the cost of the
         restarts' iterations). Of the 52 torque-bounded suite problems, every one that
         converged came within that distance in at most 78 iterations; of 24 fresh moves,
-        two came later and converged after being resumed. Default 100; 0: never abandon.
+        two came later and converged after being resumed. It can cost the optimum: on
+        the holdout move ``holdout-panda-random-01`` the restart converges 5.9 % slower
+        than the abandoned start does with 0 (373 iterations). Default 100; 0: never
+        abandon.
     second_opinion : int
         A single first start that converged within this many iterations is followed by
         the first of ``restarts`` (the ``bang-bang`` start) with an iteration limit of
