@@ -5,7 +5,7 @@
     tocopt solve ROBOT --q0 A B ... --qf A B ... [--deg] [-N 20] [--dt-bounds MIN MAX]
                  [--preset default|paper] [--friction K] [--starts K|NAME ...]
                  [--restarts NAME ...|none] [--abandon-after K] [--second-opinion K]
-                 [--out DIR] [--no-replay]
+                 [--resume-below R] [--out DIR] [--no-replay]
     tocopt solve --example mk2|2dof|mk2-narrow|2dof-narrow [-N ...] [--out DIR]
     tocopt replay RESULT.json [--html FILE]
     tocopt batch TASKS --robot R --out DIR [--scheduler ADDR] [--workers K]
@@ -188,6 +188,10 @@ def _build_parser() -> _Parser:
                    help="after a first start that converged within K iterations, solve from "
                    "the first restart too (within 3K iterations) and keep the better "
                    "(default 0: never)")
+    s.add_argument("--resume-below", type=float, default=None, metavar="R",
+                   help="also resume an abandoned start whose t_f was more than R (relative) "
+                   "under the best converged one's, the better kept (default 0.01; 0: only "
+                   "when no start converged)")
     s.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default results/<example> or results/<robot name>)")
     s.add_argument("--no-replay", action="store_true", help="do not write replay.html")
@@ -434,6 +438,11 @@ def _solve(args) -> int:
             raise _UsageError(
                 f"--second-opinion must be >= 0 (0: never), got {args.second_opinion}")
         changes["second_opinion"] = args.second_opinion
+    if args.resume_below is not None:
+        if not 0.0 <= args.resume_below < 1.0:
+            raise _UsageError(f"--resume-below must be in [0, 1) (0: only when no start "
+                              f"converged), got {args.resume_below}")
+        changes["resume_below"] = args.resume_below
     if args.restarts is not None:
         from .starts import check_spec
 

@@ -373,14 +373,14 @@ class SolverSettings:
         penalty stage, still farther from the goal than ``gauss_newton.newton_reach``
         times the tolerance in some state is abandoned when there is another start to
         try (a later one of ``starts`` or of ``restarts``). If no start converges, the
-        abandoned one with the smallest J is resumed from its iterate to the iteration
+        abandoned one with the smallest J goes on where it stopped, to the iteration
         limit (a start that was slow but on its way still converges, at the cost of the
-        restarts' iterations). Of the 52 torque-bounded suite problems, every one that
+        restarts' iterations); see also ``resume_below``. Of the 52 torque-bounded suite problems, every one that
         converged came within that distance in at most 78 iterations; of 24 fresh moves,
         two came later and converged after being resumed. It can cost the optimum: on
         the holdout move ``holdout-panda-random-01`` the restart converges 5.9 % slower
-        than the abandoned start does with 0 (373 iterations). Default 100; 0: never
-        abandon.
+        than the abandoned start does with 0 (373 iterations), which ``resume_below``
+        recovers. Default 100; 0: never abandon.
     second_opinion : int
         A single first start that converged within this many iterations is followed by
         the first of ``restarts`` (the ``bang-bang`` start) with an iteration limit of
@@ -397,6 +397,18 @@ class SolverSettings:
         moves already known to need the bang-bang start, so it is not the default. No
         second opinion where there are no restarts (path constraints, the paper preset).
         Default 0: never.
+    resume_below : float
+        An abandoned start also goes on where it stopped, to the iteration limit, when
+        another start converged, if the abandoned iterate's t_f was more than this
+        (relative) under the best converged t_f
+        (:func:`tocopt.methods.stopping.resume_choice`): a start is abandoned for being
+        slow, and a restart that converged well above where it stood may have found a
+        worse optimum. The better converged result is kept. It acts on one move of the
+        holdout set (where it was found), ``holdout-panda-random-01``: 5.87 % above the
+        best-known t_f -> at it in 5 runs of 6 (the resumed paper start 283-475
+        iterations; at the limit in the other), for 13-22 s more CPU; on the suite's 52
+        moves and 26 fresh ones it never acts (``benchmarks/suite/README.md``). Default
+        0.01; 0: an abandoned start is resumed only when no start converged.
     """
 
     method: Literal["switching", "cg", "gn"] = "switching"
@@ -420,6 +432,7 @@ class SolverSettings:
     restarts: tuple = ("bang-bang",)
     abandon_after: int = 100
     second_opinion: int = 0
+    resume_below: float = 0.01
 
     def __getstate__(self) -> dict:
         """The fields, the callback included if the standard pickler can take it.
@@ -596,6 +609,10 @@ class SolverSettings:
         check_spec(self.starts)
         whole(self.abandon_after, "abandon_after", 0)
         whole(self.second_opinion, "second_opinion", 0)
+        if not 0.0 <= number(self.resume_below, "resume_below", strict=False) < 1.0:
+            raise InputError(f"resume_below must be in [0, 1) (0: an abandoned start is "
+                             f"resumed only when no start converged), got "
+                             f"{self.resume_below!r}")
         if isinstance(self.restarts, str) or not isinstance(self.restarts, (tuple, list)):
             raise InputError(f"restarts must be a tuple of start names (() for none), got "
                              f"{self.restarts!r}")

@@ -46,8 +46,8 @@ from .methods.newton import (free_variables, lagrange_multipliers, lagrangian_he
                              newton_reach_now, newton_step, released_variables,
                              reweighted_hessian, terminal_multipliers)
 from .methods.objective import Evaluation, Objective
-from .methods.stopping import (Action, Decision, StageState, second_opinion_budget,
-                               second_opinion_due)
+from .methods.stopping import (Action, Decision, StageState, resume_choice,
+                               second_opinion_budget, second_opinion_due)
 from .methods.switching import SwitchingRule
 from .problem import Linearization, TimeOptimalProblem
 from .settings import SolverSettings
@@ -157,8 +157,10 @@ def _portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solution
     A start still far from the goal after ``settings.abandon_after`` iterations is
     abandoned unless it is the only one (:func:`stopping.far_from_goal`); each
     abandonment queues the next of ``spare`` (the restarts). If no start converged, the
-    abandoned one with the smallest J is resumed from its iterate, its iterations
-    counting on, to the iteration limit.
+    abandoned one with the smallest J goes on where it stopped (:meth:`_Solver.resume`),
+    its iterations counting on, to the iteration limit; so does one whose iterate's t_f
+    was more than ``settings.resume_below`` under the best converged t_f
+    (:func:`stopping.resume_choice`).
 
     Best: the converged start with the smallest t_f; if none converged, the one whose
     re-simulated final state is nearest the goal. A lone start that ran to its end is
@@ -169,6 +171,7 @@ def _portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solution
     t0 = time.perf_counter()
     queue, spare = list(guesses), list(spare)
     runs: list[tuple[str, Solution, bool]] = []  # (name, solution, abandoned)
+    solvers: list[_Solver] = []  # each run's, to resume an abandoned one
     budget = None  # the iteration limit of a second opinion (None: the settings')
     while queue:
         name, (U0, dt0) = queue.pop(0)
@@ -178,6 +181,7 @@ def _portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solution
         solver = _Solver(problem, run_settings, abandon_after=after)
         sol = solver.run(U0, dt0)
         runs.append((name, sol, solver._abandoned))
+        solvers.append(solver)
         log.info("start %s: %s, t_f %.6f s, %d iterations%s", name, sol.status.value,
                  sol.t_final, sol.iterations, " (abandoned)" if solver._abandoned else "")
         if sol.status is Status.INTERRUPTED:
@@ -191,18 +195,19 @@ def _portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solution
             if second:
                 budget = second_opinion_budget(settings.second_opinion)
     interrupted = runs[-1][1].status is Status.INTERRUPTED
-    left = [i for i, (_, s, gone) in enumerate(runs) if gone]
-    if left and not interrupted and not any(s.converged for _, s, _ in runs):
-        i = min(left, key=lambda j: runs[j][1].history[-1].J)
+    resumed = False
+    while not interrupted:
+        # a resumed start is no longer abandoned: each is resumed at most once
+        i = resume_choice([(gone, s.converged, s.t_final, s.history[-1].J)
+                           for _, s, gone in runs], settings.resume_below, resumed)
+        if i is None:
+            break
         name, prev, _ = runs[i]
-        log.info("no start converged: resuming %s from its iterate", name)
-        sol = _Solver(problem, settings, history=prev.history).run(prev.controls, prev.dt)
-        sol = replace(sol, initial_guess=prev.initial_guess,
-                      rollouts=prev.rollouts + sol.rollouts,
-                      linearizations=prev.linearizations + sol.linearizations,
-                      qp_counts={k: prev.qp_counts.get(k, 0) + sol.qp_counts.get(k, 0)
-                                 for k in {**prev.qp_counts, **sol.qp_counts}})
+        log.info("resuming %s where it was abandoned (t_f %.6f s)", name, prev.t_final)
+        sol = solvers[i].resume(settings)
         runs[i] = (name, sol, False)
+        resumed = True
+        interrupted = sol.status is Status.INTERRUPTED
     if len(runs) == 1:
         return runs[0][1]
     records = tuple(StartRecord(name, s.status, s.t_final, s.iterations, s.wall_time, gone)
@@ -229,15 +234,17 @@ class _Solver:
     """
 
     def __init__(self, problem: TimeOptimalProblem, settings: SolverSettings,
-                 abandon_after: int = 0, history: tuple = ()) -> None:
+                 abandon_after: int = 0) -> None:
         """``abandon_after``: the iteration at which a start still far from the goal is
-        given up (:func:`stopping.far_from_goal`; 0: never). ``history``: the records of
-        an abandoned run of the same problem that this one resumes from its iterate (the
-        iterations go on counting from there, within the same ``max_iterations``)."""
+        given up (:func:`stopping.far_from_goal`; 0: never; :meth:`resume` goes on with
+        it)."""
         self.problem = problem
         self.settings = settings
         self.abandon_after = int(abandon_after)
         self._abandoned = False
+        self._paused = None  # an abandoned stage's switching state, for resume()
+        self._paused_stage = 0
+        self._paused_at = 0.0
         self.m = problem.m
         self.N = problem.N
         self.penalty = PenaltyContinuation(settings.penalty, problem.n)
@@ -254,8 +261,8 @@ class _Solver:
         self.du_max = settings.trust_region.du_fraction * umax
         self.ddt_max = settings.trust_region.ddt_max
         self.tr_box = np.concatenate((np.tile(self.du_max, self.N), [self.ddt_max]))
-        self.history: list[IterationRecord] = list(history)
-        self.iteration = len(self.history)
+        self.history: list[IterationRecord] = []
+        self.iteration = 0
         self.t_start = 0.0
         # Robots: positions [rad] then velocities [rad/s]. Other ODEs: every state is held
         # to the position tolerance.
@@ -578,13 +585,18 @@ class _Solver:
     def _stage(self, current: Evaluation, stage: int, start_with_cg: bool) -> tuple[Evaluation, bool]:
         """Run the switching rule at fixed weights. Returns (iterate, terminated)."""
         sw = self.settings.switching
-        rule = SwitchingRule(self.settings.method, sw.n_cg, sw.tol, start_with_cg,
-                             sw.skip_repeats)
-        d_old = None
-        prev_mode = None
-        J_stage = [current.J]
-        self._stalled = False
-        self._gn_alphas.clear()
+        if self._paused is not None:
+            # a resumed run goes on exactly where it was abandoned
+            rule, d_old, prev_mode, J_stage = self._paused
+            self._paused = None
+        else:
+            rule = SwitchingRule(self.settings.method, sw.n_cg, sw.tol, start_with_cg,
+                                 sw.skip_repeats)
+            d_old = None
+            prev_mode = None
+            J_stage = [current.J]
+            self._stalled = False
+            self._gn_alphas.clear()
         while not rule.terminated:
             if self.iteration >= self.settings.max_iterations:
                 return current, False
@@ -649,6 +661,7 @@ class _Solver:
             if stopping.far_from_goal(self.iteration, stage, current.residual, self.reach,
                                       self.abandon_after):
                 self._abandoned = True
+                self._paused = (rule, d_old, prev_mode, J_stage)
                 return current, False
             if (stopping.stage_stalled(J_stage, current.residual, self.tol,
                                        sw.stall_window, sw.stall_rtol)
@@ -666,12 +679,24 @@ class _Solver:
 
     # ------------------------------------------------------------------ the solve
     def run(self, U0: np.ndarray, dt0: float) -> Solution:
-        # a resumed run's records go on from the abandoned run's clock
-        self.t_start = time.perf_counter() - (self.history[-1].time if self.history else 0.0)
+        """Solve from the controls ``U0`` (N, m) [N m] and the interval ``dt0`` [s]."""
+        self.t_start = time.perf_counter()
         self.guess = {"controls": U0.tolist(), "dt": float(dt0)}
         p0 = clip(self.obj.pack(U0, dt0), self.obj.lower, self.obj.upper)
-        current = self._accept(self.obj.evaluate(p0))
-        stage = 0
+        return self._run(self._accept(self.obj.evaluate(p0)), 0)
+
+    def resume(self, settings: SolverSettings) -> Solution:
+        """Go on with this abandoned run where it stopped, never abandoning it again:
+        the same iterate, switching rule, penalty weights and Newton-step state, the
+        iterations counting on under ``settings`` (its ``max_iterations``). The clock
+        leaves out the time the other starts ran."""
+        self.settings = settings
+        self.abandon_after = 0
+        self._abandoned = False
+        self.t_start += time.perf_counter() - self._paused_at
+        return self._run(self.current, self._paused_stage)
+
+    def _run(self, current: Evaluation, stage: int) -> Solution:
         try:
             while True:
                 start_cg = stage == 0 or self.settings.restart_with_cg
@@ -679,6 +704,7 @@ class _Solver:
                 current = self._accept(current)
                 if self._abandoned:
                     decision = stopping.abandoned(self.iteration, current.residual, self.reach)
+                    self._paused_stage = stage
                     break
                 decision, state = self._decide(current, terminated)
                 if decision.action is Action.STOP:
@@ -703,7 +729,9 @@ class _Solver:
             current = self.current
             decision = stopping.interrupted()
         try:
-            return self._solution(current, decision)
+            sol = self._solution(current, decision)
+            self._paused_at = time.perf_counter()
+            return sol
         except KeyboardInterrupt:
             # Ctrl-C during the wrap-up (the last rollout, the DOP853 check): the iterate
             # is kept, but a claim the wrap-up did not finish checking is not made

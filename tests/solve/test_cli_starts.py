@@ -38,11 +38,12 @@ def test_bad_starts_exit_2_before_solving(tmp_path, capsys, bad):
 def test_restart_options_reach_the_settings(tmp_path, capsys):
     out = tmp_path / "run"
     code = main(["solve", "--example", "2dof", "--restarts", "none", "--abandon-after", "0",
-                 "--second-opinion", "0", "--out", str(out), "--no-replay"])
+                 "--second-opinion", "0", "--resume-below", "0.05", "--out", str(out),
+                 "--no-replay"])
     assert code == 0
     data = json.loads((out / "result.json").read_text())
     assert data["settings"]["restarts"] == [] and data["settings"]["abandon_after"] == 0
-    assert data["settings"]["second_opinion"] == 0
+    assert data["settings"]["second_opinion"] == 0 and data["settings"]["resume_below"] == 0.05
     out2 = tmp_path / "run2"
     assert main(["solve", "--example", "2dof", "--restarts", "random:3", "bang-bang",
                  "--out", str(out2), "--no-replay"]) == 0
@@ -54,6 +55,8 @@ def test_restart_options_reach_the_settings(tmp_path, capsys):
 @pytest.mark.parametrize("bad, text", [(["--abandon-after", "-1"], "--abandon-after must be >= 0"),
                                        (["--second-opinion", "-1"],
                                         "--second-opinion must be >= 0"),
+                                       (["--resume-below", "1"],
+                                        "--resume-below must be in [0, 1)"),
                                        (["--restarts", "zigzag"], "unknown start 'zigzag'")])
 def test_bad_restart_options_exit_2_before_solving(tmp_path, capsys, bad, text):
     code = main(["solve", "--example", "2dof", *bad, "--out", str(tmp_path / "x")])

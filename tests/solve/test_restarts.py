@@ -92,8 +92,10 @@ def two_link():
 
 
 def test_when_every_start_is_abandoned_the_nearest_is_resumed(two_link):
-    # abandoned after 2 iterations, both starts are still far from the goal there
-    settings = tocopt.SolverSettings(abandon_after=2, restarts=("random:1",))
+    # abandoned after 2 iterations, both starts are still far from the goal there; only
+    # the nearest is resumed (resume_below=0: not the other after it converged)
+    settings = tocopt.SolverSettings(abandon_after=2, restarts=("random:1",),
+                                     resume_below=0.0)
     sol = tocopt.solve(two_link, settings)
     assert sol.converged
     assert [r.name for r in sol.starts] == ["paper", "random:1"]
@@ -122,3 +124,47 @@ def test_no_restart_where_path_constraints_hold():
     assert held.constraints()
     sol = tocopt.solve(held, tocopt.SolverSettings(abandon_after=2))
     assert sol.starts == () and sol.iterations > 2
+
+
+@pytest.fixture(scope="module")
+def two_optima():
+    # the frictionless two-link move of tests/solve/test_portfolio.py: the paper start
+    # converges at 0.4522 s, the random:1 start at 0.4127 s (SLSQP's optimum there)
+    arm = tocopt.Robot.from_urdf(ROBOTS_DIR / "two_link.urdf", friction=0.0)
+    qf = np.random.default_rng(13).uniform(-2.0, 2.0, size=2)
+    return tocopt.TimeOptimalProblem(arm, [0, 0], qf, N=20, dt_bounds=(0.005, 0.15),
+                                     state_limits=False)
+
+
+def test_a_resumed_start_goes_on_exactly_where_it_was_abandoned(two_optima):
+    # both starts abandoned after 5 iterations, both resumed (see the next test)
+    sol = tocopt.solve(two_optima, tocopt.SolverSettings(abandon_after=5,
+                                                         restarts=("random:1",)))
+    assert sol.initial_guess["start"] == "random:1"
+    # the same start run without a stop: the same iterates, iteration by iteration
+    alone = tocopt.solve(two_optima, tocopt.SolverSettings(starts=("random:1",)))
+    assert alone.starts == () and alone.converged
+    assert sol.iterations == alone.iterations
+    assert [r.method for r in sol.history] == [r.method for r in alone.history]
+    np.testing.assert_allclose([r.J for r in sol.history], [r.J for r in alone.history],
+                               rtol=1e-9)
+    assert sol.t_final == pytest.approx(alone.t_final, rel=1e-12)
+
+
+def test_an_abandoned_start_well_under_the_converged_t_f_is_resumed(two_optima):
+    settings = tocopt.SolverSettings(abandon_after=5, restarts=("random:1",))
+    sol = tocopt.solve(two_optima, settings)
+    # random:1 was abandoned at t_f 0.20 s, under the paper start's converged 0.4522 s
+    assert [(r.name, r.converged, r.abandoned) for r in sol.starts] == [
+        ("paper", True, False), ("random:1", True, False)]
+    independent = direct_min_time(two_optima, *tocopt.starts.interpolated_start(two_optima))
+    assert independent.constraint_violation < 1e-8
+    assert sol.t_final == pytest.approx(independent.t_final, rel=1e-4)
+    paper = next(r for r in sol.starts if r.name == "paper")
+    assert paper.t_final > 1.05 * independent.t_final
+    # resume_below=0: the converged paper start ends it, the better optimum is not found
+    only = tocopt.solve(two_optima, tocopt.SolverSettings(
+        abandon_after=5, restarts=("random:1",), resume_below=0.0))
+    assert [(r.name, r.abandoned) for r in only.starts] == [("paper", False),
+                                                           ("random:1", True)]
+    assert only.t_final == pytest.approx(paper.t_final, rel=1e-9)

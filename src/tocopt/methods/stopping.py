@@ -408,6 +408,28 @@ def second_opinion_due(status, iterations: int, within: int) -> bool:
     return within > 0 and status is Status.CONVERGED and iterations <= within
 
 
+def resume_choice(runs, below: float, resumed: bool = False):
+    """Which abandoned start to resume where it stopped, if any.
+
+    ``runs``: one ``(abandoned, converged, t_final, J)`` per start that ran (t_final [s]);
+    ``resumed``: whether a start was resumed already. With no converged start and none
+    resumed: the abandoned one with the smallest J, the best hope of any answer (one
+    only: if it does not converge, the others, farther, would cost as much for less).
+    With a converged one: an abandoned start whose iterate's t_f was more than ``below``
+    (relative) under the best converged t_f, the smallest J of those. A start is
+    abandoned for being slow to reach the goal, not for heading to a worse optimum; a
+    restart that converged well above where it stood may have found a worse one.
+    ``below`` = 0: only the first case. Returns the index into ``runs``, or None.
+    """
+    gone = [i for i, (abandoned, *_rest) in enumerate(runs) if abandoned]
+    done = [t for _, converged, t, _ in runs if converged]
+    if done:
+        gone = [i for i in gone if below > 0 and runs[i][2] < (1.0 - below) * min(done)]
+    elif resumed:
+        return None
+    return min(gone, key=lambda i: runs[i][3]) if gone else None
+
+
 def second_opinion_budget(within: int) -> int:
     """The iteration limit of that second start: three times ``within``. A start that
     needs more than that on a problem another start solved within ``within`` is not

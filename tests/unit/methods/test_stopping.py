@@ -150,3 +150,27 @@ def test_a_second_opinion_follows_a_quick_converged_first_start():
     assert not second_opinion_due(Status.MAX_ITERATIONS, 10, 30)
     assert not second_opinion_due(Status.CONVERGED, 5, 0)         # off
     assert second_opinion_budget(30) == 90
+
+
+def test_which_abandoned_start_is_resumed():
+    from tocopt.methods.stopping import resume_choice
+
+    # (abandoned, converged, t_final [s], J)
+    assert resume_choice([(False, True, 0.40, 0.4)], 0.01) is None          # none abandoned
+    # none converged: the abandoned one with the smallest J, whatever its t_f
+    runs = [(True, False, 0.30, 5.0), (True, False, 0.50, 2.0)]
+    assert resume_choice(runs, 0.01) == 1
+    assert resume_choice(runs, 0.0) == 1
+    # one of them resumed without converging: the other, farther, is not
+    assert resume_choice([(True, False, 0.30, 5.0), (False, False, 0.50, 1.0)], 0.01,
+                         resumed=True) is None
+    # one converged: only an abandoned iterate more than 1 % under its t_f
+    assert resume_choice([(True, False, 0.397, 1.0), (False, True, 0.40, 0.4)], 0.01) is None
+    assert resume_choice([(True, False, 0.39, 1.0), (False, True, 0.40, 0.4)], 0.01) == 0
+    assert resume_choice([(True, False, 0.39, 1.0), (False, True, 0.40, 0.4)], 0.0) is None
+    # measured against the best converged t_f; the smallest J among those under it
+    runs = [(True, False, 0.30, 9.0), (False, True, 0.40, 0.4), (True, False, 0.33, 3.0),
+            (False, True, 0.34, 0.3)]
+    assert resume_choice(runs, 0.01) == 2
+    # a resumed start is no longer abandoned: nothing is left once both are taken
+    assert resume_choice([(False, True, 0.30, 0.3), (False, True, 0.40, 0.4)], 0.01) is None
