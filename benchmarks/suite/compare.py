@@ -16,6 +16,7 @@ Printed:
 
     nice -n 19 python benchmarks/suite/compare.py REV_A REV_B [--only ID ...] [--out FILE]
         [--holdout]            # the holdout set instead of the suite
+        [--set DIR]            # the set in DIR (make_suite.py --holdout --seed S --out DIR)
 
 Two processes, one per revision: on a 2-core machine the whole suite takes about as long
 as one ``run.py --jobs 2 --skip-paper``. The knot-bounded problems are left out, as in
@@ -45,9 +46,9 @@ from suite import load_problems, load_reference, problem_set, write_json  # noqa
 T_RTOL = 1e-6
 
 
-def _worker(ids: list[str], holdout: bool = False) -> int:
+def _worker(ids: list[str], holdout: bool = False, where: str | None = None) -> int:
     """Solve the problems ``ids`` in this process, one JSON line each on stdout."""
-    specs = {s["id"]: s for s in load_problems(problem_set(holdout)[0])}
+    specs = {s["id"]: s for s in load_problems(problem_set(holdout, where)[0])}
     for pid in ids:
         try:
             row = solve_one(specs[pid], "default", 0)
@@ -84,12 +85,16 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="*", help="these problem ids")
     ap.add_argument("--out", type=Path, help="write both revisions' rows to this JSON file")
     ap.add_argument("--holdout", action="store_true", help="the holdout set instead of the suite")
+    ap.add_argument("--set", metavar="DIR", default=None,
+                    help="the set in DIR (problems.json, reference.json) instead of the suite")
     ap.add_argument("--worker", nargs="*", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.set is not None:
+        args.set = str(Path(args.set).resolve())  # the workers run in the checkout
     if args.worker is not None:
-        return _worker(args.worker, args.holdout)
+        return _worker(args.worker, args.holdout, args.set)
 
-    problems_path, reference_path = problem_set(args.holdout)
+    problems_path, reference_path = problem_set(args.holdout, args.set)
     ref = load_reference(reference_path)
     ids = [s["id"] for s in load_problems(problems_path)
            if s["id"] in ref and not s.get("limits") and (not args.only or s["id"] in args.only)]
@@ -112,7 +117,8 @@ def main(argv=None) -> int:
                 trees[k], added = path, added + [path]
             procs = {k: subprocess.Popen(
                 [sys.executable, str(Path(__file__).resolve()), ".", ".",
-                 *(["--holdout"] if args.holdout else []), "--worker", *ids],
+                 *(["--holdout"] if args.holdout else []),
+                 *(["--set", args.set] if args.set else []), "--worker", *ids],
                 env=dict(os.environ, PYTHONPATH=str(tree / "src")), cwd=str(ROOT),
                 stdout=subprocess.PIPE, text=True) for k, tree in trees.items()}
             outs = {k: p.communicate()[0] for k, p in procs.items()}

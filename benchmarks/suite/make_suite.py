@@ -40,8 +40,11 @@ URDFs in ``holdout/robots/``), from its own seed (default 2028): the random grou
 ``holdout-...``. It
 is the check that a change judged on the suite carries over to problems it was not
 judged on; its references come from the same ``make_reference.py --problems``.
+``--out DIR`` with another ``--seed`` writes a fresh draw of the same kind to DIR, for a
+check on moves nobody has looked at (``run.py --set DIR``, ``compare.py --set DIR``).
 
     python benchmarks/suite/make_suite.py --holdout
+    python benchmarks/suite/make_suite.py --holdout --seed 2031 --out /tmp/draw2031
 """
 
 from __future__ import annotations
@@ -77,7 +80,9 @@ DT = [0.005, 0.25]
 
 
 def rel(path: Path) -> str:
-    return str(path.resolve().relative_to(ROOT))
+    """``path`` relative to the checkout; absolute where it lies outside (``--out``)."""
+    path = path.resolve()
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
 
 
 # --------------------------------------------------------------------------- URDFs
@@ -303,9 +308,15 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=None, help="default 2026 (2028 with --holdout)")
     ap.add_argument("--holdout", action="store_true",
                     help="write the holdout set (holdout/problems.json) instead of the suite")
+    ap.add_argument("--out", type=Path, default=None, metavar="DIR",
+                    help="with --holdout: write the set to DIR (problems.json, robots/) "
+                         "instead of holdout/, for a fresh draw with another --seed")
     args = ap.parse_args(argv)
+    if args.out is not None and not args.holdout:
+        ap.error("--out goes with --holdout (the suite itself is written in place)")
     if args.holdout:
-        return holdout(2028 if args.seed is None else args.seed)
+        return holdout(2028 if args.seed is None else args.seed,
+                       HOLDOUT if args.out is None else args.out)
     args.seed = 2026 if args.seed is None else args.seed
     rng = np.random.default_rng(args.seed)
     ROBOTS.mkdir(exist_ok=True)
@@ -397,10 +408,12 @@ def _write(path: Path, problems: list[dict], seed: int, generator: str) -> int:
     return 0
 
 
-def holdout(seed: int) -> int:
-    """The holdout set: the suite's random groups (``HOLDOUT_COUNTS``), from ``seed``."""
+def holdout(seed: int, out: Path = HOLDOUT) -> int:
+    """The holdout set: the suite's random groups (``HOLDOUT_COUNTS``), from ``seed``,
+    written to ``out`` (``problems.json``, ``robots/``)."""
     rng = np.random.default_rng(seed)
-    robots = HOLDOUT / "robots"
+    out = Path(out)
+    robots = out / "robots"
     robots.mkdir(parents=True, exist_ok=True)
     n = HOLDOUT_COUNTS
     problems = []
@@ -436,8 +449,10 @@ def holdout(seed: int) -> int:
                   dt_bounds=[0.005, 0.15]),
         n["two-link-nofriction"], ([-2.5] * 2, [2.5] * 2), (0.5, 2.0), "holdout-two-link-nofriction")
     problems += chain_problems(rng, n["chain"], robots, "holdout-chain")
-    return _write(HOLDOUT / "problems.json", problems, seed,
-                  "benchmarks/suite/make_suite.py --holdout")
+    command = "benchmarks/suite/make_suite.py --holdout"
+    if out.resolve() != HOLDOUT.resolve():
+        command += f" --seed {seed} --out {out}"
+    return _write(out / "problems.json", problems, seed, command)
 
 
 if __name__ == "__main__":

@@ -24,12 +24,14 @@ success status), cost the CPU time. Results go to ``--out`` (``results.json``,
 ``profile.png``).
 
     nice -n 19 python benchmarks/suite/run.py [--only ID ...] [--jobs 2] [--skip-paper]
-        [--ipopt-times FILE] [--holdout]
+        [--ipopt-times FILE] [--holdout | --set DIR]
 
 ``--holdout`` runs the holdout set instead (``holdout/problems.json`` against
 ``holdout/reference.json``, results to ``holdout/results``): problems drawn like the
 suite's random groups from another seed, for checking that what a change did on the suite
-carries over.
+carries over. ``--set DIR`` runs the set in DIR instead (``DIR/problems.json`` against
+``DIR/reference.json``, results to ``DIR/results``): a fresh draw made by
+``make_suite.py --holdout --seed S --out DIR`` and ``make_reference.py --problems``.
 
 IPOPT's times in ``reference.json`` are those of the machine that made it (its
 ``machine`` entry). On another machine the ratios mean little: re-time IPOPT's
@@ -166,6 +168,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None,
                     help="results directory (default results/, holdout/results/ with --holdout)")
     ap.add_argument("--holdout", action="store_true", help="the holdout set instead of the suite")
+    ap.add_argument("--set", metavar="DIR", default=None,
+                    help="the set in DIR (problems.json, reference.json) instead of the suite")
     ap.add_argument("--ipopt-times", metavar="FILE",
                     help="IPOPT's runs from FILE instead of reference.json (the best-known "
                          "t_f stays): a re-timing on this machine by make_reference.py "
@@ -173,7 +177,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     import tocopt
 
-    problems_path, reference_path = problem_set(args.holdout)
+    problems_path, reference_path = problem_set(args.holdout, args.set)
     if args.out is None:
         args.out = str(problems_path.parent / "results")
     problems = load_problems(problems_path)
@@ -199,7 +203,8 @@ def main(argv=None) -> int:
                         f"of {len(problems)} problems"
                         + (f"; recorded times for {', '.join(recorded)}" if recorded else ""))
     solvers = ["default"] + ([] if args.skip_paper else ["paper"])
-    print(f"# tocopt benchmark {'holdout set' if args.holdout else 'suite'}: {len(problems)} "
+    name = (f"set {args.set}" if args.set else "holdout set" if args.holdout else "suite")
+    print(f"# tocopt benchmark {name}: {len(problems)} "
           f"problems with a best-known t_f "
           f"(tocopt {getattr(tocopt, '__version__', '?')}, solvers: {', '.join(solvers)}"
           f"{'' if args.skip_paper else f'; paper preset capped at {args.paper_cap} iterations'})")

@@ -24,8 +24,11 @@ HOLDOUT_PROBLEMS = HERE / "holdout" / "problems.json"
 HOLDOUT_REFERENCE = HERE / "holdout" / "reference.json"
 
 
-def problem_set(holdout: bool) -> tuple[Path, Path]:
-    """(problems.json, reference.json) of the suite or of the holdout set."""
+def problem_set(holdout: bool, where: str | Path | None = None) -> tuple[Path, Path]:
+    """(problems.json, reference.json) of the suite, of the holdout set, or of the set in
+    the folder ``where`` (``make_suite.py --holdout --seed S --out DIR``), which wins."""
+    if where is not None:
+        return Path(where) / "problems.json", Path(where) / "reference.json"
     return (HOLDOUT_PROBLEMS, HOLDOUT_REFERENCE) if holdout else (PROBLEMS, REFERENCE)
 
 

@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -156,3 +157,32 @@ def test_compare_reports_what_differs_and_counts_within_as_the_runner_does():
     t = _totals(rows, ref)
     assert (t["converged"], t["within"], t["at_limit"]) == (2, 1, 1)
     assert t["iterations_median"] == 30 and t["cpu_total"] == 3.0
+
+
+def test_a_fresh_draw_goes_to_its_own_folder(tmp_path):
+    """``make_suite.py --holdout --seed S --out DIR`` writes the set and its chains to DIR
+    (``problem_set(..., DIR)`` finds it); with the holdout's seed it draws the committed
+    holdout's moves, so another seed is the same kind of check on moves nobody ran."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "draw"
+    committed = {f: f.read_bytes() for f in (SUITE / "holdout").rglob("*") if f.is_file()}
+    subprocess.run([sys.executable, str(SUITE / "make_suite.py"), "--holdout", "--seed", "2028",
+                    "--out", str(out)], check=True, capture_output=True, cwd=ROOT)
+    drawn = json.loads((out / "problems.json").read_text())["problems"]
+    assert [(p["id"], p["q0"], p["qf"], p["N"]) for p in drawn] == \
+        [(p["id"], p["q0"], p["qf"], p["N"]) for p in HOLDOUT]
+    chains = [p for p in drawn if p["group"] == "chain"]
+    assert chains and all(Path(p["robot"]["urdf"]).parent == out / "robots" for p in chains)
+    assert {f: f.read_bytes() for f in committed} == committed  # the holdout untouched
+    sys.path.insert(0, str(SUITE))
+    try:
+        from suite import build, load_problems, problem_set
+
+        problems, reference = problem_set(False, out)
+        assert (problems, reference) == (out / "problems.json", out / "reference.json")
+        _robot, problem, _qb, _vl = build(load_problems(problems)[-1])
+        assert problem.robot.nq == len(chains[-1]["q0"])
+    finally:
+        sys.path.remove(str(SUITE))
