@@ -171,7 +171,7 @@ def _portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solution
     t0 = time.perf_counter()
     queue, spare = list(guesses), list(spare)
     runs: list[tuple[str, Solution, bool]] = []  # (name, solution, abandoned)
-    solvers: list[_Solver] = []  # each run's, to resume an abandoned one
+    solvers: list[_Solver | None] = []  # an abandoned run's, to resume it (else None)
     budget = None  # the iteration limit of a second opinion (None: the settings')
     while queue:
         name, (U0, dt0) = queue.pop(0)
@@ -181,7 +181,8 @@ def _portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solution
         solver = _Solver(problem, run_settings, abandon_after=after)
         sol = solver.run(U0, dt0)
         runs.append((name, sol, solver._abandoned))
-        solvers.append(solver)
+        # only an abandoned run can be resumed: the others' caches are let go
+        solvers.append(solver if solver._abandoned else None)
         log.info("start %s: %s, t_f %.6f s, %d iterations%s", name, sol.status.value,
                  sol.t_final, sol.iterations, " (abandoned)" if solver._abandoned else "")
         if sol.status is Status.INTERRUPTED:
