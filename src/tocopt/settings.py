@@ -198,6 +198,23 @@ class GaussNewtonSettings:
     from the goal, halving it left 1/4 of that, and steps of alpha = 1/8 were kept 34
     times over 110 iterations. Corrected, the step lands (|r| 3e-6) and the move
     converges in 59 iterations instead of 153."""
+    newton_box_retries: int = 3
+    """Where the Newton step and its halvings down to 1/32 are all rejected, up to this
+    many steps of the same QP in a box a quarter of the last tried step's size (in units
+    of the trust region, eq. 13), each taken whole if J falls. A smaller box gives
+    another direction, not the same one shortened: where the free variables' S has a
+    null space on which the Lagrangian's Hessian is flat, only H's eigenvalue floor
+    bounds the step there, and the QP moves the torques by 13-25 N m for a t_f gain of
+    ~1e-6 s (``holdout-planar3-nofriction-01`` of a fresh draw: 17 Newton tries rejected,
+    the iteration limit; with the retries it converges in 40 iterations). Measured side
+    by side with 0 (``compare.py``): on the 52 suite problems the same converged, within
+    and at-the-limit counts, iterations median 30 -> 29, CPU total 142.1 -> 130.9 s
+    (``panda-random-05`` 384 -> 103 iterations); on the holdout the same counts,
+    ``holdout-panda-random-01`` 452 -> 292 iterations, CPU 47.1 -> 38.2 s; on a fresh
+    draw of 26 (seed 2031) converged 24 -> 25, at the limit 2 -> 1, iterations 90th
+    percentile 98 -> 72. Two moves converge a little higher, still within 0.1 % of the
+    best-known t_f (``mk2-random-08`` +0.053 %, ``holdout-panda-random-01`` +0.054 %).
+    0: never."""
     newton_share: float = 1e-6
     """Variables within this share of their range from a bound stay fixed in the Newton
     step (unless ``newton_release`` frees them)."""
@@ -561,6 +578,7 @@ class SolverSettings:
                              f"got {gn.second_order_correction!r}")
         whole(gn.newton_wait, "gauss_newton.newton_wait", 0)
         whole(gn.newton_reuse, "gauss_newton.newton_reuse", 0)
+        whole(gn.newton_box_retries, "gauss_newton.newton_box_retries", 0)
         number(gn.newton_reach, "gauss_newton.newton_reach")
         if gn.newton_far_after is not None:
             whole(gn.newton_far_after, "gauss_newton.newton_far_after", 1)

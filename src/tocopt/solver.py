@@ -444,8 +444,13 @@ class _Solver:
             H = lagrangian_hessian(jacobian, current.p, S_at_p, lam, free, hi - lo,
                                    G=G_near, mu=mu, keep=keep)
             self._nt_differences = (key, self.iteration, keep) if keep is not None else None
-        def solve_step(residual):
-            return newton_step(S, residual, self.N, H, free, lo - current.p, hi - current.p,
+        def solve_step(residual, radius=None):
+            # radius: the step box in units of the trust region (None: the bounds alone)
+            lo_d, hi_d = lo - current.p, hi - current.p
+            if radius is not None:
+                lo_d = np.maximum(lo_d, -radius * self.tr_box)
+                hi_d = np.minimum(hi_d, radius * self.tr_box)
+            return newton_step(S, residual, self.N, H, free, lo_d, hi_d,
                                floor=2.0 * gn.eps, rows=rows, scale=max(1.0, abs(current.J)))
 
         step = solve_step(current.residual)
@@ -470,6 +475,20 @@ class _Solver:
                         if corrected.J < current.J:
                             return LineSearchResult(1.0, corrected, trials, True), soc.d
                 alpha *= 0.5
+            # the same QP in smaller boxes (GaussNewtonSettings.newton_box_retries):
+            # another direction where the model is flat along the step
+            last = 2.0 * alpha * step.d  # the last step tried
+            sized = self.tr_box > 0
+            for _ in range(gn.newton_box_retries if sized.any() else 0):
+                radius = 0.25 * float(np.max(np.abs(last[sized]) / self.tr_box[sized]))
+                smaller = solve_step(current.residual, radius)
+                if not smaller.solved:
+                    break  # the goal's linearisation cannot be met in that box
+                trial = self.obj.evaluate(np.clip(current.p + smaller.d, lo, hi))
+                trials += 1
+                if trial.J < current.J:
+                    return LineSearchResult(1.0, trial, trials, True), smaller.d
+                last = smaller.d
         # not kept: the next try differences afresh
         self._nt_differences = None
         return None

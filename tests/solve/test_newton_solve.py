@@ -192,3 +192,29 @@ def test_a_start_creeping_outside_the_reach_gets_the_newton_step_after_far_after
     off = tocopt.solve(problem, tocopt.SolverSettings(
         max_iterations=250, gauss_newton=GaussNewtonSettings(newton_far_after=None)))
     assert off.status is tocopt.Status.MAX_ITERATIONS
+
+
+def test_a_newton_step_rejected_on_a_flat_null_space_is_retried_in_smaller_boxes():
+    # a planar three-link move without friction from a fresh draw (make_suite.py
+    # --holdout --seed 2031, holdout-planar3-nofriction-01): the paper start is within
+    # reach by iteration 31, then the Lagrangian's Hessian is flat on the free set's
+    # null space, each Newton step moves the torques by 13-25 N m for ~1e-6 s and is
+    # rejected at every halving, and the Gauss-Newton steps creep to the iteration limit.
+    # In smaller boxes (newton_box_retries) the Newton steps land: measured 40 iterations
+    robot = tocopt.Robot.from_urdf(SUITE / "robots" / "planar3.urdf", friction=0.0)
+    problem = tocopt.TimeOptimalProblem(robot, [-1.9254, -0.4215, 0.2322],
+                                        [-2.4, 0.6993, -1.3829], N=16,
+                                        dt_bounds=(0.005, 0.25), state_limits=False)
+    sol = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=150))
+    assert sol.status is tocopt.Status.CONVERGED, sol.message
+    ep, ev = resimulated_error(sol)
+    assert ep <= 1e-4 and ev <= 1e-4
+    stationarity, wrong_sign = _first_order_conditions(problem, sol)
+    assert stationarity < 1e-6 and wrong_sign.size == 0
+    # a local optimum: IPOPT's best of four starts on this move (make_reference.py) is
+    # 0.130971 s, which the random:1 and bang-bang starts reach from another basin
+    assert 0.13097 < sol.t_final < 1.05 * 0.13097
+
+    off = tocopt.solve(problem, tocopt.SolverSettings(
+        max_iterations=150, gauss_newton=GaussNewtonSettings(newton_box_retries=0)))
+    assert off.status is tocopt.Status.MAX_ITERATIONS

@@ -182,7 +182,8 @@ def test_newton_settings_reach_the_rule_and_are_validated(monkeypatch, small):
                         r"newton_cut_constrained must be finite and > 0"),
                        ({"newton_cut_constrained": 1.5},
                         r"newton_cut_constrained must lie in \(0, 1\]"),
-                       ({"newton_reuse": 2.5}, "newton_reuse must be a whole number")):
+                       ({"newton_reuse": 2.5}, "newton_reuse must be a whole number"),
+                       ({"newton_box_retries": -1}, "newton_box_retries must be >= 0")):
         with pytest.raises(tocopt.InputError, match=match):
             tocopt.solve(small, tocopt.SolverSettings(gauss_newton=GaussNewtonSettings(**bad)))
 
