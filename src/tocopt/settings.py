@@ -214,7 +214,8 @@ class GaussNewtonSettings:
     draw of 26 (seed 2031) converged 24 -> 25, at the limit 2 -> 1, iterations 90th
     percentile 98 -> 72. Two moves converge a little higher, still within 0.1 % of the
     best-known t_f (``mk2-random-08`` +0.053 %, ``holdout-panda-random-01`` +0.054 %).
-    0: never."""
+    The 12 joint-limited suite moves: 12/12 either way, the same t_f, iterations 705 ->
+    715. 0: never."""
     newton_share: float = 1e-6
     """Variables within this share of their range from a bound stay fixed in the Newton
     step (unless ``newton_release`` frees them)."""
