@@ -243,8 +243,9 @@ class _Solver:
         self.settings = settings
         self.abandon_after = int(abandon_after)
         self._abandoned = False
-        self._paused = None  # an abandoned stage's switching state, for resume()
-        self._paused_stage = 0
+        # an abandoned stage's (stage, switching rule, d_old, prev_mode, J_stage), for
+        # resume(), and when that run's solution was made
+        self._paused = None
         self._paused_at = 0.0
         self.m = problem.m
         self.N = problem.N
@@ -607,7 +608,7 @@ class _Solver:
         sw = self.settings.switching
         if self._paused is not None:
             # a resumed run goes on exactly where it was abandoned
-            rule, d_old, prev_mode, J_stage = self._paused
+            _, rule, d_old, prev_mode, J_stage = self._paused
             self._paused = None
         else:
             rule = SwitchingRule(self.settings.method, sw.n_cg, sw.tol, start_with_cg,
@@ -681,7 +682,7 @@ class _Solver:
             if stopping.far_from_goal(self.iteration, stage, current.residual, self.reach,
                                       self.abandon_after):
                 self._abandoned = True
-                self._paused = (rule, d_old, prev_mode, J_stage)
+                self._paused = (stage, rule, d_old, prev_mode, J_stage)
                 return current, False
             if (stopping.stage_stalled(J_stage, current.residual, self.tol,
                                        sw.stall_window, sw.stall_rtol)
@@ -714,7 +715,7 @@ class _Solver:
         self.abandon_after = 0
         self._abandoned = False
         self.t_start += time.perf_counter() - self._paused_at
-        return self._run(self.current, self._paused_stage)
+        return self._run(self.current, self._paused[0])
 
     def _run(self, current: Evaluation, stage: int) -> Solution:
         try:
@@ -724,7 +725,6 @@ class _Solver:
                 current = self._accept(current)
                 if self._abandoned:
                     decision = stopping.abandoned(self.iteration, current.residual, self.reach)
-                    self._paused_stage = stage
                     break
                 decision, state = self._decide(current, terminated)
                 if decision.action is Action.STOP:
