@@ -186,3 +186,35 @@ def test_a_fresh_draw_goes_to_its_own_folder(tmp_path):
         assert problem.robot.nq == len(chains[-1]["q0"])
     finally:
         sys.path.remove(str(SUITE))
+
+
+def test_portfolio_keeps_the_best_converged_member_and_sums_its_cost():
+    """``portfolio.py``'s table: a problem counts for a portfolio when some member
+    converged within 0.1 % (a start below the best-known counts; one that did not
+    converge does not, however low its t_f), and the portfolio's CPU is its members'."""
+    import sys
+
+    sys.path.insert(0, str(SUITE))
+    try:
+        from portfolio import DEFAULT, portfolio_figures
+    finally:
+        sys.path.remove(str(SUITE))
+    refs = {"p": {"t_final": 1.0}, "q": {"t_final": 2.0}}
+
+    def row(t, status="converged", cpu=1.0):
+        return dict(t_final=t, status=status, cpu=cpu)
+
+    rows = {("p", DEFAULT): row(1.05, cpu=2.0), ("q", DEFAULT): row(2.0, cpu=4.0),
+            ("p", "a"): row(1.0005, cpu=1.0), ("q", "a"): row(2.1, cpu=1.0),
+            ("p", "b"): row(0.9, status="max_iterations", cpu=3.0),
+            ("q", "b"): row(1.999, cpu=2.0)}
+    ipopt = {"p": 10.0, "q": 20.0}
+    a = portfolio_figures(rows, ("a",), ["p", "q"], refs, ipopt)
+    assert (a["within"], a["n"], a["cpu_total"]) == (1, 2, 2.0)
+    b = portfolio_figures(rows, ("b",), ["p", "q"], refs, ipopt)
+    assert b["within"] == 1  # p's 0.9 s did not converge
+    ab = portfolio_figures(rows, ("a", "b"), ["p", "q"], refs, ipopt)
+    assert (ab["within"], ab["cpu_total"]) == (2, 7.0)
+    # per problem: (1 + 3) / 2 and (1 + 2) / 4 of the default; 4 / 10 and 3 / 20 of IPOPT
+    assert ab["ratio_default_median"] == pytest.approx(np.median([2.0, 0.75]))
+    assert ab["ratio_ipopt_median"] == pytest.approx(np.median([0.4, 0.15]))
