@@ -2,7 +2,8 @@
 
 For every problem of ``benchmarks/suite/problems.json`` that has a best-known t_f in
 ``reference.json`` (and no joint limits), tocopt solves it with ``starts=1`` (the paper's
-start, the default) and ``starts=2`` (paper and random:1), at most ``--max-iterations``
+start, the default) and ``starts=2`` (paper and bang-bang; paper and random:1 before
+the count's order changed, when the README's figures were taken), at most ``--max-iterations``
 each, and prints per problem the status, the gap to the best-known t_f, the kept start's
 iterations and the wall time; then the share converged and within 0.1 % for each, and
 the total wall time (the cost of the second start). Needs the suite's files

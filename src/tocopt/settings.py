@@ -377,7 +377,7 @@ class SolverSettings:
         Parallel solves belong in separate processes (:func:`tocopt.solve_many`).
     starts : int or tuple of str
         Initial guesses to solve from (:mod:`tocopt.starts`), the best converged result
-        kept: a count k takes the first k of ``paper, random:1, bang-bang, random:2,
+        kept: a count k takes the first k of ``paper, bang-bang, random:1, random:2,
         ...``; or names (``interpolated`` only by name). 1 (default): the paper's start only. Every extra
         start is one more whole solve.
     restarts : tuple of str

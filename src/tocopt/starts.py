@@ -216,9 +216,12 @@ def check_spec(spec) -> None:
 def resolve(spec, problem) -> tuple[str, ...]:
     """The start names that ``spec`` (``SolverSettings.starts``) means for ``problem``.
 
-    A count k takes the first k of ``paper, random:1, bang-bang, random:2, random:3,
+    A count k takes the first k of ``paper, bang-bang, random:1, random:2, random:3,
     ...`` (for an ODESystem: ``paper, random:1, random:2, ...``), the order of what they
-    bought in ``benchmarks/starts_eval.py``. ``interpolated`` runs only when named: from
+    bought in ``benchmarks/suite/portfolio.py``: beside the paper start, ``bang-bang``
+    reached the best-known t_f on at least as many problems as ``random:1`` on each of the
+    suite, the holdout and two fresh draws (48, 26, 24, 25 against 45, 24, 23, 25), for
+    less CPU. ``interpolated`` runs only when named: from
     that feasible but slow start the penalty method creeps at Q = 1e4 (no frictionless
     two-link move converged within 300 iterations). Names are kept in order; a
     ``"random"`` without a seed gets the next unused one (1, 2, ...).
@@ -226,7 +229,7 @@ def resolve(spec, problem) -> tuple[str, ...]:
     check_spec(spec)
     if isinstance(spec, (int, np.integer)):
         k = int(spec)
-        order = ["paper", "random:1", "bang-bang"] if problem.is_robot else ["paper", "random:1"]
+        order = ["paper", "bang-bang", "random:1"] if problem.is_robot else ["paper", "random:1"]
         names = order[:k]
         names += [f"random:{i}" for i in range(2, k - len(names) + 2)]
         return tuple(names)

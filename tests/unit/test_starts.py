@@ -91,8 +91,10 @@ def test_bang_bang_start_on_the_distal_joint_is_the_double_integrator_closed_for
 
 def test_resolve_counts_and_names(mk2_problem):
     assert starts.resolve(1, mk2_problem) == ("paper",)
-    assert starts.resolve(2, mk2_problem) == ("paper", "random:1")
-    assert starts.resolve(5, mk2_problem) == ("paper", "random:1", "bang-bang",
+    # bang-bang second: on every benchmark set it found at least as many best-known
+    # optima beside the paper start as random:1 (benchmarks/suite/portfolio.py)
+    assert starts.resolve(2, mk2_problem) == ("paper", "bang-bang")
+    assert starts.resolve(5, mk2_problem) == ("paper", "bang-bang", "random:1",
                                               "random:2", "random:3")
     assert starts.resolve(("random", "random:1", "random"), mk2_problem) == (
         "random:2", "random:1", "random:3")
