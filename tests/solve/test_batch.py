@@ -163,8 +163,12 @@ def test_rerun_skips_finished_tasks(client, tmp_path):
 
 @pytest.mark.slow
 def test_interrupted_run_resumes_without_duplicates(tmp_path):
+    # Enough work that Ctrl-C lands while tasks are left: 12 tasks of N = 10 took 1.75 s
+    # on an idle machine, and the whole run finished before the signal came.
+    count = 36
     text = "id,q0,qf,N\n" + "".join(
-        f"t{i:02d},0 0,{-1.2 + 0.2 * i} {0.6 - 0.1 * i},10\n" for i in range(12))
+        f"t{i:02d},0 0,{-1.2 + 0.2 * (i % 12)} {0.6 - 0.1 * (i % 12) + 0.01 * (i // 12)},16\n"
+        for i in range(count))
     table = tmp_path / "moves.csv"
     table.write_text(text)
     out = tmp_path / "run"
@@ -193,7 +197,7 @@ def test_interrupted_run_resumes_without_duplicates(tmp_path):
     assert not alive
     first = _table(out)
     done = {p.parent.name for p in out.glob("tasks/*/row.json")}
-    assert 3 <= len(first) < 12 and {r["id"] for r in first} == done
+    assert 3 <= len(first) < count and {r["id"] for r in first} == done
     for r in first:  # every finished task's result is complete on disk
         tocopt.load(out / r["result"])
     rerun = subprocess.run(cmd + ["--no-progress"], cwd=tmp_path, capture_output=True, text=True,
@@ -202,7 +206,7 @@ def test_interrupted_run_resumes_without_duplicates(tmp_path):
     assert f"{len(first)} skipped as done before" in rerun.stdout
     rows = _table(out)
     ids = [r["id"] for r in rows]
-    assert ids == [f"t{i:02d}" for i in range(12)]  # all, once each, in table order
+    assert ids == [f"t{i:02d}" for i in range(count)]  # all, once each, in table order
     assert {r["id"]: r["t_f"] for r in rows if r["id"] in done} == {r["id"]: r["t_f"] for r in first}
 
 
