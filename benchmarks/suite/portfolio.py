@@ -44,10 +44,9 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
+from run import WITHIN, ipopt_entry  # noqa: E402
 from suite import build, load_problems, load_reference, problem_set, write_json  # noqa: E402
 
-WITHIN = 1e-3  # 0.1 %
-IPOPT_START = "interpolated"
 DEFAULT = "default"
 
 
@@ -71,21 +70,17 @@ def solve_one(spec: dict, start: str) -> dict:
 
 
 def _warm_up() -> None:
-    """Worker initialiser: the imports' one-time cost stays out of the first solve's CPU."""
-    import pinocchio  # noqa: F401
-    import tocopt  # noqa: F401
+    """Worker initialiser: the one-time costs of the imports and of a first solve stay out
+    of the first problem's CPU (a short solve of the 2-DOF example)."""
+    import tocopt
+    from tocopt.examples import example_problem
+
+    tocopt.solve(example_problem("2dof"), tocopt.SolverSettings(max_iterations=3))
 
 
 def _job(args):
     spec, starts = args
     return [solve_one(spec, s) for s in starts]
-
-
-def ipopt_cpu(ref: dict) -> float:
-    run = next((r for r in ref["runs"] if r["start"] == IPOPT_START), None)
-    if run is None:
-        run = min(ref["runs"], key=lambda r: r["t_final"])
-    return float(run.get("cpu", run["wall"]))
 
 
 def within(row: dict, best: float) -> bool:
@@ -143,7 +138,7 @@ def main(argv=None) -> int:
         problems = [p for p in problems if p["id"] in args.only]
     problems = [p for p in problems if not p.get("limits") and p["id"] in refs]
     pids = [p["id"] for p in problems]
-    ipopt = {pid: ipopt_cpu(timing[pid]) for pid in pids if pid in timing}
+    ipopt = {pid: ipopt_entry(timing[pid])["cpu"] for pid in pids if pid in timing}
     names = [DEFAULT] + list(args.starts)
 
     rows: dict = {}
