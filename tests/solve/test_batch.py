@@ -161,23 +161,26 @@ def test_rerun_skips_finished_tasks(client, tmp_path):
         batch.run_batch(changed, ROBOT, out, client=client, progress=False)
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.slow
 def test_interrupted_run_resumes_without_duplicates(tmp_path):
-    # Enough work that Ctrl-C lands while tasks are left: 12 tasks of N = 10 took 1.75 s
-    # on an idle machine, and the whole run finished before the signal came.
-    count = 36
     text = "id,q0,qf,N\n" + "".join(
-        f"t{i:02d},0 0,{-1.2 + 0.2 * (i % 12)} {0.6 - 0.1 * (i % 12) + 0.01 * (i // 12)},16\n"
-        for i in range(count))
+        f"t{i:02d},0 0,{-1.2 + 0.2 * i} {0.6 - 0.1 * i},10\n" for i in range(12))
     table = tmp_path / "moves.csv"
     table.write_text(text)
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "tocopt.cli", "batch", str(table), "--robot", "two_link",
            "--out", str(out), "--workers", "2"]
     # Its own process group, so that SIGINT goes to the command and its worker processes
-    # together, as Ctrl-C in a terminal does.
+    # together, as Ctrl-C in a terminal does. SIGINT at its default disposition, as in a
+    # terminal's foreground job: a test run started as a background job of a
+    # non-interactive shell (`cmd &`) has SIGINT ignored, the command inherits that, and
+    # rightly respects it (Python then installs no KeyboardInterrupt handler).
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+                            text=True, start_new_session=True, preexec_fn=_default_sigint)
     try:
         deadline = time.monotonic() + 120
         while len(list(out.glob("tasks/*/row.json"))) < 3 and time.monotonic() < deadline:
@@ -197,7 +200,7 @@ def test_interrupted_run_resumes_without_duplicates(tmp_path):
     assert not alive
     first = _table(out)
     done = {p.parent.name for p in out.glob("tasks/*/row.json")}
-    assert 3 <= len(first) < count and {r["id"] for r in first} == done
+    assert 3 <= len(first) < 12 and {r["id"] for r in first} == done
     for r in first:  # every finished task's result is complete on disk
         tocopt.load(out / r["result"])
     rerun = subprocess.run(cmd + ["--no-progress"], cwd=tmp_path, capture_output=True, text=True,
@@ -206,7 +209,7 @@ def test_interrupted_run_resumes_without_duplicates(tmp_path):
     assert f"{len(first)} skipped as done before" in rerun.stdout
     rows = _table(out)
     ids = [r["id"] for r in rows]
-    assert ids == [f"t{i:02d}" for i in range(count)]  # all, once each, in table order
+    assert ids == [f"t{i:02d}" for i in range(12)]  # all, once each, in table order
     assert {r["id"]: r["t_f"] for r in rows if r["id"] in done} == {r["id"]: r["t_f"] for r in first}
 
 
