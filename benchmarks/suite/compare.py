@@ -40,7 +40,9 @@ ROOT = HERE.parents[1]
 sys.path.insert(0, str(HERE))
 
 from run import WITHIN, classify, gap, pct, solve_one  # noqa: E402
-from suite import load_problems, load_reference, problem_set, write_json  # noqa: E402
+from suite import (  # noqa: E402
+    add_set_options, load_problems, load_reference, problem_set, write_json,
+)
 
 #: relative change of t_f that counts as a difference
 T_RTOL = 1e-6
@@ -84,9 +86,7 @@ def main(argv=None) -> int:
                     help="two git revisions (hashes, tags, HEAD), or . for this checkout")
     ap.add_argument("--only", nargs="*", help="these problem ids")
     ap.add_argument("--out", type=Path, help="write both revisions' rows to this JSON file")
-    ap.add_argument("--holdout", action="store_true", help="the holdout set instead of the suite")
-    ap.add_argument("--set", metavar="DIR", default=None,
-                    help="the set in DIR (problems.json, reference.json) instead of the suite")
+    add_set_options(ap)
     ap.add_argument("--worker", nargs="*", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.set is not None:

@@ -45,7 +45,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 from run import WITHIN, ipopt_entry  # noqa: E402
-from suite import build, load_problems, load_reference, problem_set, write_json  # noqa: E402
+from suite import (  # noqa: E402
+    add_set_options, build, load_problems, load_reference, problem_set, write_json,
+)
 
 DEFAULT = "default"
 
@@ -116,9 +118,7 @@ def main(argv=None) -> int:
     ap.add_argument("--size", type=int, default=3, help="largest portfolio tabulated")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes")
     ap.add_argument("--only", nargs="*", help="these problem ids")
-    ap.add_argument("--holdout", action="store_true", help="the holdout set instead of the suite")
-    ap.add_argument("--set", metavar="DIR", default=None,
-                    help="the set in DIR (problems.json, reference.json) instead of the suite")
+    add_set_options(ap)
     ap.add_argument("--ipopt-times", metavar="FILE",
                     help="IPOPT's runs from FILE instead of reference.json (see run.py)")
     ap.add_argument("--out", default=None, help="results JSON (default portfolio.json in "
@@ -127,8 +127,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from tocopt import starts as gen
 
-    for s in args.starts:
-        gen.check_spec((s,))
+    gen.check_spec(tuple(args.starts))
     problems_path, reference_path = problem_set(args.holdout, args.set)
     out = Path(args.out) if args.out else problems_path.parent / "results" / "portfolio.json"
     problems = load_problems(problems_path)
@@ -146,8 +145,7 @@ def main(argv=None) -> int:
         for r in json.loads(out.read_text())["rows"]:
             rows[r["id"], r["start"]] = r
 
-    def save():
-        out.parent.mkdir(parents=True, exist_ok=True)
+    def save():  # write_json makes the folder and writes atomically
         write_json(out, {"starts": names, "rows": list(rows.values())})
 
     todo = [(p, [s for s in names if (p["id"], s) not in rows]) for p in problems]

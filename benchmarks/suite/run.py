@@ -58,7 +58,9 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from suite import build, load_problems, load_reference, problem_set, write_json  # noqa: E402
+from suite import (  # noqa: E402
+    add_set_options, build, load_problems, load_reference, problem_set, write_json,
+)
 
 WITHIN = 1e-3  # 0.1 %
 IPOPT_START = "interpolated"
@@ -167,9 +169,7 @@ def main(argv=None) -> int:
                     help="keep the problems already in --out/results.json (same paper cap)")
     ap.add_argument("--out", default=None,
                     help="results directory (default results/, holdout/results/ with --holdout)")
-    ap.add_argument("--holdout", action="store_true", help="the holdout set instead of the suite")
-    ap.add_argument("--set", metavar="DIR", default=None,
-                    help="the set in DIR (problems.json, reference.json) instead of the suite")
+    add_set_options(ap)
     ap.add_argument("--ipopt-times", metavar="FILE",
                     help="IPOPT's runs from FILE instead of reference.json (the best-known "
                          "t_f stays): a re-timing on this machine by make_reference.py "

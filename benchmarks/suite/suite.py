@@ -24,6 +24,13 @@ HOLDOUT_PROBLEMS = HERE / "holdout" / "problems.json"
 HOLDOUT_REFERENCE = HERE / "holdout" / "reference.json"
 
 
+def add_set_options(ap) -> None:
+    """The runners' choice of problem set: ``--holdout``, or ``--set DIR`` (a fresh draw)."""
+    ap.add_argument("--holdout", action="store_true", help="the holdout set instead of the suite")
+    ap.add_argument("--set", metavar="DIR", default=None,
+                    help="the set in DIR (problems.json, reference.json) instead of the suite")
+
+
 def problem_set(holdout: bool, where: str | Path | None = None) -> tuple[Path, Path]:
     """(problems.json, reference.json) of the suite, of the holdout set, or of the set in
     the folder ``where`` (``make_suite.py --holdout --seed S --out DIR``), which wins."""
