@@ -42,7 +42,7 @@ import numpy as np
 __all__ = ["free_variables", "released_variables", "terminal_multipliers",
            "lagrange_multipliers", "lagrangian_hessian", "reweighted_hessian", "newton_step",
            "newton_due", "newton_cut", "newton_correction_residual", "newton_reach_now",
-           "NewtonStep"]
+           "least_norm_correction", "NewtonStep"]
 
 
 def free_variables(p: np.ndarray, lower: np.ndarray, upper: np.ndarray, share: float) -> np.ndarray:
@@ -189,6 +189,38 @@ def newton_step(S: np.ndarray, residual: np.ndarray, N: int, H: np.ndarray,
     if solved:
         d[free] = res.x
     return NewtonStep(d, solved)
+
+
+def least_norm_correction(S: np.ndarray, residual: np.ndarray, p: np.ndarray,
+                          lower: np.ndarray, upper: np.ndarray, unit: np.ndarray,
+                          free: np.ndarray, passes: int = 4) -> np.ndarray:
+    """The smallest step onto the linearised goal: d (nv,) with ``S_F d_F = -r`` and
+    ``|d_F / unit_F|`` least (least squares where the goal is out of reach), 0 off F.
+
+    S (n, nv) = dx_N/dp, ``residual`` (n,) = x_N - x_f; ``p``, ``lower``, ``upper``
+    (nv,) the point and its bounds; ``unit`` (nv,) each variable's natural size (a
+    joint's torque bound [N m]), so that a joint with a small bound is not the cheap way
+    to the goal; ``free`` (nv,) bool, the variables that may move. A variable the step
+    would push past a bound leaves F and the step is solved again, at most ``passes``
+    times in all (the last step may still cross a bound: the caller clips). This is the
+    Gauss-Newton step of the terminal condition alone, the restoration of a feasible-path
+    method (the generalised reduced gradient's, Nocedal & Wright sec. 15.6): near a
+    point on the goal it converges quadratically where the penalty's step, which also
+    trades the goal for t_f, is cut by x_N's curvature."""
+    free = np.array(free, bool)
+    d = np.zeros(p.size)
+    for _ in range(max(1, int(passes))):
+        if not free.any():
+            return np.zeros(p.size)
+        z = np.linalg.lstsq(S[:, free] * unit[free], -np.asarray(residual, float),
+                            rcond=1e-12)[0]
+        d = np.zeros(p.size)
+        d[free] = z * unit[free]
+        out = free & ((p + d < lower) | (p + d > upper))
+        if not out.any():
+            break
+        free &= ~out
+    return d
 
 
 def newton_correction_residual(trial_residual: np.ndarray, S: np.ndarray,

@@ -15,8 +15,8 @@ import pytest
 from scipy.optimize import minimize
 
 import tocopt
-from tocopt.methods.newton import (free_variables, lagrangian_hessian, newton_correction_residual,
-                                   newton_cut, newton_due, newton_reach_now, newton_step,
+from tocopt.methods.newton import (free_variables, lagrangian_hessian, least_norm_correction,
+                                   newton_correction_residual, newton_cut, newton_due, newton_reach_now, newton_step,
                                    released_variables, terminal_multipliers)
 
 from fixtures import TWO_LINK_URDF, second_differences
@@ -271,3 +271,67 @@ def test_the_reach_is_lifted_once_a_start_has_run_far_after_iterations():
     far = np.array([0.5, -0.2, 1e-3, 0.0])
     assert not newton_due([0.05, 0.02], 2, 2, 0.3, far, newton_reach_now(reach, 99, 100))
     assert newton_due([0.05, 0.02], 2, 2, 0.3, far, newton_reach_now(reach, 100, 100))
+
+
+# ---------------------------------------------------------------- least_norm_correction
+def _least_norm_closed_form(S, r, unit, free):
+    """min |d / unit| s.t. S_F d_F = -r, by the normal equations of the scaled system
+    (d_F = D^2 S_F^T y, S_F D^2 S_F^T y = -r, D = diag(unit_F)): not lstsq."""
+    D2 = unit[free] ** 2
+    SF = S[:, free]
+    y = np.linalg.solve((SF * D2) @ SF.T, -r)
+    d = np.zeros(S.shape[1])
+    d[free] = D2 * (SF.T @ y)
+    return d
+
+
+def test_least_norm_correction_meets_the_linearised_goal_with_the_least_scaled_step():
+    rng = np.random.default_rng(5)
+    n, nv = 4, 11
+    S = rng.normal(size=(n, nv))
+    r = 0.1 * rng.normal(size=n)
+    p = np.zeros(nv)
+    lo, hi = np.full(nv, -10.0), np.full(nv, 10.0)
+    unit = rng.uniform(0.5, 20.0, nv)
+    free = np.ones(nv, bool)
+    d = least_norm_correction(S, r, p, lo, hi, unit, free)
+    np.testing.assert_allclose(S @ d, -r, atol=1e-12)
+    np.testing.assert_allclose(d, _least_norm_closed_form(S, r, unit, free), rtol=1e-9,
+                               atol=1e-14)
+    # the units decide who moves: a variable with a tenth of the unit moves ~100x less
+    # (d_i = unit_i^2 (S^T y)_i)
+    y = np.linalg.lstsq((S * unit**2).T, d, rcond=None)[0]
+    np.testing.assert_allclose(d, unit**2 * (S.T @ y), rtol=1e-8, atol=1e-14)
+
+
+def test_least_norm_correction_freezes_a_variable_it_would_push_past_its_bound():
+    rng = np.random.default_rng(6)
+    n, nv = 3, 9
+    S = rng.normal(size=(n, nv))
+    r = rng.normal(size=n)
+    p = np.zeros(nv)
+    unit = np.ones(nv)
+    free = np.ones(nv, bool)
+    unbounded = least_norm_correction(S, r, p, np.full(nv, -1e9), np.full(nv, 1e9), unit, free)
+    k = int(np.argmax(np.abs(unbounded)))
+    lo, hi = np.full(nv, -1e9), np.full(nv, 1e9)
+    # a bound just inside the unbounded step's reach for variable k
+    if unbounded[k] > 0:
+        hi[k] = 0.5 * unbounded[k]
+    else:
+        lo[k] = 0.5 * unbounded[k]
+    d = least_norm_correction(S, r, p, lo, hi, unit, free)
+    assert d[k] == 0.0
+    rest = free.copy()
+    rest[k] = False
+    np.testing.assert_allclose(d, _least_norm_closed_form(S, r, unit, rest), rtol=1e-9,
+                               atol=1e-14)
+    np.testing.assert_allclose(S @ d, -r, atol=1e-12)
+    # the variables already held (free False) never move
+    held = free.copy()
+    held[:2] = False
+    d2 = least_norm_correction(S, r, p, lo, hi, unit, held)
+    assert np.all(d2[:2] == 0.0)
+    # one pass only: the step is returned as solved, the caller clips
+    d1 = least_norm_correction(S, r, p, lo, hi, unit, free, passes=1)
+    np.testing.assert_allclose(d1, unbounded, rtol=1e-12)
