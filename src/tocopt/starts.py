@@ -12,11 +12,16 @@ dt within ``dt_bounds``:
 - ``"bang-bang"``: every joint decoupled, a double integrator with inertia ``M_ii``:
   full available torque (bounds minus gravity) on the slowest joint, the others scaled to
   arrive together, all switching at ``T / 2``, plus gravity and friction along that path;
+- ``"projected"``: the interpolated start moved onto the goal at its own dt by
+  least-norm Newton steps on the fixed-step final state (in units of each joint's torque
+  bound, the torques within their bounds): a start on the goal, from which the solve
+  only has to shorten the move (its Newton steps are then restored onto the goal,
+  ``GaussNewtonSettings.newton_restoration``);
 - ``"random:SEED"``: controls uniform in the bounds, dt the interpolated guess's times a
   factor in [0.8, 1.25] (for an :class:`~tocopt.ODESystem`, log-uniform in ``dt_bounds``),
   from ``numpy.random.default_rng(SEED)``.
 
-``"interpolated"`` and ``"bang-bang"`` need a robot (a path in joint space); for an
+``"interpolated"``, ``"projected"`` and ``"bang-bang"`` need a robot (a path in joint space); for an
 ODESystem they are refused with :class:`~tocopt.InputError`.
 
 :func:`resolve` turns ``SolverSettings.starts`` (a count or names) into the list of names;
@@ -36,17 +41,21 @@ __all__ = [
     "paper_start",
     "interpolated_start",
     "bang_bang_start",
+    "projected_start",
     "random_start",
     "check_spec",
+    "is_on_goal",
     "resolve",
     "restart_names",
     "make_start",
 ]
 
 #: The named generators; ``"random"`` takes a seed (``"random:3"``).
-GENERATORS = ("paper", "interpolated", "bang-bang", "random")
+GENERATORS = ("paper", "interpolated", "projected", "bang-bang", "random")
 #: the generators that need a path in joint space (a robot problem)
-_ROBOT_ONLY = ("interpolated", "bang-bang")
+_ROBOT_ONLY = ("interpolated", "projected", "bang-bang")
+#: the generators whose start is on the goal: their runs restore the Newton steps onto it
+ON_GOAL = ("projected",)
 
 
 def paper_start(problem) -> tuple[np.ndarray, float]:
@@ -125,6 +134,46 @@ def interpolated_start(problem) -> tuple[np.ndarray, float]:
     _need_robot(problem, "interpolated")
     U, dt, _ = _interpolated(problem)
     return np.clip(U, problem.u_lower, problem.u_upper), dt
+
+
+def projected_start(problem, steps: int = 8) -> tuple[np.ndarray, float]:
+    """The interpolated start moved onto the goal: up to ``steps`` least-norm Newton steps
+    on ``x_N(U) = x_f`` at the interpolated dt
+    (:func:`tocopt.methods.newton.least_norm_correction`, in units of each joint's torque
+    bound), each halved until the largest residual falls (down to 1/1024, else the
+    projection stops where it is), until every state is within 1e-6 of the goal.
+
+    The cubic path's inverse-dynamics torques held over N intervals miss the goal (by
+    0.85 rad on the Panda move ``panda-random-06``); four such steps reach it to 7e-6.
+    """
+    from .methods.newton import least_norm_correction
+
+    U, dt = interpolated_start(problem)
+    N, m = U.shape
+    lo, hi = np.tile(problem.u_lower, N), np.tile(problem.u_upper, N)
+    unit = np.tile(np.maximum(np.abs(problem.u_lower), np.abs(problem.u_upper)), N)
+    xf = np.asarray(problem.xf, float)
+    lin = problem.linearize(U, dt)
+    r = lin.final_state - xf
+    for _ in range(steps):
+        if np.max(np.abs(r)) < 1e-6:
+            break
+        u = U.reshape(-1)
+        du = least_norm_correction(lin.final_state_jacobian()[:, :-1], r, u, lo, hi, unit,
+                                   np.ones(u.size, bool))
+        alpha = 1.0
+        while alpha > 1e-3:
+            trial = np.clip(u + alpha * du, lo, hi).reshape(N, m)
+            r_trial = problem.final_state(trial, dt) - xf
+            if np.max(np.abs(r_trial)) < np.max(np.abs(r)):
+                break
+            alpha *= 0.5
+        else:
+            break
+        U = trial
+        lin = problem.linearize(U, dt)
+        r = lin.final_state - xf
+    return U, float(dt)
 
 
 def bang_bang_start(problem) -> tuple[np.ndarray, float]:
@@ -221,9 +270,9 @@ def resolve(spec, problem) -> tuple[str, ...]:
     bought in ``benchmarks/suite/portfolio.py``: beside the paper start, ``bang-bang``
     reached the best-known t_f on at least as many problems as ``random:1`` on each of the
     suite, the holdout and two fresh draws (48, 26, 24, 25 against 45, 24, 23, 25), for
-    less CPU. ``interpolated`` runs only when named: from
-    that feasible but slow start the penalty method creeps at Q = 1e4 (no frictionless
-    two-link move converged within 300 iterations). Names are kept in order; a
+    less CPU. ``interpolated`` and ``projected`` run only when named (``projected`` is
+    the default's second restart): from the interpolated start the penalty method creeps
+    at Q = 1e4 (no frictionless two-link move converged within 300 iterations). Names are kept in order; a
     ``"random"`` without a seed gets the next unused one (1, 2, ...).
     """
     check_spec(spec)
@@ -250,7 +299,7 @@ def restart_names(restarts, problem, exclude=()) -> tuple[str, ...]:
     """The starts of ``SolverSettings.restarts`` that can follow an abandoned start on
     ``problem``, in order: names as :func:`resolve` reads them, without those in
     ``exclude`` (the starts already due) and, for an ODESystem, without the ones that need
-    a robot (``interpolated``, ``bang-bang``). None for a problem with path constraints
+    a robot (``interpolated``, ``projected``, ``bang-bang``). None for a problem with path constraints
     (joint limits, clearance): every generator but the paper's ignores them, and from a
     start far outside them the constrained Gauss-Newton QPs are elastic and costly (a
     joint-limited Panda move: 100 iterations from ``bang-bang`` took 140 s, and did not
@@ -267,14 +316,22 @@ def restart_names(restarts, problem, exclude=()) -> tuple[str, ...]:
     return tuple(out)
 
 
+def is_on_goal(name: str) -> bool:
+    """Whether the start called ``name`` is on the goal (:data:`ON_GOAL`); ``'given'``
+    (a user's guess) and every other start are not."""
+    return name in ON_GOAL
+
+
 def make_start(problem, name: str) -> tuple[np.ndarray, float]:
-    """The start called ``name`` (``'paper'``, ``'interpolated'``, ``'bang-bang'`` or
-    ``'random:SEED'``) for ``problem``: ``(controls (N, m), dt)``."""
+    """The start called ``name`` (``'paper'``, ``'interpolated'``, ``'projected'``,
+    ``'bang-bang'`` or ``'random:SEED'``) for ``problem``: ``(controls (N, m), dt)``."""
     base, seed = _parse(name)
     if base == "paper":
         return paper_start(problem)
     if base == "interpolated":
         return interpolated_start(problem)
+    if base == "projected":
+        return projected_start(problem)
     if base == "bang-bang":
         return bang_bang_start(problem)
     return random_start(problem, 0 if seed is None else seed)

@@ -27,7 +27,8 @@ def _within(problem, U, dt):
     assert problem.dt_bounds[0] <= dt <= problem.dt_bounds[1]
 
 
-@pytest.mark.parametrize("name", ["paper", "interpolated", "bang-bang", "random:0", "random:7"])
+@pytest.mark.parametrize("name", ["paper", "interpolated", "projected", "bang-bang", "random:0",
+                                  "random:7"])
 def test_every_start_respects_the_bounds_and_is_deterministic(mk2_problem, name):
     U, dt = starts.make_start(mk2_problem, name)
     _within(mk2_problem, U, dt)
@@ -146,3 +147,28 @@ def test_no_restarts_where_path_constraints_hold(two_link):
     assert held.constraints()  # the two-link URDF has joint ranges and speed limits
     assert starts.restart_names(("bang-bang",), free) == ("bang-bang",)
     assert starts.restart_names(("bang-bang",), held) == ()
+
+
+def test_projected_start_is_on_the_goal_by_an_independent_integrator():
+    """The Panda move ``panda-random-06`` of the benchmark suite: the interpolated start's
+    torques, held over 10 intervals, miss the goal by tenths of a rad; the projected
+    start keeps its dt and reaches the goal, judged by DOP853 straight from Pinocchio's
+    ABA (tests/_status_check.py), not by tocopt's RK4."""
+    from _status_check import dop853_final_state
+
+    robot = tocopt.Robot.from_example_robot_data("panda", friction=0.1)
+    q0 = [1.4288, -0.5315, 1.4946, -0.3367, 1.5204, 3.1487, 0.7744]
+    qf = [1.7261, 0.0942, 0.8207, -0.9015, 0.9011, 3.3892, 0.0302]
+    problem = tocopt.TimeOptimalProblem(robot, q0, qf, N=10, dt_bounds=(0.005, 0.25),
+                                        state_limits=False)
+    U_i, dt_i = starts.interpolated_start(problem)
+    U, dt = starts.make_start(problem, "projected")
+    _within(problem, U, dt)
+    assert dt == dt_i
+    xf = np.asarray(problem.xf)
+    miss_interpolated = np.abs(dop853_final_state(robot, problem.x0, U_i, dt_i) - xf).max()
+    miss = np.abs(dop853_final_state(robot, problem.x0, U, dt) - xf).max()
+    assert miss_interpolated > 0.1
+    # RK4 at the problem's substeps is accurate to ~1e-6 here: the goal within 1e-5
+    assert miss < 1e-5
+    assert starts.is_on_goal("projected") and not starts.is_on_goal("interpolated")
