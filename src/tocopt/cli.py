@@ -175,11 +175,11 @@ def _build_parser() -> _Parser:
                    help="iteration limit (default 500)")
     s.add_argument("--starts", nargs="+", metavar="K|NAME", default=None,
                    help="solve from several initial guesses and keep the best: a count, or "
-                   "names among paper, interpolated, bang-bang, random:SEED (default 1: the "
+                   "names among paper, interpolated, projected, bang-bang, random:SEED (default 1: the "
                    "paper's start only; each extra start is one more whole solve)")
     s.add_argument("--restarts", nargs="+", metavar="NAME", default=None,
                    help="starts to go on from when a start is abandoned far from the goal, "
-                   "in order (default bang-bang; 'none': never restart; not made on problems "
+                   "in order (default bang-bang projected; 'none': never restart; not made on problems "
                    "with joint limits or obstacles)")
     s.add_argument("--abandon-after", type=int, default=None, metavar="K",
                    help="abandon a start still far from the goal after K iterations "

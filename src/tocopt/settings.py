@@ -216,6 +216,27 @@ class GaussNewtonSettings:
     best-known t_f (``mk2-random-08`` +0.053 %, ``holdout-panda-random-01`` +0.054 %).
     The 12 joint-limited suite moves: 12/12 either way, the same t_f, iterations 705 ->
     715. 0: never."""
+    newton_restoration: int = 8
+    """In a run from a start on the goal (``'projected'``, :data:`tocopt.starts.ON_GOAL`),
+    a Newton trial that J rejects is first restored onto the goal: up to this many
+    least-norm Newton steps on the fixed-step final state at the trial's dt
+    (:func:`tocopt.methods.newton.least_norm_correction`, re-linearised each, in units of
+    the trust region), each cutting the Q-weighted squared residual at least in half,
+    until every state is within a tenth of its tolerance; the restored point is kept if
+    its J is below the current one. On the goal's manifold x_N is so curved that the
+    penalty rejects every useful step: on ``panda-random-06`` from the projected start
+    (t_f 0.4714 s) the whole Newton step predicts 0.2567 s but misses the goal by 30 rad,
+    a step of 0.05 N m misses it by 5e-3, and 500 iterations shortened the move by 1 ms.
+    Restored, the trial at 1/32 of the step lands at 0.4646 s in 6 linearisations, and the
+    move converges at 0.2541 s (IPOPT's best: 0.2540 s) in 145 iterations. A restored
+    whole step can also land on the goal at a point where the optimality QP (first
+    order, ``SwitchingSettings.stationarity_eps``) sees no decrease and yet is no local
+    optimum (``ur5-random-03``: 0.2051 s after 4 iterations; SLSQP started there reaches
+    IPOPT's 0.1839 s), so such a run never ends a stage on a landed Newton step
+    (:func:`tocopt.methods.stopping.newton_landed`), only when J stalls; it then reaches
+    0.1839 s. Runs from the other starts reach the goal from outside, where the penalty
+    handles the miss; with the restoration there too, nothing improved on the suite and
+    ``ur5-random-04`` converged 0.07 % higher, out of 0.1 % of IPOPT's best. 0: never."""
     newton_share: float = 1e-6
     """Variables within this share of their range from a bound stay fixed in the Newton
     step (unless ``newton_release`` frees them)."""
@@ -384,8 +405,11 @@ class SolverSettings:
         Starts to go on from, in order, when a start is abandoned (``abandon_after``);
         names as for ``starts`` (``'bang-bang'`` is skipped for an ODESystem). None on
         a problem with path constraints (joint limits, clearance), which the generators
-        ignore (:func:`tocopt.starts.restart_names`). Default ``('bang-bang',)``; ``()``:
-        never restart.
+        ignore (:func:`tocopt.starts.restart_names`). Default ``('bang-bang',
+        'projected')``: where ``bang-bang`` is abandoned too, the run from the goal
+        (``projected``, see ``GaussNewtonSettings.newton_restoration``) comes third; on the
+        suite's ``panda-random-06``, which every other start left at the iteration
+        limit, it converges within 0.05 % of IPOPT's best. ``()``: never restart.
     abandon_after : int
         A start whose fixed-step final state is, after this many iterations of its first
         penalty stage, still farther from the goal than ``gauss_newton.newton_reach``
@@ -447,7 +471,7 @@ class SolverSettings:
     jacobians: str | None = None
     starts: Any = 1
     blas_threads: int | None = 1
-    restarts: tuple = ("bang-bang",)
+    restarts: tuple = ("bang-bang", "projected")
     abandon_after: int = 100
     second_opinion: int = 0
     resume_below: float = 0.01
@@ -580,6 +604,7 @@ class SolverSettings:
         whole(gn.newton_wait, "gauss_newton.newton_wait", 0)
         whole(gn.newton_reuse, "gauss_newton.newton_reuse", 0)
         whole(gn.newton_box_retries, "gauss_newton.newton_box_retries", 0)
+        whole(gn.newton_restoration, "gauss_newton.newton_restoration", 0)
         number(gn.newton_reach, "gauss_newton.newton_reach")
         if gn.newton_far_after is not None:
             whole(gn.newton_far_after, "gauss_newton.newton_far_after", 1)

@@ -42,6 +42,7 @@ from .methods.gradient import clip, projected_direction
 from .methods.linesearch import LineSearchResult, line_search, trust_region_alpha
 from .integration import final_state_jacobian, relinearized_final_state_jacobian
 from .methods.newton import (free_variables, lagrange_multipliers, lagrangian_hessian,
+                             least_norm_correction,
                              newton_correction_residual, newton_cut, newton_due,
                              newton_reach_now, newton_step, released_variables,
                              reweighted_hessian, terminal_multipliers)
@@ -178,7 +179,8 @@ def _portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solution
         # a lone start is never abandoned: there would be nothing else to try
         after = settings.abandon_after if (queue or spare or runs) else 0
         run_settings = settings if budget is None else replace(settings, max_iterations=budget)
-        solver = _Solver(problem, run_settings, abandon_after=after)
+        solver = _Solver(problem, run_settings, abandon_after=after,
+                         on_goal=_starts.is_on_goal(name))
         sol = solver.run(U0, dt0)
         runs.append((name, sol, solver._abandoned))
         # only an abandoned run can be resumed: the others' caches are let go
@@ -235,13 +237,16 @@ class _Solver:
     """
 
     def __init__(self, problem: TimeOptimalProblem, settings: SolverSettings,
-                 abandon_after: int = 0) -> None:
+                 abandon_after: int = 0, on_goal: bool = False) -> None:
         """``abandon_after``: the iteration at which a start still far from the goal is
         given up (:func:`stopping.far_from_goal`; 0: never; :meth:`resume` goes on with
-        it)."""
+        it). ``on_goal``: the run starts on the goal (:data:`tocopt.starts.ON_GOAL`), so
+        its rejected Newton trials are restored onto it
+        (``GaussNewtonSettings.newton_restoration``)."""
         self.problem = problem
         self.settings = settings
         self.abandon_after = int(abandon_after)
+        self.on_goal = bool(on_goal)
         self._abandoned = False
         # an abandoned stage's (stage, switching rule, d_old, prev_mode, J_stage), for
         # resume(), and when that run's solution was made
@@ -463,6 +468,13 @@ class _Solver:
                 trials += 1
                 if trial.J < current.J:
                     return LineSearchResult(alpha, trial, trials, True), step.d
+                if self.on_goal and gn.newton_restoration:
+                    # from a start on the goal: back onto it along the least-norm
+                    # correction, keeping the trial's dt (its t_f gain)
+                    restored = self._restore(trial, current.J, gn.newton_restoration)
+                    if restored is not None:
+                        return (LineSearchResult(alpha, restored, trials, True),
+                                restored.p - current.p)
                 if trial_no == 1 and gn.newton_correction and np.all(np.isfinite(trial.residual)):
                     # the whole step missed the goal by x_N's second-order term along it
                     # (the Maratos effect: the penalty then rejects a good SQP step); the
@@ -493,6 +505,43 @@ class _Solver:
         # not kept: the next try differences afresh
         self._nt_differences = None
         return None
+
+    def _restore(self, trial: Evaluation, J_now: float, steps: int) -> Evaluation | None:
+        """``trial`` moved back onto the goal by up to ``steps`` least-norm Newton steps
+        on its final state (:func:`least_norm_correction` over the variables clear of
+        their bounds, dt only where fewer torques than states are free, in units of the
+        trust region), each halved at most twice and kept only if it at least halves
+        the Q-weighted squared residual; the point, linearised, if its J is below
+        ``J_now``, else None."""
+        lo, hi = self.obj.lower, self.obj.upper
+        w = self.weights
+        e = trial
+        size = float(e.residual @ (w * e.residual))
+        for _ in range(steps):
+            if not np.all(np.isfinite(e.residual)):
+                return None
+            if np.all(np.abs(e.residual) <= 0.1 * self.tol):
+                break
+            if e.lin is None:
+                e = self.obj.linearize(e.p, e.cvals)
+            S = e.lin.final_state_jacobian()
+            free = (e.p > lo) & (e.p < hi)
+            free[-1] = np.count_nonzero(free[:-1]) < S.shape[0]
+            if not free.any():
+                return None
+            d = least_norm_correction(S, e.residual, e.p, lo, hi, self.tr_box, free, passes=1)
+            for a in (1.0, 0.5, 0.25):
+                moved = self.obj.evaluate(np.clip(e.p + a * d, lo, hi))
+                r = moved.residual
+                moved_size = float(r @ (w * r)) if np.all(np.isfinite(r)) else np.inf
+                if moved_size < 0.5 * size:
+                    break
+            else:
+                return None
+            e, size = moved, moved_size
+        if not e.J < J_now:
+            return None
+        return e if e.lin is not None else self.obj.linearize(e.p, e.cvals)
 
     def _released(self, current: Evaluation, S: np.ndarray, free: np.ndarray,
                   near: np.ndarray | None, tol: float) -> tuple[np.ndarray, tuple | None]:
@@ -686,7 +735,8 @@ class _Solver:
                 return current, False
             if (stopping.stage_stalled(J_stage, current.residual, self.tol,
                                        sw.stall_window, sw.stall_rtol)
-                    or stopping.newton_landed(mode, ls.alpha, current.residual, self.tol)):
+                    or (not self.on_goal  # see GaussNewtonSettings.newton_restoration
+                        and stopping.newton_landed(mode, ls.alpha, current.residual, self.tol))):
                 # end the stage only at a point the optimality QP accepts: a stalled
                 # status is reserved for residuals above tolerance
                 gain = self._gauss_newton_gain(current)

@@ -168,3 +168,31 @@ def test_an_abandoned_start_well_under_the_converged_t_f_is_resumed(two_optima):
     assert [(r.name, r.abandoned) for r in only.starts] == [("paper", False),
                                                            ("random:1", True)]
     assert only.t_final == pytest.approx(paper.t_final, rel=1e-9)
+
+
+@pytest.mark.parametrize("pid", ["ur5-random-01", "ur5-random-03"])
+def test_from_the_projected_start_restored_newton_steps_reach_the_optimum(pid):
+    """UR5 moves from the projected start (the interpolated start moved onto the goal at
+    its dt): every rejected Newton trial is restored onto the goal
+    (``GaussNewtonSettings.newton_restoration``) and the move converges within 0.1 % of
+    CasADi + IPOPT's best-known t_f. Without the restoration the penalty rejects every
+    useful step from there: the same 100 iterations end well above it. On
+    ``ur5-random-03`` a restored whole Newton step lands on the goal at 0.2051 s
+    (+11.5 %), where the optimality QP finds no decrease but SLSQP started there goes on
+    to 0.1839 s: a run from the goal does not end its stage on such a landing, and goes
+    on to the optimum."""
+    problem, best = _suite_problem(pid)
+    sol = tocopt.solve(problem, starts=("projected",))
+    assert sol.converged and sol.iterations <= 150
+    U0, dt0 = tocopt.starts.make_start(problem, "projected")
+    np.testing.assert_array_equal(sol.initial_guess["controls"], U0)
+    assert sol.initial_guess["dt"] == dt0
+    assert best * (1 - 1e-2) <= sol.t_final <= best * (1 + 1e-3)
+    assert "NT" in {r.method for r in sol.history}
+    xN = dop853_final_state(problem.robot, problem.x0, sol.controls, sol.dt)
+    assert np.max(np.abs(xN - problem.xf)) <= 1e-4
+    plain = tocopt.solve(problem, tocopt.SolverSettings(
+        max_iterations=100, gauss_newton=tocopt.GaussNewtonSettings(newton_restoration=0)),
+        starts=("projected",))
+    assert plain.status is tocopt.Status.MAX_ITERATIONS
+    assert plain.t_final > best * 1.02

@@ -183,7 +183,10 @@ def test_newton_settings_reach_the_rule_and_are_validated(monkeypatch, small):
                        ({"newton_cut_constrained": 1.5},
                         r"newton_cut_constrained must lie in \(0, 1\]"),
                        ({"newton_reuse": 2.5}, "newton_reuse must be a whole number"),
-                       ({"newton_box_retries": -1}, "newton_box_retries must be >= 0")):
+                       ({"newton_box_retries": -1}, "newton_box_retries must be >= 0"),
+                       ({"newton_restoration": -1}, "newton_restoration must be >= 0"),
+                       ({"newton_restoration": 1.5},
+                        "newton_restoration must be a whole number")):
         with pytest.raises(tocopt.InputError, match=match):
             tocopt.solve(small, tocopt.SolverSettings(gauss_newton=GaussNewtonSettings(**bad)))
 
