@@ -13,7 +13,7 @@ from pathlib import Path
 
 import tocopt
 from tocopt.examples import example_problem
-from tocopt.io import write_outputs
+from tocopt.viz import write_outputs
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="tocopt-mk2-"))
 

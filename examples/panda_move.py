@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 import tocopt
-from tocopt.io import write_outputs
+from tocopt.viz import write_outputs
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="tocopt-panda-"))
 

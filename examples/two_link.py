@@ -11,7 +11,7 @@ from pathlib import Path
 
 import tocopt
 from tocopt.examples import EXAMPLES, ROBOTS_DIR, example_problem
-from tocopt.io import write_outputs
+from tocopt.viz import write_outputs
 
 urdf = ROBOTS_DIR / EXAMPLES["2dof"]["urdf"]
 if not urdf.is_file():

@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 
 import tocopt
-from tocopt.io import atomic_write, write_outputs
+from tocopt.io import atomic_write
+from tocopt.viz import write_outputs
 from tocopt.viz.obstacles import clearance_profile, plot_clearance
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="tocopt-obstacle-"))

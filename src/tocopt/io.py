@@ -39,7 +39,6 @@ __all__ = [
     "solution_to_dict",
     "solution_from_dict",
     "atomic_write",
-    "write_outputs",
 ]
 
 FORMAT = "tocopt-result"
@@ -599,12 +598,3 @@ def save_csv(solution, path: str | os.PathLike) -> Path:
 
     return atomic_write(path, write)
 
-
-def __getattr__(name: str):
-    # ``write_outputs`` writes the plots and the replay too, so it lives above this module
-    # (tocopt.outputs); it stays importable from here without io importing the viewer.
-    if name == "write_outputs":
-        from .outputs import write_outputs
-
-        return write_outputs
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -368,20 +368,6 @@ class Solution:
 
         return save(self, path)
 
-    def to_html(self, path, **options) -> "Path":
-        """Write a standalone HTML page that replays the motion in 3D
-        (see :func:`tocopt.viz.meshcat_replay.to_html` for the options)."""
-        from .viz.meshcat_replay import to_html
-
-        return to_html(self, path, **options)
-
-    def play(self, **options):
-        """Replay the motion in a live meshcat viewer on 127.0.0.1; returns a
-        :class:`tocopt.viz.meshcat_replay.Replay` (``.url``, ``.close()``)."""
-        from .viz.meshcat_replay import play
-
-        return play(self, **options)
-
     def __repr__(self) -> str:
         return (
             f"Solution(status={self.status.value}, t_final={self.t_final:.6f}, "

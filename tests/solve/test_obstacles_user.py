@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import tocopt
+import tocopt.viz
 
 from fixtures import CHROMIUM, ROOT, needs_chromium
 from tocopt.cli import _build_parser, _setup, main
@@ -135,7 +136,7 @@ def test_replay_page_draws_the_obstacle(tmp_path):
     for label, kw in (("box", dict(scene=box, clearance=0.01)), ("none", {})):
         problem = tocopt.TimeOptimalProblem(robot, q0, q0 + 0.05, N=3, state_limits=False, **kw)
         sol = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=2))
-        page = sol.to_html(tmp_path / f"{label}.html")
+        page = tocopt.viz.to_html(sol, tmp_path / f"{label}.html")
         png = tmp_path / f"{label}.png"
         subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
                         "--no-first-run", "--disable-background-networking",

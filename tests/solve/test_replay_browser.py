@@ -11,6 +11,8 @@ import urllib.request
 
 import numpy as np
 import pytest
+
+import tocopt.viz
 from PIL import Image
 
 from fixtures import CHROMIUM, needs_chromium, mk2_result, temp_files  # noqa: F401 - fixture
@@ -41,7 +43,7 @@ def _robot_pixels(png) -> np.ndarray:
 @pytest.fixture(scope="module")
 def page(mk2_result, tmp_path_factory):
     folder = tmp_path_factory.mktemp("replay")
-    path = mk2_result.to_html(folder / "replay.html")
+    path = tocopt.viz.to_html(mk2_result, folder / "replay.html")
     assert temp_files(folder) == []
     return path
 
@@ -78,7 +80,7 @@ def _port_open(url) -> bool:
 
 
 def test_live_viewer_on_loopback_stops(mk2_result):
-    replay = mk2_result.play()
+    replay = tocopt.viz.play(mk2_result)
     try:
         assert urllib.parse.urlsplit(replay.url).hostname == "127.0.0.1"
         assert replay.running

@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
+import tocopt.viz
+
 from fixtures import CHROMIUM, needs_chromium
 
 
@@ -31,7 +33,7 @@ def _shot(page, png, profile, budget_ms):
 @needs_chromium
 @pytest.mark.parametrize("budget_ms, when", [(300, "start"), (4000, "goal held")])
 def test_camera_frames_the_robot(mk2_result, tmp_path, budget_ms, when):
-    page = mk2_result.to_html(tmp_path / "replay.html")
+    page = tocopt.viz.to_html(mk2_result, tmp_path / "replay.html")
     mask = _shot(page, tmp_path / "shot.png", tmp_path / "profile", budget_ms)
     ys, xs = np.nonzero(mask)
     assert len(xs) > 500, f"the robot is hardly visible at the {when}"

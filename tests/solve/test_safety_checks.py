@@ -10,6 +10,7 @@ import subprocess
 import pytest
 
 import tocopt
+import tocopt.viz
 from fixtures import MK2_URDF, TWO_LINK_URDF, run, tocopt_command
 
 TWO_LINK = TWO_LINK_URDF.read_text()
@@ -79,7 +80,7 @@ def test_meshes_outside_the_urdf_and_package_folders_are_named(tmp_path):
     warned = [l for l in proc.stderr.splitlines() if "warning" in l and str(outside) in l]
     assert len(warned) == 1 and "outside the URDF's folder" in warned[0]
     with pytest.warns(UserWarning, match="secret.stl"):
-        tocopt.load(out / "result.json").to_html(tmp_path / "page.html")
+        tocopt.viz.to_html(tocopt.load(out / "result.json"), tmp_path / "page.html")
 
 
 def test_version():

@@ -15,6 +15,7 @@ import psutil
 import pytest
 
 import tocopt
+import tocopt.viz
 from fixtures import tocopt_command
 
 LOOPBACK = {"127.0.0.1", "::1"}
@@ -47,7 +48,7 @@ def test_replay_page_starts_no_process_and_opens_no_socket(mk2_result, tmp_path,
     # earlier tests may have left helpers of their own (multiprocessing's resource
     # tracker after a Dask cluster): only new children count
     children = {p.pid for p in me.children()}
-    path = mk2_result.to_html(tmp_path / "replay.html")
+    path = tocopt.viz.to_html(mk2_result, tmp_path / "replay.html")
     assert _listening(me.pid) == before
     assert {p.pid for p in me.children()} == children
     html = path.read_text(encoding="utf-8")
@@ -57,7 +58,7 @@ def test_replay_page_starts_no_process_and_opens_no_socket(mk2_result, tmp_path,
 
 
 def test_live_viewer_listens_on_loopback_only(mk2_result):
-    replay = mk2_result.play()
+    replay = tocopt.viz.play(mk2_result)
     try:
         server = replay.viewer.window.server_proc.pid
         sockets = _listening(server)
@@ -72,7 +73,7 @@ def test_live_viewer_listens_on_loopback_only(mk2_result):
 
 def test_explicit_host_exposes_with_a_warning(mk2_result):
     with pytest.warns(UserWarning, match="no authentication"):
-        replay = mk2_result.play(host="0.0.0.0")
+        replay = tocopt.viz.play(mk2_result, host="0.0.0.0")
     try:
         ips = {ip for ip, _ in _listening(replay.viewer.window.server_proc.pid)}
         assert "0.0.0.0" in ips
@@ -83,8 +84,8 @@ def test_explicit_host_exposes_with_a_warning(mk2_result):
 def test_viewer_server_dies_when_its_parent_is_killed(mk2_result, tmp_path):
     result = mk2_result.save(tmp_path / "result.json")
     script = textwrap.dedent(f"""
-        import sys, time, tocopt
-        replay = tocopt.load({str(result)!r}).play()
+        import sys, time, tocopt, tocopt.viz
+        replay = tocopt.viz.play(tocopt.load({str(result)!r}))
         print(replay.viewer.window.server_proc.pid, flush=True)
         time.sleep(600)
     """)

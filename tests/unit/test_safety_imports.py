@@ -28,14 +28,21 @@ CORE = [
     "tocopt.solver",
     "tocopt.solution",
     "tocopt.io",
+    "tocopt.batch",
+    "tocopt.starts",
+    "tocopt.scene",
+    "tocopt.constraints",
+    "tocopt.examples",
 ]
 
-FORBIDDEN = ("tocopt.viz", "matplotlib", "tocopt.cli", "tocopt.outputs", "meshcat")
+FORBIDDEN = ("tocopt.viz", "matplotlib", "tocopt.cli", "meshcat")
 
-# The convenience methods that hand over to a higher layer when called (as pandas'
-# DataFrame.plot does), and io's lazy re-export of write_outputs: these edges are
-# allowed to point upwards.
-_HANDOVERS = {("Solution", "save"), ("Solution", "to_html"), ("Solution", "play"), (None, "__getattr__")}
+# the two layers above the core: everything else under src/tocopt is core
+UPPER = ("tocopt.viz", "tocopt.cli")
+
+# Solution.save hands over to the file format (tocopt.io, which imports tocopt.solution)
+# when called: the one function-level edge within the core allowed to close a cycle.
+_HANDOVERS = {("Solution", "save")}
 
 
 @pytest.mark.parametrize("module", CORE)
@@ -49,7 +56,7 @@ def test_core_module_imports_no_viewer_plots_or_cli(module):
 
 
 def test_the_replay_module_imports_no_plotting_stack():
-    code = ("import sys, tocopt.viz.meshcat_replay, tocopt.outputs, tocopt.cli; "
+    code = ("import sys, tocopt.viz.meshcat_replay, tocopt.viz.outputs, tocopt.cli; "
             "print(sorted(k for k in sys.modules if k.startswith('matplotlib')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
@@ -88,7 +95,9 @@ def _resolve(current: str, is_package: bool, node: ast.ImportFrom, known: set[st
     return [mod] + subs
 
 
-def _imports(path: Path, known: set[str]) -> set[str]:
+def _imports(path: Path, known: set[str], *, outside: bool = False) -> set[str]:
+    """The tocopt modules ``path`` imports anywhere in it (also inside functions); with
+    ``outside``, every imported name, third-party ones included."""
     name = _module_name(path)
     is_package = path.name == "__init__.py"
     tree = ast.parse(path.read_text(encoding="utf-8"))
@@ -100,7 +109,7 @@ def _imports(path: Path, known: set[str]) -> set[str]:
                 visit(child, child.name, func)
                 continue
             if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                if (cls, child.name) in _HANDOVERS and func is None:
+                if (cls, child.name) in _HANDOVERS and func is None and not outside:
                     continue
                 visit(child, cls, child.name)
                 continue
@@ -114,7 +123,24 @@ def _imports(path: Path, known: set[str]) -> set[str]:
             visit(child, cls, func)
 
     visit(tree)
+    if outside:
+        return {e for e in edges if e != name}
     return {e for e in edges if e in known and e != name}
+
+
+def _is_upper(name: str) -> bool:
+    return any(name == u or name.startswith(u + ".") for u in UPPER)
+
+
+def test_no_core_module_imports_the_viewer_or_cli_even_inside_a_function():
+    files = sorted(SRC.rglob("*.py"))
+    known = {_module_name(p) for p in files}
+    core = [p for p in files if not _is_upper(_module_name(p))]
+    assert len(core) > 20 and SRC / "solution.py" in core and SRC / "io.py" in core
+    bad = {_module_name(p): sorted(e for e in _imports(p, known, outside=True)
+                                   if any(e == f or e.startswith(f + ".") for f in FORBIDDEN))
+           for p in core}
+    assert {k: v for k, v in bad.items() if v} == {}
 
 
 def test_no_import_cycles_even_through_function_level_imports():
@@ -147,8 +173,9 @@ def test_atomic_writing_is_a_leaf_and_io_keeps_its_names():
     known = {_module_name(p) for p in SRC.rglob("*.py")}
     assert _imports(SRC / "atomic.py", known) == set()
     import tocopt.io
+    import tocopt.viz
     from tocopt.atomic import atomic_write
-    from tocopt.outputs import write_outputs
+    from tocopt.viz.outputs import write_outputs
 
     assert tocopt.io.atomic_write is atomic_write
-    assert tocopt.io.write_outputs is write_outputs
+    assert tocopt.viz.write_outputs is write_outputs

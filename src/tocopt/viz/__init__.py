@@ -9,10 +9,17 @@ Jupyter cell with it)::
     tocopt.viz.plot_velocities(solution)   Figure 3: joint velocities against time
     tocopt.viz.save_plots(solution, dir)   controls.png, positions.png, velocities.png
 
-Replay (meshcat; also as ``solution.to_html(path)`` and ``solution.play()``)::
+Replay (meshcat)::
 
     tocopt.viz.to_html(solution, path)     a standalone HTML page with the animation
     tocopt.viz.play(solution)              a live viewer on 127.0.0.1 (returns a Replay)
+
+A results folder (:mod:`tocopt.viz.outputs`)::
+
+    tocopt.viz.write_outputs(solution, dir)   result.json, result.csv, the plots, replay.html
+
+The core (``tocopt``, ``tocopt.io`` and the rest) never imports this package: a solve, a
+result file and a batch run need neither matplotlib nor meshcat.
 """
 
 import importlib
@@ -28,6 +35,7 @@ _WHERE = {
     "to_html": "meshcat_replay",
     "play": "meshcat_replay",
     "Replay": "meshcat_replay",
+    "write_outputs": "outputs",
 }
 
 
@@ -52,4 +60,5 @@ __all__ = [
     "to_html",
     "play",
     "Replay",
+    "write_outputs",
 ]

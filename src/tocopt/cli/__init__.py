@@ -11,7 +11,7 @@
     tocopt batch TASKS --robot R --out DIR [--scheduler ADDR] [--workers K]
     tocopt map ROBOT --joints 1 2 [--grid 15] [--out DIR]
 
-``batch`` and ``map`` are described in :mod:`tocopt._cli_batch`.
+``batch`` and ``map`` are described in :mod:`tocopt.cli.batch`.
 
 ``ROBOT`` is a URDF file or the name of an example-robot-data arm (ur3, ur5, ur10, panda).
 ``solve`` writes ``result.json``, ``result.csv``, ``controls.png``, ``positions.png``,
@@ -41,8 +41,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .errors import InputError
-from .exit_codes import (EXIT_HANGUP, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK,
+from ..errors import InputError
+from ..exit_codes import (EXIT_HANGUP, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK,
                          EXIT_TERMINATED, EXIT_USAGE)
 
 __all__ = ["main", "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_USAGE", "EXIT_INTERRUPTED",
@@ -138,7 +138,7 @@ def _numbers(values: Sequence[str] | None, option: str) -> list[float] | None:
 
 
 def _build_parser() -> _Parser:
-    from ._version import __version__
+    from .._version import __version__
 
     parser = _Parser(
         prog="tocopt",
@@ -219,7 +219,7 @@ def _build_parser() -> _Parser:
                    help="serve the live viewer on this address instead of 127.0.0.1 (e.g. "
                    "0.0.0.0: visible to the whole network, unauthenticated; a warning is printed)")
 
-    from ._cli_batch import add_parsers
+    from .batch import add_parsers
 
     add_parsers(sub)
     return parser
@@ -243,8 +243,8 @@ def _with_speed_limits(robot, load, speeds):
 def _load_robot(spec: str, friction, package_dirs=(), speeds=None):
     """A URDF file, a robot shipped with tocopt (mk2, two_link) or an example-robot-data
     arm (ur3, ur5, ur10, panda), in that order; ``speeds``: --velocity-limits."""
-    from .examples import ROBOTS, robot_file
-    from .robot import EXAMPLE_ROBOTS, Robot
+    from ..examples import ROBOTS, robot_file
+    from ..robot import EXAMPLE_ROBOTS, Robot
 
     path = Path(spec)
     if path.is_file():
@@ -314,7 +314,7 @@ def _setup(args) -> tuple:
 
 def _setup_motion(args) -> tuple:
     """(problem without obstacles, output folder) from the solve arguments."""
-    from .problem import TimeOptimalProblem
+    from ..problem import TimeOptimalProblem
 
     friction = _numbers(args.friction, "--friction")
     if friction is not None and len(friction) == 1:
@@ -336,8 +336,8 @@ def _setup_motion(args) -> tuple:
     state_limits = not args.no_limits
 
     if args.example is not None:
-        from .examples import EXAMPLES, ROBOTS_DIR, example_problem
-        from .robot import Robot
+        from ..examples import EXAMPLES, ROBOTS_DIR, example_problem
+        from ..robot import Robot
 
         if args.robot is not None:
             raise _UsageError("give either ROBOT or --example, not both")
@@ -409,10 +409,10 @@ def _progress(rec) -> None:
 
 
 def _solve(args) -> int:
-    from . import solve
-    from .outputs import lock_folder
-    from .settings import SolverSettings
-    from .solution import Status
+    from .. import solve
+    from ..viz.outputs import lock_folder
+    from ..settings import SolverSettings
+    from ..solution import Status
 
     problem, out = _setup(args)
     settings = SolverSettings.preset(args.preset)
@@ -422,7 +422,7 @@ def _solve(args) -> int:
             raise _UsageError(f"--max-iterations must be >= 1, got {args.max_iterations}")
         changes["max_iterations"] = args.max_iterations
     if args.starts is not None:
-        from .starts import check_spec
+        from ..starts import check_spec
 
         spec = args.starts
         if len(spec) == 1 and spec[0].isdigit():
@@ -444,7 +444,7 @@ def _solve(args) -> int:
                               f"converged), got {args.resume_below}")
         changes["resume_below"] = args.resume_below
     if args.restarts is not None:
-        from .starts import check_spec
+        from ..starts import check_spec
 
         names = () if args.restarts == ["none"] else tuple(args.restarts)
         if names:
@@ -454,7 +454,7 @@ def _solve(args) -> int:
     robot = problem.robot
     if not args.no_replay:
         _check_replay_possible(robot)
-        from .viz.meshcat_replay import external_meshes
+        from ..viz.meshcat_replay import external_meshes
 
         for path in external_meshes(robot):
             print(f"tocopt: warning: replay.html embeds {path}, which is outside the URDF's "
@@ -470,7 +470,7 @@ def _solve(args) -> int:
 
 
 def _solve_locked(args, problem, settings, out, signals, solve, Status) -> int:
-    from .io import save, save_csv
+    from ..io import save, save_csv
 
     robot = problem.robot
     print(
@@ -492,10 +492,10 @@ def _solve_locked(args, problem, settings, out, signals, solve, Status) -> int:
     # under meshcat) can leave one half set up. That is the likely cause of an abort at
     # interpreter exit (SIGABRT instead of exit code 130) seen once, with a second Ctrl-C
     # 0.1 s after the first.
-    from .viz.plots import save_plots  # late: the plotting stack is only needed here
+    from ..viz.plots import save_plots  # late: the plotting stack is only needed here
 
     if not args.no_replay:
-        from .viz.meshcat_replay import to_html
+        from ..viz.meshcat_replay import to_html
     # The signals stay held while the files are written and are honoured between files:
     # every file on disk is whole, and no KeyboardInterrupt is raised inside matplotlib's
     # or meshcat's code.
@@ -540,8 +540,8 @@ def _headless() -> bool:
 
 
 def _replay(args) -> int:
-    from .io import load
-    from .viz.meshcat_replay import LOOPBACK, play, to_html
+    from ..io import load
+    from ..viz.meshcat_replay import LOOPBACK, play, to_html
 
     solution = load(args.result)
     if args.html:
@@ -596,7 +596,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "solve":
             return _solve(args)
         if args.command in ("batch", "map"):
-            from ._cli_batch import run
+            from .batch import run
 
             return run(args, _UsageError, load_robot=_load_robot, numbers=_numbers)
         return _replay(args)
@@ -622,7 +622,3 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     meshes outside the package folders) as one line ``tocopt: warning: ...`` on stderr."""
     text = " ".join(str(message).split())
     print(f"tocopt: warning: {text}", file=sys.stderr if file is None else file)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

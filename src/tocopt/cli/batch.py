@@ -72,7 +72,7 @@ def _common(p) -> None:
 
 
 def _exit_code(report) -> int:
-    from .exit_codes import EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK
+    from ..exit_codes import EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK
 
     if report.interrupted:
         print("tocopt: interrupted; every finished task is on disk and in the table; run the "
@@ -97,7 +97,7 @@ def run(args, usage_error, *, load_robot, numbers) -> int:
     exception for a bad command line, ROBOT and angle-list parsing), handed in so that
     this module does not import the one that imports it.
     """
-    from . import batch
+    from .. import batch
 
     _settings(args, usage_error)
     friction = numbers(args.friction, "--friction")
@@ -143,7 +143,7 @@ def run(args, usage_error, *, load_robot, numbers) -> int:
     print(f"tocopt: {len(tasks)} goals for joints {args.joints[0]} and {args.joints[1]} of "
           f"{robot.name} into {out}", file=sys.stderr, flush=True)
     report = batch.run_batch(tasks, robot, out, **common)
-    from .viz.maps import save_map
+    from ..viz.maps import save_map
 
     png = save_map(report.rows, joints, q0, out / "map.png", joint_names=robot.joint_names,
                    robot_name=robot.name)

@@ -1,8 +1,8 @@
 """Writing a results folder: result.json, result.csv, the three plots and replay.html.
 
-This module sits above both the file format (:mod:`tocopt.io`) and the viewer
-(:mod:`tocopt.viz`): the core never imports it. ``tocopt.io.write_outputs`` is this
-function, imported on first use.
+It belongs to the viewer's side (it draws the plots and the replay page) and sits above
+the file format (:mod:`tocopt.io`): the core never imports it. ``tocopt.viz.write_outputs``
+is this function.
 
 Safety of the folder:
 
@@ -25,7 +25,7 @@ import threading
 from pathlib import Path
 from typing import Iterator
 
-from .errors import InputError
+from ..errors import InputError
 
 __all__ = ["write_outputs", "check_output_folder", "lock_folder", "FolderBusyError"]
 
@@ -158,15 +158,15 @@ def write_outputs(solution, out: str | os.PathLike, *, replay: bool = True) -> l
     InputError
         ``out`` is a file or not writable.
     """
-    from .io import save, save_csv
+    from ..io import save, save_csv
 
     with lock_folder(out) as folder:
         written = [save(solution, folder / "result.json"), save_csv(solution, folder / "result.csv")]
-        from .viz.plots import save_plots  # late: the plotting stack is only needed here
+        from .plots import save_plots  # late: the plotting stack is only needed here
 
         written += list(save_plots(solution, folder).values())
         if replay:
-            from .viz.meshcat_replay import to_html
+            from .meshcat_replay import to_html
 
             written.append(to_html(solution, folder / "replay.html"))
     return written

@@ -1,0 +1,7 @@
+"""``python -m tocopt.cli``: the ``tocopt`` command without its console script."""
+
+import sys
+
+from . import main
+
+sys.exit(main())
