@@ -71,12 +71,37 @@ def test_live_viewer_listens_on_loopback_only(mk2_result):
     assert _wait_gone(server)
 
 
-def test_explicit_host_exposes_with_a_warning(mk2_result):
-    with pytest.warns(UserWarning, match="no authentication"):
-        replay = tocopt.viz.play(mk2_result, host="0.0.0.0")
+@pytest.mark.parametrize("host", ["0.0.0.0", "::", "192.168.1.10", "example.org", "", None])
+def test_a_host_beyond_loopback_is_refused_before_any_server(mk2_result, monkeypatch, host):
+    def no_process(*args, **kwargs):
+        raise AssertionError("play started a process for a refused host")
+
+    monkeypatch.setattr(subprocess, "Popen", no_process)
+    with pytest.raises(tocopt.InputError, match="loopback"):
+        tocopt.viz.play(mk2_result, host=host)
+
+
+def test_replay_command_refuses_a_host_beyond_loopback(mk2_result, tmp_path):
+    result = mk2_result.save(tmp_path / "result.json")
+    proc = subprocess.run(tocopt_command() + ["replay", str(result), "--host", "0.0.0.0"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith("tocopt: error: host must be a loopback address"), proc.stderr
+    assert "ssh -L" in proc.stderr and proc.stdout == ""
+
+
+def test_the_server_module_itself_refuses_a_host_beyond_loopback():
+    proc = subprocess.run([sys.executable, "-m", "tocopt.viz._meshcat_server", "--host", "0.0.0.0"],
+                          stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "loopback" in proc.stderr and proc.stdout == ""
+
+
+def test_another_loopback_address_is_served_there_only(mk2_result):
+    replay = tocopt.viz.play(mk2_result, host="127.0.0.2")
     try:
         ips = {ip for ip, _ in _listening(replay.viewer.window.server_proc.pid)}
-        assert "0.0.0.0" in ips
+        assert "127.0.0.2" in ips and ips <= {"127.0.0.1", "127.0.0.2"}, ips
+        assert replay.url.startswith("http://127.0.0.2:")
     finally:
         replay.close()
 

@@ -216,8 +216,10 @@ def _build_parser() -> _Parser:
                    help="playback speed relative to real time (default 0.25)")
     r.add_argument("--open", action="store_true", help="also open the viewer in the web browser")
     r.add_argument("--host", default=None, metavar="ADDRESS",
-                   help="serve the live viewer on this address instead of 127.0.0.1 (e.g. "
-                   "0.0.0.0: visible to the whole network, unauthenticated; a warning is printed)")
+                   help="the loopback address of the live viewer (default 127.0.0.1; also ::1 "
+                   "or localhost). It is never served to the network (it has no "
+                   "authentication): to watch from another machine, forward the port with "
+                   "ssh -L")
 
     from .batch import add_parsers
 
@@ -541,19 +543,16 @@ def _headless() -> bool:
 
 def _replay(args) -> int:
     from ..io import load
-    from ..viz.meshcat_replay import LOOPBACK, play, to_html
+    from ..viz.meshcat_replay import LOOPBACK, loopback_host, play, to_html
 
+    if args.html and args.host is not None:
+        raise _UsageError("--host is for the live viewer; --html writes a file and serves nothing")
+    host = loopback_host(LOOPBACK if args.host is None else args.host)  # before any work
     solution = load(args.result)
     if args.html:
-        if args.host is not None:
-            raise _UsageError("--host is for the live viewer; --html writes a file and serves nothing")
         path = to_html(solution, args.html, speed=args.speed)
         print(f"replay written to {path}")
         return EXIT_OK
-    host = LOOPBACK if args.host is None else args.host
-    if host not in ("127.0.0.1", "localhost", "::1"):
-        print(f"tocopt: warning: the viewer listens on {host}: anyone who can reach this "
-              "machine on that address can open it (no authentication)", file=sys.stderr)
     open_browser = args.open
     if open_browser and _headless():
         print("tocopt: --open: no display on this machine (DISPLAY and WAYLAND_DISPLAY are "

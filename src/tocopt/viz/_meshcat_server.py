@@ -1,12 +1,12 @@
 """The meshcat server of a live replay, run as ``python -m tocopt.viz._meshcat_server``.
 
-meshcat 0.3.2's own server (``meshcat.servers.zmqserver``) calls ``app.listen(port)``
-without an address, so its web page listens on every interface (``0.0.0.0`` and ``[::]``).
-This one is the same bridge with two changes:
+meshcat 0.3.2's own server (``meshcat.servers.zmqserver``) passes tornado a port and no
+address, which tornado takes as every interface. This one is the same bridge with two
+changes:
 
-- the web server listens on ``--host`` only (127.0.0.1 unless asked otherwise), and the
-  ZMQ command socket always on 127.0.0.1 (it accepts scene commands from anyone who can
-  reach it);
+- the web server listens on ``--host`` only, a loopback address (127.0.0.1 unless asked
+  otherwise; any other is refused with exit code 2), and the ZMQ command socket always on
+  127.0.0.1 (it accepts scene commands from anyone who can reach it);
 - it dies with its parent: it watches its stdin, a pipe whose other end only the parent
   holds, and exits when that pipe closes (the parent exited, was killed or crashed), so no
   orphaned server stays listening.
@@ -36,14 +36,19 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(prog="python -m tocopt.viz._meshcat_server")
     parser.add_argument("--host", default="127.0.0.1", help="address of the web page")
     args = parser.parse_args(argv)
+    from .meshcat_replay import loopback_host
+    from ..errors import InputError
+
+    try:
+        host = loopback_host(args.host)
+    except InputError as exc:
+        parser.error(str(exc))
 
     threading.Thread(target=_exit_when_parent_goes, daemon=True).start()
     with warnings.catch_warnings():  # meshcat 0.3.2 imports zmq.eventloop.ioloop (deprecated)
         warnings.simplefilter("ignore", DeprecationWarning)
         import tornado.web
         from meshcat.servers import zmqserver
-
-    host = args.host
 
     class _Application(tornado.web.Application):
         def listen(self, port, address=None, **kwargs):  # noqa: D401 - tornado's API

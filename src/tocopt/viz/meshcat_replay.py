@@ -15,7 +15,9 @@ static page, so writing ``replay.html`` opens no socket and starts no process.
 The live viewer (:func:`play`) runs meshcat's bridge in a child process
 (:mod:`tocopt.viz._meshcat_server`) that listens on 127.0.0.1 only (meshcat 0.3.2's own
 server listens on every interface), ZMQ on 127.0.0.1 always, and exits when this process
-goes (it watches a pipe from us). ``host=`` is the only way to expose the page.
+goes (it watches a pipe from us). ``host=`` may name another loopback address (``::1``,
+``localhost``) and nothing else: the viewer has no authentication, so it is never served to
+the network (:func:`loopback_host`).
 
 The camera frames the robot: the scene is shifted so that the centre of the box swept by
 the arm during the motion is at meshcat's orbit target (the origin), the grid at the
@@ -44,10 +46,32 @@ from ..errors import InputError
 from ..atomic import atomic_write
 from .obstacles import draw_obstacles
 
-__all__ = ["to_html", "play", "Replay", "frame_configurations", "external_meshes", "LOOPBACK"]
+__all__ = ["to_html", "play", "Replay", "frame_configurations", "external_meshes", "LOOPBACK",
+           "loopback_host"]
 
 LOOPBACK = "127.0.0.1"
 """Where the live viewer listens unless ``host=`` says otherwise."""
+
+
+def loopback_host(host) -> str:
+    """``host`` if it is a loopback address (``localhost``, ``127.0.0.0/8``, ``::1``);
+    else :class:`~tocopt.errors.InputError`. The live viewer has no authentication and
+    accepts scene commands from any page that reaches it, so it listens on loopback only;
+    from another machine, forward the port (``ssh -L PORT:127.0.0.1:PORT``)."""
+    import ipaddress
+
+    if isinstance(host, str) and host.lower() == "localhost":
+        return host
+    try:
+        if isinstance(host, str) and ipaddress.ip_address(host).is_loopback:
+            return host
+    except ValueError:
+        pass
+    raise InputError(
+        f"host must be a loopback address (127.0.0.1, ::1 or localhost), got {host!r}: the "
+        "viewer is unauthenticated and is never served to the network; to watch it from "
+        "another machine, run there ssh -L PORT:127.0.0.1:PORT THIS_MACHINE (PORT from the "
+        "viewer's URL) and open that URL")
 
 # meshcat's PerspectiveCamera: 75 degrees vertical field of view
 _FOV = math.radians(75.0)
@@ -224,8 +248,7 @@ def _start_viewer(host: str = LOOPBACK):
     meshcat = _import_meshcat()
     from meshcat.visualizer import ViewerWindow
 
-    if not isinstance(host, str) or not host or any(c.isspace() for c in host):
-        raise InputError(f"host must be an address such as 127.0.0.1, got {host!r}")
+    host = loopback_host(host)
     env = dict(os.environ)
     # the child must import this very tocopt, wherever it comes from
     here = str(Path(__file__).resolve().parents[2])
@@ -528,8 +551,8 @@ def play(solution, *, fps: float = 30.0, speed: float = 0.25, hold: float = 0.5,
     open_browser : bool
         Also open the page in the default web browser.
     host : str
-        The address the page listens on. Anything but loopback exposes an
-        unauthenticated viewer to the network, so it warns.
+        The loopback address the page listens on (``127.0.0.1``, ``::1`` or
+        ``localhost``); any other is refused (:func:`loopback_host`).
 
     Returns
     -------
@@ -537,9 +560,7 @@ def play(solution, *, fps: float = 30.0, speed: float = 0.25, hold: float = 0.5,
         Call ``close()`` to stop the server (it also stops when this process exits, even
         when killed: it watches a pipe from this process).
     """
-    if host not in (LOOPBACK, "localhost", "::1"):
-        warnings.warn(f"the meshcat viewer listens on {host}: anyone who can reach this machine "
-                      "there can open it (no authentication)", stacklevel=2)
+    host = loopback_host(host)  # before any work
     viewer, viz, q_frames = _recorded_viewer(solution, fps, speed, hold, repetitions, live=True,
                                              host=host)
     replay = Replay(url=viewer.url(), viewer=viewer, visualizer=viz, q_frames=q_frames,
