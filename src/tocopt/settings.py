@@ -410,6 +410,16 @@ class SolverSettings:
         (``projected``, see ``GaussNewtonSettings.newton_restoration``) comes third; on the
         suite's ``panda-random-06``, which every other start left at the iteration
         limit, it converges within 0.05 % of IPOPT's best. ``()``: never restart.
+    workers : int
+        How many of the starts run at once, each in a forked process of its own
+        (:mod:`tocopt.start_pool`); 1 (default): one after another in this process. The
+        same runs are made and decided alike (the answer the same but where the QP's
+        proxsuite fallback, repeatable to ~1e-9 across processes, lets a long run end
+        apart), the CPU time the same; the wall time falls towards that of the slowest
+        start where the cores are free. Used only where there are several ``starts``, and only
+        where fork is available and this process may have children (not in a Dask or
+        multiprocessing worker, whose solves run inline). ``callback`` then runs in the
+        starts' processes.
     abandon_after : int
         A start whose fixed-step final state is, after this many iterations of its first
         penalty stage, still farther from the goal than ``gauss_newton.newton_reach``
@@ -472,6 +482,7 @@ class SolverSettings:
     starts: Any = 1
     blas_threads: int | None = 1
     restarts: tuple = ("bang-bang", "projected")
+    workers: int = 1
     abandon_after: int = 100
     second_opinion: int = 0
     resume_below: float = 0.01
@@ -652,6 +663,7 @@ class SolverSettings:
 
         check_spec(self.starts)
         whole(self.abandon_after, "abandon_after", 0)
+        whole(self.workers, "workers", 1)
         whole(self.second_opinion, "second_opinion", 0)
         if not 0.0 <= number(self.resume_below, "resume_below", strict=False) < 1.0:
             raise InputError(f"resume_below must be in [0, 1) (0: an abandoned start is "

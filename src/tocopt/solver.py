@@ -54,6 +54,7 @@ from .problem import Linearization, TimeOptimalProblem
 from .settings import SolverSettings
 from .solution import FinalStateError, IterationRecord, Solution, StartRecord, Status
 from . import starts as _starts
+from .start_pool import make_pool
 
 __all__ = ["solve", "initial_guess"]
 
@@ -152,8 +153,8 @@ def _thread_pools(threads: int | None):
 
 
 def _portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solution:
-    """Run one whole solve from each ``(name, (U, dt))`` of ``guesses`` in turn; keep the
-    best. ``spare``: the names of the restarts.
+    """Run one whole solve from each ``(name, (U, dt))`` of ``guesses``; keep the best.
+    ``spare``: the names of the restarts.
 
     A start still far from the goal after ``settings.abandon_after`` iterations is
     abandoned unless it is the only one (:func:`stopping.far_from_goal`); each
@@ -165,52 +166,76 @@ def _portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solution
 
     Best: the converged start with the smallest t_f; if none converged, the one whose
     re-simulated final state is nearest the goal. A lone start that ran to its end is
-    returned as it is (no records). The starts run one after another (a process pool
-    would need the problem to pickle); an interrupt ends the remaining ones, and the best
-    of those that ran is returned.
+    returned as it is (no records). The starts run one after another, or up to
+    ``settings.workers`` at once in processes of their own (:mod:`tocopt.start_pool`:
+    the same runs, decided here alike); an interrupt ends the remaining ones, and the
+    best of those that ran is returned (every running start hands back its best
+    iterate).
     """
     t0 = time.perf_counter()
     queue, spare = list(guesses), list(spare)
-    runs: list[tuple[str, Solution, bool]] = []  # (name, solution, abandoned)
-    solvers: list[_Solver | None] = []  # an abandoned run's, to resume it (else None)
+    runs: list[list] = []  # [name, solution, abandoned] in launch order (None: running)
     budget = None  # the iteration limit of a second opinion (None: the settings')
-    while queue:
-        name, (U0, dt0) = queue.pop(0)
-        # a lone start is never abandoned: there would be nothing else to try
-        after = settings.abandon_after if (queue or spare or runs) else 0
-        run_settings = settings if budget is None else replace(settings, max_iterations=budget)
-        solver = _Solver(problem, run_settings, abandon_after=after,
-                         on_goal=_starts.is_on_goal(name))
-        sol = solver.run(U0, dt0)
-        runs.append((name, sol, solver._abandoned))
-        # only an abandoned run can be resumed: the others' caches are let go
-        solvers.append(solver if solver._abandoned else None)
-        log.info("start %s: %s, t_f %.6f s, %d iterations%s", name, sol.status.value,
-                 sol.t_final, sol.iterations, " (abandoned)" if solver._abandoned else "")
-        if sol.status is Status.INTERRUPTED:
-            break
-        # a quick converged first start: the next restart too, within a budget
-        second = (not solver._abandoned and len(runs) == 1 and not queue
-                  and second_opinion_due(sol.status, sol.iterations, settings.second_opinion))
-        if spare and (solver._abandoned or second):
-            name = spare.pop(0)
-            queue.append((name, _check_guess(problem, _starts.make_start(problem, name))))
-            if second:
-                budget = second_opinion_budget(settings.second_opinion)
-    interrupted = runs[-1][1].status is Status.INTERRUPTED
-    resumed = False
-    while not interrupted:
-        # a resumed start is no longer abandoned: each is resumed at most once
-        i = resume_choice([(gone, s.converged, s.t_final, s.history[-1].J)
-                           for _, s, gone in runs], settings.resume_below, resumed)
-        if i is None:
-            break
-        name, prev, _ = runs[i]
-        log.info("resuming %s where it was abandoned (t_f %.6f s)", name, prev.t_final)
-        sol = solvers[i].resume(settings)
-        runs[i] = (name, sol, False)
-        resumed = True
-        interrupted = sol.status is Status.INTERRUPTED
+
+    def make_solver(run_settings, after, on_goal):
+        return _Solver(problem, run_settings, abandon_after=after, on_goal=on_goal)
+
+    pool = make_pool(make_solver, problem, settings.workers, len(guesses))
+    interrupted = False
+
+    def ended(index, sol, gone):
+        runs[index][1:] = [sol, gone]
+        log.info("start %s: %s, t_f %.6f s, %d iterations%s", runs[index][0], sol.status.value,
+                 sol.t_final, sol.iterations, " (abandoned)" if gone else "")
+        return sol.status is Status.INTERRUPTED
+
+    try:
+        try:
+            while (queue or pool.busy) and not interrupted:
+                while queue and pool.free:
+                    name, (U0, dt0) = queue.pop(0)
+                    # a lone start is never abandoned: there would be nothing else to try
+                    after = settings.abandon_after if (queue or spare or runs) else 0
+                    run_settings = (settings if budget is None
+                                    else replace(settings, max_iterations=budget))
+                    runs.append([name, None, False])
+                    pool.launch(len(runs) - 1, run_settings, U0, dt0, after,
+                                _starts.is_on_goal(name))
+                index, sol, gone = pool.next()
+                interrupted = ended(index, sol, gone)
+                if interrupted:
+                    break
+                # a quick converged first start: the next restart too, within a budget
+                second = (not gone and len(runs) == 1 and not queue
+                          and second_opinion_due(sol.status, sol.iterations,
+                                                 settings.second_opinion))
+                if spare and (gone or second):
+                    name = spare.pop(0)
+                    queue.append((name, _check_guess(problem, _starts.make_start(problem, name))))
+                    if second:
+                        budget = second_opinion_budget(settings.second_opinion)
+            resumed = False
+            while not interrupted:
+                # a resumed start is no longer abandoned: each is resumed at most once
+                i = resume_choice([(gone, s.converged, s.t_final, s.history[-1].J)
+                                   for _, s, gone in runs], settings.resume_below, resumed)
+                if i is None:
+                    break
+                log.info("resuming %s where it was abandoned (t_f %.6f s)", runs[i][0],
+                         runs[i][1].t_final)
+                pool.resume(i, settings)
+                resumed = True
+                interrupted = ended(*pool.next())
+        except KeyboardInterrupt:
+            # this process was interrupted while its starts ran elsewhere: theirs too
+            for index, sol, gone in pool.interrupt():
+                ended(index, sol, gone)
+            interrupted = True
+    finally:
+        pool.close()
+    runs = [r for r in runs if r[1] is not None]
+    if not runs:
+        raise KeyboardInterrupt
     if len(runs) == 1:
         return runs[0][1]
     records = tuple(StartRecord(name, s.status, s.t_final, s.iterations, s.wall_time, gone)

@@ -52,7 +52,22 @@ def test_restart_options_reach_the_settings(tmp_path, capsys):
     assert data["settings"]["abandon_after"] == 100
 
 
-@pytest.mark.parametrize("bad, text", [(["--abandon-after", "-1"], "--abandon-after must be >= 0"),
+def test_workers_reach_the_settings_and_change_no_answer(tmp_path):
+    runs = {}
+    for k in (1, 2):
+        out = tmp_path / f"w{k}"
+        assert main(["solve", "--example", "2dof", "--starts", "paper", "random:1",
+                     "--workers", str(k), "--out", str(out), "--no-replay"]) == 0
+        runs[k] = json.loads((out / "result.json").read_text())
+    assert runs[1]["settings"]["workers"] == 1 and runs[2]["settings"]["workers"] == 2
+    one, two = runs[1]["result"], runs[2]["result"]
+    assert two["t_final"] == one["t_final"] and two["controls"] == one["controls"]
+    assert [s["name"] for s in two["starts"]] == [s["name"] for s in one["starts"]] == [
+        "paper", "random:1"]
+
+
+@pytest.mark.parametrize("bad, text", [(["--workers", "0"], "--workers must be >= 1"),
+                                       (["--abandon-after", "-1"], "--abandon-after must be >= 0"),
                                        (["--second-opinion", "-1"],
                                         "--second-opinion must be >= 0"),
                                        (["--resume-below", "1"],

@@ -196,7 +196,7 @@ def test_restart_settings_are_validated_and_recorded(small):
     describe() records them as JSON; the paper preset never abandons a start."""
     d = json.loads(json.dumps(tocopt.SolverSettings(restarts=("random:2", "bang-bang")).describe()))
     assert d["restarts"] == ["random:2", "bang-bang"] and d["abandon_after"] == 100
-    assert d["resume_below"] == 0.01
+    assert d["resume_below"] == 0.01 and d["workers"] == 1
     paper = tocopt.SolverSettings.paper()
     assert paper.abandon_after == 0 and paper.restarts == ()
     assert tocopt.SolverSettings().second_opinion == 0  # opt-in
@@ -204,6 +204,9 @@ def test_restart_settings_are_validated_and_recorded(small):
                        ({"second_opinion": 2.5}, "second_opinion must be a whole number"),
                        ({"abandon_after": -1}, "abandon_after must be >= 0"),
                        ({"abandon_after": 2.5}, "abandon_after must be a whole number"),
+                       ({"workers": 0}, "workers must be >= 1"),
+                       ({"workers": 2.0}, "workers must be a whole number"),
+                       ({"workers": True}, "workers must be a whole number"),
                        ({"resume_below": 1.0}, r"resume_below must be in \[0, 1\)"),
                        ({"resume_below": -0.01}, "resume_below must be finite and >= 0"),
                        ({"resume_below": "1%"}, "resume_below"),

@@ -4,7 +4,7 @@
 
     tocopt solve ROBOT --q0 A B ... --qf A B ... [--deg] [-N 20] [--dt-bounds MIN MAX]
                  [--preset default|paper] [--friction K] [--starts K|NAME ...]
-                 [--restarts NAME ...|none] [--abandon-after K] [--second-opinion K]
+                 [--restarts NAME ...|none] [--workers K] [--abandon-after K] [--second-opinion K]
                  [--resume-below R] [--out DIR] [--no-replay]
     tocopt solve --example mk2|2dof|mk2-narrow|2dof-narrow [-N ...] [--out DIR]
     tocopt replay RESULT.json [--html FILE]
@@ -181,6 +181,10 @@ def _build_parser() -> _Parser:
                    help="starts to go on from when a start is abandoned far from the goal, "
                    "in order (default bang-bang projected; 'none': never restart; not made on problems "
                    "with joint limits or obstacles)")
+    s.add_argument("--workers", type=int, default=None, metavar="K",
+                   help="run up to K of the starts at once, each in a process of its own "
+                   "(default 1: one after another; the same runs, decided alike, in less "
+                   "wall time where cores are free)")
     s.add_argument("--abandon-after", type=int, default=None, metavar="K",
                    help="abandon a start still far from the goal after K iterations "
                    "(default 100; 0: never)")
@@ -431,6 +435,11 @@ def _solve(args) -> int:
             spec = int(spec[0])
         check_spec(spec)
         changes["starts"] = spec if isinstance(spec, int) else tuple(spec)
+    if args.workers is not None:
+        if args.workers < 1:
+            raise _UsageError(f"--workers must be >= 1 (1: one start after another), got "
+                              f"{args.workers}")
+        changes["workers"] = args.workers
     if args.abandon_after is not None:
         if args.abandon_after < 0:
             raise _UsageError(f"--abandon-after must be >= 0 (0: never), got {args.abandon_after}")
