@@ -416,8 +416,8 @@ class SolverSettings:
         same runs are made and decided alike (the answer the same but where the QP's
         proxsuite fallback, repeatable to ~1e-9 across processes, lets a long run end
         apart), the CPU time the same; the wall time falls towards that of the slowest
-        start where the cores are free. Used only where there are several ``starts``, and only
-        where fork is available and this process may have children (not in a Dask or
+        start where the cores are free. Used only where there are several ``starts``, and
+        only from the main thread of a process that may fork children (not in a Dask or
         multiprocessing worker, whose solves run inline). ``callback`` then runs in the
         starts' processes.
     abandon_after : int

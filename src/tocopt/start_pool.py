@@ -24,8 +24,9 @@ and SIGHUP) is passed on to every running start as SIGINT, and each returns its 
 iterate with status ``interrupted``, as the inline run would. A process exits when its
 start has ended and is not abandoned, when told to, and by itself within 0.2 s of this
 process going away in any way (it watches its parent's pid), so no start outlives the
-solve. Where fork is not available, or in a daemonic process (a Dask or multiprocessing
-worker, which may not have children), the inline pool is used.
+solve. Where fork is not available, in a daemonic process (a Dask or multiprocessing
+worker, which may not have children) and off the main thread (a threaded Dask worker),
+the inline pool is used.
 """
 
 from __future__ import annotations
@@ -242,9 +243,12 @@ class ProcessPool:
 
 def make_pool(make_solver: Callable, problem, workers: int, starts: int):
     """A :class:`ProcessPool` where ``workers`` > 1, there are several starts, fork is
-    available and this process may have children; else an :class:`InlinePool`."""
+    available, this process may have children and this is its main thread (a fork from
+    another thread could copy a lock another thread holds, and only the main thread
+    receives the interrupt to pass on); else an :class:`InlinePool`."""
     if (workers > 1 and starts > 1 and sys.platform != "win32"
             and "fork" in multiprocessing.get_all_start_methods()
-            and not multiprocessing.current_process().daemon):
+            and not multiprocessing.current_process().daemon
+            and threading.current_thread() is threading.main_thread()):
         return ProcessPool(make_solver, problem, min(workers, starts))
     return InlinePool(make_solver)

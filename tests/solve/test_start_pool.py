@@ -15,6 +15,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from types import SimpleNamespace
 
@@ -80,7 +81,13 @@ def test_the_pool_is_inline_where_processes_cannot_help_or_may_not_be_made(monke
     assert isinstance(start_pool.make_pool(make, None, 2, 2), start_pool.ProcessPool)
     assert isinstance(start_pool.make_pool(make, None, 1, 3), start_pool.InlinePool)
     assert isinstance(start_pool.make_pool(make, None, 4, 1), start_pool.InlinePool)
-    # a Dask or multiprocessing worker is daemonic and may not have children
+    # off the main thread (a threaded Dask worker) a fork could copy another thread's lock
+    chosen = []
+    worker = threading.Thread(target=lambda: chosen.append(start_pool.make_pool(make, None, 2, 2)))
+    worker.start()
+    worker.join()
+    assert isinstance(chosen[0], start_pool.InlinePool)
+    # a Dask or multiprocessing worker process is daemonic and may not have children
     monkeypatch.setattr(multiprocessing, "current_process", lambda: SimpleNamespace(daemon=True))
     assert isinstance(start_pool.make_pool(make, None, 2, 2), start_pool.InlinePool)
 
