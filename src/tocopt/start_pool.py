@@ -187,6 +187,8 @@ class ProcessPool:
             raise RuntimeError(f"the process of start {index} ended without an answer "
                                f"(exit code {proc.exitcode})") from None
         if kind == "error":
+            if isinstance(sol, KeyboardInterrupt):  # interrupted before its first iterate
+                raise RuntimeError(f"start {index} was interrupted before it had an iterate")
             raise sol
         if sol.problem is None:
             sol = replace(sol, problem=self._problem)
