@@ -32,6 +32,9 @@ def main() -> int:
         ["speed.py"] + ([] if args.full else ["--quick"]),
         ["qp.py"] + ([] if args.full else ["--quick"]),
         ["paper.py"] + ([] if args.full else ["--paper-iterations", "60"]),
+        # two starts at once against one after another: four moves, or the whole suite
+        ["parallel_starts.py"] + ([] if args.full else [
+            "--only", "mk2-paper", "two-link-nofriction-01", "ur5-random-01", "planar2-friction-01"]),
     ] + ([["ipopt_baseline.py"]] if args.full else [])
     failed = 0
     for cmd in runs:
