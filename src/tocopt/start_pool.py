@@ -65,20 +65,21 @@ class InlinePool:
         return self._pending is None
 
     def launch(self, index, settings, U0, dt0, after, on_goal) -> None:
-        self._pending = (index, lambda: self._make(settings, after, on_goal), (U0, dt0))
+        self._pending = (index, settings, (after, on_goal, U0, dt0))
 
     def resume(self, index, settings) -> None:
-        self._pending = (index, None, settings)
+        self._pending = (index, settings, None)
 
     def next(self):
-        index, make, args = self._pending
+        index, settings, start = self._pending
         self._pending = None
-        if make is None:
+        if start is None:
             solver = self._solvers.pop(index)
-            sol = solver.resume(args)
+            sol = solver.resume(settings)
         else:
-            solver = make()
-            sol = solver.run(*args)
+            after, on_goal, U0, dt0 = start
+            solver = self._make(settings, after, on_goal)
+            sol = solver.run(U0, dt0)
         if solver._abandoned:
             self._solvers[index] = solver  # only an abandoned run can be resumed
         return index, sol, solver._abandoned
