@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import functools
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -228,6 +229,12 @@ def tocopt_command() -> list[str]:
     """How to run the ``tocopt`` console script (the installed one, else the module)."""
     exe = shutil.which("tocopt")
     return [exe] if exe else [sys.executable, "-m", "tocopt.cli"]
+
+
+def progress_line(line: str) -> bool:
+    """A ``tocopt solve`` progress line: ``iter K ...``, tagged ``[START] `` where the solve
+    may run more than one start."""
+    return re.match(r"(\[[^\]]+\] )?iter +\d+ ", line) is not None
 
 
 def run(args, cwd=None, timeout=300, **kwargs) -> subprocess.CompletedProcess:

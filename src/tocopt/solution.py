@@ -66,6 +66,10 @@ class IterationRecord:
         Penalty continuation stage (0 first).
     q_max : float
         Largest penalty weight in force.
+    start : str
+        The start this iteration belongs to in a multi-start solve (a
+        :mod:`tocopt.starts` name, or ``'given'``), so that the records of starts run
+        at once can be told apart; ``''`` for a lone solve.
     """
 
     iteration: int
@@ -79,6 +83,7 @@ class IterationRecord:
     time: float
     stage: int = 0
     q_max: float = 0.0
+    start: str = ""
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)

@@ -177,8 +177,9 @@ def _portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solution
     runs: list[list] = []  # [name, solution, abandoned] in launch order (None: running)
     budget = None  # the iteration limit of a second opinion (None: the settings')
 
-    def make_solver(run_settings, after, on_goal):
-        return _Solver(problem, run_settings, abandon_after=after, on_goal=on_goal)
+    def make_solver(run_settings, after, name):
+        return _Solver(problem, run_settings, abandon_after=after,
+                       on_goal=_starts.is_on_goal(name), start=name)
 
     pool = make_pool(make_solver, problem, settings.workers, len(guesses))
     interrupted = False
@@ -199,8 +200,7 @@ def _portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solution
                     run_settings = (settings if budget is None
                                     else replace(settings, max_iterations=budget))
                     runs.append([name, None, False])
-                    pool.launch(len(runs) - 1, run_settings, U0, dt0, after,
-                                _starts.is_on_goal(name))
+                    pool.launch(len(runs) - 1, run_settings, U0, dt0, after, name)
                 index, sol, gone = pool.next()
                 interrupted = ended(index, sol, gone)
                 if interrupted:
@@ -262,16 +262,18 @@ class _Solver:
     """
 
     def __init__(self, problem: TimeOptimalProblem, settings: SolverSettings,
-                 abandon_after: int = 0, on_goal: bool = False) -> None:
+                 abandon_after: int = 0, on_goal: bool = False, start: str = "") -> None:
         """``abandon_after``: the iteration at which a start still far from the goal is
         given up (:func:`stopping.far_from_goal`; 0: never; :meth:`resume` goes on with
         it). ``on_goal``: the run starts on the goal (:data:`tocopt.starts.ON_GOAL`), so
         its rejected Newton trials are restored onto it
-        (``GaussNewtonSettings.newton_restoration``)."""
+        (``GaussNewtonSettings.newton_restoration``). ``start``: the start's name in a
+        multi-start solve, carried by every ``IterationRecord`` ('' for a lone solve)."""
         self.problem = problem
         self.settings = settings
         self.abandon_after = int(abandon_after)
         self.on_goal = bool(on_goal)
+        self.start = str(start)
         self._abandoned = False
         # an abandoned stage's (stage, switching rule, d_old, prev_mode, J_stage), for
         # resume(), and when that run's solution was made
@@ -747,6 +749,7 @@ class _Solver:
                 time=time.perf_counter() - self.t_start,
                 stage=stage,
                 q_max=float(self.weights.max()),
+                start=self.start,
             )
             self.history.append(rec)
             log.debug("%s", rec)

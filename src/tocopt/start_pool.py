@@ -5,7 +5,7 @@ Both pools have the same three calls, so that the portfolio's decisions
 (:func:`tocopt.solver._portfolio`: which start to abandon, which restart to queue, which
 abandoned start to resume) are made by one loop on the same information either way:
 
-- ``launch(index, settings, U0, dt0, after, on_goal)``: start run ``index``;
+- ``launch(index, settings, U0, dt0, after, name)``: start run ``index``;
 - ``next()``: ``(index, solution, abandoned)`` of a run that ended (the inline pool runs
   the one launched now);
 - ``resume(index, settings)``: go on with an abandoned run where it stopped (its solver
@@ -49,7 +49,7 @@ INTERRUPT_GRACE = 30.0
 
 class InlinePool:
     """The runs one after another in this process. ``make_solver(settings, after,
-    on_goal)`` builds a ``tocopt.solver._Solver``."""
+    name)`` builds a ``tocopt.solver._Solver`` for the start ``name``."""
 
     def __init__(self, make_solver: Callable):
         self._make = make_solver
@@ -64,8 +64,8 @@ class InlinePool:
     def free(self) -> bool:
         return self._pending is None
 
-    def launch(self, index, settings, U0, dt0, after, on_goal) -> None:
-        self._pending = (index, settings, (after, on_goal, U0, dt0))
+    def launch(self, index, settings, U0, dt0, after, name) -> None:
+        self._pending = (index, settings, (after, name, U0, dt0))
 
     def resume(self, index, settings) -> None:
         self._pending = (index, settings, None)
@@ -77,8 +77,8 @@ class InlinePool:
             solver = self._solvers.pop(index)
             sol = solver.resume(settings)
         else:
-            after, on_goal, U0, dt0 = start
-            solver = self._make(settings, after, on_goal)
+            after, name, U0, dt0 = start
+            solver = self._make(settings, after, name)
             sol = solver.run(U0, dt0)
         if solver._abandoned:
             self._solvers[index] = solver  # only an abandoned run can be resumed
@@ -98,7 +98,7 @@ def _watch_parent(parent: int) -> None:
     os._exit(0)
 
 
-def _child(conn, parent, problem, make, settings, U0, dt0, after, on_goal) -> None:
+def _child(conn, parent, problem, make, settings, U0, dt0, after, name) -> None:
     """The body of a start's process: run, send, and for an abandoned run wait for
     ``("resume", settings)`` or ``("quit",)``."""
     os.setpgrp()  # the terminal's signals go to the parent, which passes them on
@@ -112,7 +112,7 @@ def _child(conn, parent, problem, make, settings, U0, dt0, after, on_goal) -> No
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, signal.SIG_DFL)  # the parent's handlers are not ours
     try:
-        solver = make(settings, after, on_goal)
+        solver = make(settings, after, name)
         sol = solver.run(U0, dt0)
         while True:
             conn.send(("done", _lean(sol, problem), solver._abandoned))
@@ -164,12 +164,12 @@ class ProcessPool:
     def free(self) -> bool:
         return len(self._running) < self._workers
 
-    def launch(self, index, settings, U0, dt0, after, on_goal) -> None:
+    def launch(self, index, settings, U0, dt0, after, name) -> None:
         mine, theirs = self._ctx.Pipe()
         proc = self._ctx.Process(
             target=_child, daemon=True, name=f"tocopt-start-{index}",
             args=(theirs, os.getpid(), self._problem, self._make, settings, U0, dt0, after,
-                  on_goal))
+                  name))
         proc.start()
         theirs.close()
         self._running[mine] = (index, proc)

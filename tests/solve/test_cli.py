@@ -16,7 +16,7 @@ import pytest
 import tocopt
 from tocopt.cli import main
 from fixtures import (  # noqa: F401 - fixture
-    MK2_URDF, mk2_result, resimulated_error, run, temp_files, tocopt_command,
+    MK2_URDF, mk2_result, progress_line, resimulated_error, run, temp_files, tocopt_command,
 )
 
 OUTPUTS = ["controls.png", "positions.png", "replay.html", "result.csv", "result.json", "velocities.png"]
@@ -35,10 +35,10 @@ def test_solve_example_mk2(tmp_path):
     assert pos < 1e-4 and vel < 1e-4
     assert np.allclose(sol.problem.xf[:5], np.radians([90, -90, 90, 0, 0]))
     # one progress line per iteration on stderr, stdout kept for the summary
-    progress = [l for l in proc.stderr.splitlines() if l.startswith("iter")]
+    progress = [l for l in proc.stderr.splitlines() if progress_line(l)]
     assert len(progress) == sol.iterations
     assert all(("J = " in l and "t_f = " in l and "residual = " in l) for l in progress)
-    assert not [l for l in proc.stdout.splitlines() if l.startswith("iter ")]
+    assert not [l for l in proc.stdout.splitlines() if progress_line(l)]
     assert "meshcat" not in proc.stdout.lower()
 
 
@@ -107,9 +107,9 @@ def test_interrupted_solve_saves_best_iterate(tmp_path):
         seen = []
         for line in proc.stderr:
             seen.append(line)
-            if line.startswith("iter"):
+            if progress_line(line):
                 break
-        assert seen and seen[-1].startswith("iter"), "".join(seen)
+        assert seen and progress_line(seen[-1]), "".join(seen)
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=120)
     finally:

@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import json
+import os
+import re
+import subprocess
 
 import pytest
 
 import tocopt
 from tocopt.cli import main
+
+from fixtures import tocopt_command
 
 
 def test_two_starts_from_the_command_line(tmp_path, capsys):
@@ -64,6 +69,43 @@ def test_workers_reach_the_settings_and_change_no_answer(tmp_path):
     assert two["t_final"] == one["t_final"] and two["controls"] == one["controls"]
     assert [s["name"] for s in two["starts"]] == [s["name"] for s in one["starts"]] == [
         "paper", "random:1"]
+
+
+def test_progress_lines_of_starts_at_once_name_their_start(tmp_path):
+    # the starts' processes print at once: each start's lines, told apart by their tag,
+    # count its iterations 1, 2, ... as result.json records them
+    out = tmp_path / "run"
+    proc = subprocess.run(tocopt_command() + ["solve", "--example", "2dof", "--starts", "paper",
+                                              "random:1", "--workers", "2", "--out", str(out),
+                                              "--no-replay"],
+                          capture_output=True, text=True, timeout=300,
+                          env=dict(os.environ, MPLBACKEND="Agg"))
+    assert proc.returncode == 0, proc.stderr
+    seen: dict[str, list[int]] = {}
+    for line in proc.stderr.splitlines():
+        m = re.match(r"\[(.+?)\] iter +(\d+) ", line)
+        if m:
+            seen.setdefault(m.group(1), []).append(int(m.group(2)))
+        else:
+            assert not re.search(r"\biter +\d", line), line  # no untagged progress line
+    data = json.loads((out / "result.json").read_text())["result"]
+    recorded = {r["name"]: r["iterations"] for r in data["starts"]}
+    assert set(seen) == set(recorded) == {"paper", "random:1"}
+    for name, its in seen.items():
+        assert its == list(range(1, recorded[name] + 1)), name
+    kept = data["history"]
+    best = min((r for r in data["starts"] if r["status"] == "converged"),
+               key=lambda r: r["t_final"])
+    assert {r["start"] for r in kept} == {best["name"]}
+
+
+def test_a_lone_solve_s_progress_lines_carry_no_tag(tmp_path, capsys):
+    assert main(["solve", "--example", "2dof", "--restarts", "none", "--out",
+                 str(tmp_path / "one"), "--no-replay"]) == 0
+    lines = [l for l in capsys.readouterr().err.splitlines() if "iter" in l]
+    assert lines and all(l.startswith("iter ") for l in lines)
+    history = json.loads((tmp_path / "one" / "result.json").read_text())["result"]["history"]
+    assert {r["start"] for r in history} == {""}
 
 
 @pytest.mark.parametrize("bad, text", [(["--workers", "0"], "--workers must be >= 1"),

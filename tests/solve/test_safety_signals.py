@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 import tocopt
-from fixtures import temp_files, tocopt_command
+from fixtures import progress_line, temp_files, tocopt_command
 
 # N = 60 with the paper's fixed-cost line search runs for minutes: long enough to be
 # interrupted at any point
@@ -31,7 +31,7 @@ def _wait_for_iteration(proc) -> list[str]:
     seen = []
     for line in proc.stderr:
         seen.append(line)
-        if line.startswith("iter"):
+        if progress_line(line):
             return seen
     raise AssertionError("".join(seen))
 

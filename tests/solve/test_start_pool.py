@@ -52,6 +52,9 @@ def test_starts_at_once_give_the_answer_of_starts_in_turn(two_optima):
     assert _records(parallel) == _records(inline) and len(parallel.starts) == 2
     assert parallel.problem is two_optima  # the caller's object, not a copy
     assert parallel.initial_guess["start"] == "random:1"
+    # each record names its start, whichever process made it
+    assert {r.start for r in parallel.history} == {r.start for r in inline.history} == {
+        "random:1"}
     # the better of the two optima, as SLSQP finds it from an independent start
     independent = direct_min_time(two_optima, *starts.interpolated_start(two_optima))
     assert independent.constraint_violation < 1e-8
@@ -186,7 +189,7 @@ def test_sigterm_to_the_command_saves_every_start_s_best_iterate(tmp_path):
     try:
         kids = _children_when_started(proc)
         for line in proc.stderr:  # both starts print their iterations
-            if line.startswith("iter"):
+            if line.startswith(("[paper] iter ", "[random:1] iter ")):
                 break
         proc.send_signal(signal.SIGTERM)
         stdout, stderr = proc.communicate(timeout=120)

@@ -406,8 +406,10 @@ def _check_replay_possible(robot) -> None:
 
 
 def _progress(rec) -> None:
+    # the starts of a multi-start solve may run at once: each line names its start
+    tag = f"[{rec.start}] " if rec.start else ""
     print(
-        f"iter {rec.iteration:4d}  {rec.method:2s}  J = {rec.J:.9e}  t_f = {rec.t_final:.6f} s  "
+        f"{tag}iter {rec.iteration:4d}  {rec.method:2s}  J = {rec.J:.9e}  t_f = {rec.t_final:.6f} s  "
         f"residual = {rec.residual:.3e}",
         file=sys.stderr,
         flush=True,
