@@ -335,7 +335,9 @@ class Solution:
 
     def _starts_summary(self) -> str:
         if len(self.starts) < 2:
-            return ""
+            # the method is local: from another start it may converge to a faster motion
+            return ("\na local optimum of one start; other starts may find a faster one "
+                    "(SolverSettings.starts, tocopt solve --starts)" if self.converged else "")
         optima = self.local_optima
         k = len(optima)
         listing = ", ".join(f"{t:.4f} s" for t in optima)

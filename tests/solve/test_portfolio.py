@@ -84,6 +84,14 @@ def test_the_portfolio_reports_every_start(paper_solution, portfolio):
     assert "1 of 2 starts agree on the best (kept: random:1)" in text
 
 
+def test_a_lone_start_s_summary_says_its_optimum_is_local(paper_solution, portfolio):
+    # the paper start alone converges 9.6 % above what a second start finds (above):
+    # its summary must not read as the optimum
+    assert paper_solution.converged and not paper_solution.starts
+    assert "a local optimum of one start" in paper_solution.summary()
+    assert "a local optimum of one start" not in portfolio.summary()
+
+
 def test_the_report_survives_save_and_load(portfolio, tmp_path):
     path = portfolio.save(tmp_path / "result.json")
     back = tocopt.load(path)
