@@ -551,7 +551,7 @@ def embedded_cluster(workers: int | None = None, *, scheduler: str | None = None
                       scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
                       silence_logs=logging.ERROR) as cluster:
         with Client(cluster) as c:
-            c.register_plugin(_IgnoreCtrlC(), name="tocopt-ignore-ctrl-c")
+            c.register_plugin(_EmbeddedWorker(), name="tocopt-embedded-worker")
             yield c
 
 
@@ -569,14 +569,31 @@ except ImportError:  # pragma: no cover - distributed is a dependency
     _WorkerPlugin = object
 
 
-class _IgnoreCtrlC(_WorkerPlugin):
+class _HeartbeatAtClose(logging.Filter):
+    """Drops an embedded cluster's worker's "Failed to communicate with scheduler during
+    heartbeat" record. Its scheduler lives in the client's process, so it goes away only
+    when that process closes the cluster (at the end, or at Ctrl-C); a heartbeat that
+    races the close is not an error of the run, and its traceback on stderr would read as
+    one."""
+
+    MESSAGE = "Failed to communicate with scheduler during heartbeat"
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith(self.MESSAGE)
+
+
+class _EmbeddedWorker(_WorkerPlugin):
     """Workers of an embedded cluster ignore Ctrl-C: the terminal sends SIGINT to the whole
     process group, and the client, which owns the cluster, stops it (each worker would
-    otherwise print a KeyboardInterrupt traceback). Also applied to workers the nanny
-    restarts."""
+    otherwise print a KeyboardInterrupt traceback); and they keep quiet about a heartbeat
+    that meets the scheduler closing (:class:`_HeartbeatAtClose`). Also applied to
+    workers the nanny restarts."""
 
     def setup(self, worker) -> None:
         _ignore_sigint()
+        log = logging.getLogger("distributed.worker")
+        if not any(isinstance(f, _HeartbeatAtClose) for f in log.filters):
+            log.addFilter(_HeartbeatAtClose())
 
 
 def _nworkers(client) -> int:

@@ -165,6 +165,36 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+def test_embedded_workers_drop_only_the_heartbeat_record_of_a_closing_scheduler():
+    # at Ctrl-C the client closes its cluster, and a worker's heartbeat racing that close
+    # logged a traceback onto the command's stderr (seen in a CI run of the test below)
+    import inspect
+    import logging
+
+    import distributed.worker
+
+    # the record is the one this distributed logs, so the filter cannot go stale unseen
+    assert batch._HeartbeatAtClose.MESSAGE in inspect.getsource(distributed.worker.Worker.heartbeat)
+    log = logging.getLogger("distributed.worker")
+    filters, handler = list(log.filters), signal.getsignal(signal.SIGINT)
+    try:
+        batch._EmbeddedWorker().setup(None)
+        batch._EmbeddedWorker().setup(None)  # a worker the nanny restarts: still one
+        assert sum(isinstance(f, batch._HeartbeatAtClose) for f in log.filters) == 1
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+
+        def record(msg):
+            return logging.LogRecord("distributed.worker", logging.ERROR, __file__, 1, msg,
+                                     None, None)
+
+        assert not log.filter(record("Failed to communicate with scheduler during heartbeat."))
+        assert log.filter(record("Unexpected exception during heartbeat. Closing worker."))
+        assert log.filter(record("Compute Failed"))
+    finally:
+        log.filters[:] = filters
+        signal.signal(signal.SIGINT, handler)
+
+
 @pytest.mark.slow
 def test_interrupted_run_resumes_without_duplicates(tmp_path):
     text = "id,q0,qf,N\n" + "".join(
