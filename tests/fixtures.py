@@ -237,6 +237,35 @@ def progress_line(line: str) -> bool:
     return re.match(r"(\[[^\]]+\] )?iter +\d+ ", line) is not None
 
 
+def start_command(args, out=None) -> subprocess.Popen:
+    """``tocopt ARGS [--out OUT]`` started in the background, stdout and stderr piped."""
+    env = dict(os.environ, MPLBACKEND="Agg")
+    extra = [] if out is None else ["--out", str(out)]
+    return subprocess.Popen(tocopt_command() + list(args) + extra, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+
+
+def wait_for_progress(proc) -> list[str]:
+    """Read ``proc``'s stderr up to its first progress line; the lines read. Raises
+    AssertionError (with what it printed) if it ends before one."""
+    seen = []
+    for line in proc.stderr:
+        seen.append(line)
+        if progress_line(line):
+            return seen
+    raise AssertionError("".join(seen))
+
+
+def finish(proc, timeout=120) -> tuple[str, str]:
+    """``proc.communicate``; a process still running after it is killed."""
+    try:
+        return proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
 def run(args, cwd=None, timeout=300, **kwargs) -> subprocess.CompletedProcess:
     env = dict(os.environ, MPLBACKEND="Agg")
     return subprocess.run(args, cwd=cwd, capture_output=True, text=True, timeout=timeout,

@@ -16,7 +16,8 @@ import pytest
 import tocopt
 from tocopt.cli import main
 from fixtures import (  # noqa: F401 - fixture
-    MK2_URDF, mk2_result, progress_line, resimulated_error, run, temp_files, tocopt_command,
+    MK2_URDF, finish, mk2_result, progress_line, resimulated_error, run, start_command, temp_files,
+    tocopt_command, wait_for_progress,
 )
 
 OUTPUTS = ["controls.png", "positions.png", "replay.html", "result.csv", "result.json", "velocities.png"]
@@ -99,23 +100,12 @@ def test_replay_of_a_foreign_file(tmp_path, capsys):
 def test_interrupted_solve_saves_best_iterate(tmp_path):
     out = tmp_path / "long"
     # N = 60 with the paper's fixed-cost line search runs for minutes: long enough
-    proc = subprocess.Popen(
-        tocopt_command() + ["solve", "--example", "mk2", "-N", "60", "--preset", "paper", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )
+    proc = start_command(["solve", "--example", "mk2", "-N", "60", "--preset", "paper"], out)
     try:
-        seen = []
-        for line in proc.stderr:
-            seen.append(line)
-            if progress_line(line):
-                break
-        assert seen and progress_line(seen[-1]), "".join(seen)
+        wait_for_progress(proc)
         proc.send_signal(signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=120)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        stdout, stderr = finish(proc)
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr
     assert sorted(p.name for p in out.iterdir()) == OUTPUTS

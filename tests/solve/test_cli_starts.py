@@ -3,16 +3,14 @@
 from __future__ import annotations
 
 import json
-import os
 import re
-import subprocess
 
 import pytest
 
 import tocopt
 from tocopt.cli import main
 
-from fixtures import tocopt_command
+from fixtures import run, tocopt_command
 
 
 def test_two_starts_from_the_command_line(tmp_path, capsys):
@@ -75,11 +73,8 @@ def test_progress_lines_of_starts_at_once_name_their_start(tmp_path):
     # the starts' processes print at once: each start's lines, told apart by their tag,
     # count its iterations 1, 2, ... as result.json records them
     out = tmp_path / "run"
-    proc = subprocess.run(tocopt_command() + ["solve", "--example", "2dof", "--starts", "paper",
-                                              "random:1", "--workers", "2", "--out", str(out),
-                                              "--no-replay"],
-                          capture_output=True, text=True, timeout=300,
-                          env=dict(os.environ, MPLBACKEND="Agg"))
+    proc = run(tocopt_command() + ["solve", "--example", "2dof", "--starts", "paper", "random:1",
+                                   "--workers", "2", "--out", str(out), "--no-replay"])
     assert proc.returncode == 0, proc.stderr
     seen: dict[str, list[int]] = {}
     for line in proc.stderr.splitlines():

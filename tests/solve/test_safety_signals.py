@@ -14,35 +14,11 @@ from pathlib import Path
 import pytest
 
 import tocopt
-from fixtures import progress_line, temp_files, tocopt_command
+from fixtures import finish, start_command, temp_files, wait_for_progress
 
 # N = 60 with the paper's fixed-cost line search runs for minutes: long enough to be
 # interrupted at any point
 LONG = ["solve", "--example", "mk2", "-N", "60", "--preset", "paper"]
-
-
-def _start(args, out):
-    env = dict(os.environ, MPLBACKEND="Agg")
-    return subprocess.Popen(tocopt_command() + args + ["--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)
-
-
-def _wait_for_iteration(proc) -> list[str]:
-    seen = []
-    for line in proc.stderr:
-        seen.append(line)
-        if progress_line(line):
-            return seen
-    raise AssertionError("".join(seen))
-
-
-def _finish(proc, timeout=120):
-    try:
-        return proc.communicate(timeout=timeout)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
 
 
 def _complete_result(out: Path):
@@ -54,12 +30,12 @@ def _complete_result(out: Path):
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
 def test_sigterm_and_sighup_save_the_best_iterate(tmp_path, sig, code):
     out = tmp_path / "run"
-    proc = _start(LONG, out)
+    proc = start_command(LONG, out)
     try:
-        _wait_for_iteration(proc)
+        wait_for_progress(proc)
         proc.send_signal(sig)
     finally:
-        stdout, stderr = _finish(proc)
+        stdout, stderr = finish(proc)
     assert proc.returncode == code, stderr
     assert "Traceback" not in stderr
     data, sol = _complete_result(out)
@@ -72,15 +48,15 @@ def test_sigterm_and_sighup_save_the_best_iterate(tmp_path, sig, code):
 @pytest.mark.parametrize("gap", [0.1, 0.25, 0.4])
 def test_two_ctrl_c_still_leave_a_complete_result(tmp_path, gap):
     out = tmp_path / "run"
-    proc = _start(LONG, out)
+    proc = start_command(LONG, out)
     try:
-        _wait_for_iteration(proc)
+        wait_for_progress(proc)
         proc.send_signal(signal.SIGINT)
         time.sleep(gap)
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
     finally:
-        stdout, stderr = _finish(proc)
+        stdout, stderr = finish(proc)
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr
     data, sol = _complete_result(out)
@@ -96,7 +72,7 @@ def test_two_ctrl_c_still_leave_a_complete_result(tmp_path, gap):
 @pytest.mark.parametrize("delay", [0.0, 0.15, 0.4])
 def test_sigterm_while_the_files_are_written_leaves_no_temporary_file(tmp_path, delay):
     out = tmp_path / "run"
-    proc = _start(["solve", "--example", "2dof"], out)
+    proc = start_command(["solve", "--example", "2dof"], out)
     try:
         deadline = time.monotonic() + 120
         while not (out / "result.json").exists() and proc.poll() is None and time.monotonic() < deadline:
@@ -105,7 +81,7 @@ def test_sigterm_while_the_files_are_written_leaves_no_temporary_file(tmp_path, 
         if proc.poll() is None:
             proc.send_signal(signal.SIGTERM)
     finally:
-        stdout, stderr = _finish(proc)
+        stdout, stderr = finish(proc)
     assert proc.returncode in (0, 143), stderr
     assert "Traceback" not in stderr
     data, sol = _complete_result(out)

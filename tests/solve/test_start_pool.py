@@ -176,27 +176,20 @@ def test_the_starts_die_with_a_killed_parent():
 
 def test_sigterm_to_the_command_saves_every_start_s_best_iterate(tmp_path):
     import json
-    import os
 
-    from fixtures import temp_files, tocopt_command
+    from fixtures import finish, start_command, temp_files, wait_for_progress
 
     out = tmp_path / "run"
     # N = 60 with the paper's line search runs for minutes; two starts at once
     args = ["solve", "--example", "mk2", "-N", "60", "--preset", "paper", "--starts", "paper",
-            "random:1", "--workers", "2", "--no-replay", "--out", str(out)]
-    proc = subprocess.Popen(tocopt_command() + args, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=dict(os.environ, MPLBACKEND="Agg"))
+            "random:1", "--workers", "2", "--no-replay"]
+    proc = start_command(args, out)
     try:
         kids = _children_when_started(proc)
-        for line in proc.stderr:  # both starts print their iterations
-            if line.startswith(("[paper] iter ", "[random:1] iter ")):
-                break
+        wait_for_progress(proc)  # a start has printed an iteration
         proc.send_signal(signal.SIGTERM)
-        stdout, stderr = proc.communicate(timeout=120)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        stdout, stderr = finish(proc)
     assert proc.returncode == 143, stderr
     assert "Traceback" not in stderr
     data = json.loads((out / "result.json").read_text())
