@@ -42,6 +42,7 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import InputError
+from .terminal import say
 from ..exit_codes import (EXIT_HANGUP, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK,
                          EXIT_TERMINATED, EXIT_USAGE)
 
@@ -408,11 +409,9 @@ def _check_replay_possible(robot) -> None:
 def _progress(rec) -> None:
     # the starts of a multi-start solve may run at once: each line names its start
     tag = f"[{rec.start}] " if rec.start else ""
-    print(
+    say(
         f"{tag}iter {rec.iteration:4d}  {rec.method:2s}  J = {rec.J:.9e}  t_f = {rec.t_final:.6f} s  "
-        f"residual = {rec.residual:.3e}",
-        file=sys.stderr,
-        flush=True,
+        f"residual = {rec.residual:.3e}"
     )
 
 
@@ -470,8 +469,8 @@ def _solve(args) -> int:
         from ..viz.meshcat_replay import external_meshes
 
         for path in external_meshes(robot):
-            print(f"tocopt: warning: replay.html embeds {path}, which is outside the URDF's "
-                  "folder and the package folders", file=sys.stderr)
+            say(f"tocopt: warning: replay.html embeds {path}, which is outside the URDF's "
+                "folder and the package folders")
     signals = _StopSignals().install()
     try:
         # the output folder is checked and locked before the solve: a file, a read-only
@@ -486,16 +485,15 @@ def _solve_locked(args, problem, settings, out, signals, solve, Status) -> int:
     from ..io import save, save_csv
 
     robot = problem.robot
-    print(
+    say(
         f"tocopt: solving {robot.name} ({robot.nq} joints, from {robot.source}), N = {problem.N}, "
-        f"dt in [{problem.dt_bounds[0]:g}, {problem.dt_bounds[1]:g}] s, preset {args.preset}",
-        file=sys.stderr, flush=True,
+        f"dt in [{problem.dt_bounds[0]:g}, {problem.dt_bounds[1]:g}] s, preset {args.preset}"
     )
     try:
         solution = solve(problem, settings)
     except KeyboardInterrupt:
         # raised outside the iterations (set-up or the final re-simulation): no iterate
-        print("tocopt: interrupted before a result was available; nothing written", file=sys.stderr)
+        say("tocopt: interrupted before a result was available; nothing written")
         return signals.exit_code
     # result.json first, with every stop signal held until it is complete
     signals.hold()
@@ -533,8 +531,8 @@ def _solve_locked(args, problem, settings, out, signals, solve, Status) -> int:
                 written.append(to_html(solution, out / "replay.html"))
         signals.checkpoint()
     except KeyboardInterrupt:
-        print(f"tocopt: interrupted while writing into {out}; written completely: "
-              f"{', '.join(p.name for p in written)}", file=sys.stderr)
+        say(f"tocopt: interrupted while writing into {out}; written completely: "
+            f"{', '.join(p.name for p in written)}")
         return signals.exit_code
     print(solution.summary())
     print(f"written to {out}/: {', '.join(p.name for p in written)}")
@@ -566,9 +564,8 @@ def _replay(args) -> int:
         return EXIT_OK
     open_browser = args.open
     if open_browser and _headless():
-        print("tocopt: --open: no display on this machine (DISPLAY and WAYLAND_DISPLAY are "
-              "unset), so no browser is opened; open the URL below from a machine with one",
-              file=sys.stderr)
+        say("tocopt: --open: no display on this machine (DISPLAY and WAYLAND_DISPLAY are "
+            "unset), so no browser is opened; open the URL below from a machine with one")
         open_browser = False
     signals = _StopSignals().install()
     replay = None
@@ -580,10 +577,10 @@ def _replay(args) -> int:
             import webbrowser
 
             if not webbrowser.open(replay.url, new=2):
-                print("tocopt: --open: no web browser found; open the URL yourself", file=sys.stderr)
+                say("tocopt: --open: no web browser found; open the URL yourself")
         while replay.running:
             time.sleep(0.2)
-        print("tocopt: the meshcat server stopped", file=sys.stderr)
+        say("tocopt: the meshcat server stopped")
         return EXIT_NOT_CONVERGED
     except KeyboardInterrupt:
         return EXIT_OK if signals.first in (None, signal.SIGINT) else signals.exit_code
@@ -612,14 +609,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _replay(args)
     except (_UsageError, InputError) as exc:
         message = " ".join(str(exc).split())  # one line, whatever the message holds
-        print(f"tocopt: error: {message}", file=sys.stderr)
+        say(f"tocopt: error: {message}")
         return EXIT_USAGE
     except OSError as exc:
         where = f" {exc.filename!r}" if getattr(exc, "filename", None) else ""
-        print(f"tocopt: error: cannot read or write{where}: {exc.strerror or exc}", file=sys.stderr)
+        say(f"tocopt: error: cannot read or write{where}: {exc.strerror or exc}")
         return EXIT_USAGE
     except KeyboardInterrupt:
-        print("tocopt: interrupted", file=sys.stderr)
+        say("tocopt: interrupted")
         return EXIT_INTERRUPTED
     except BrokenPipeError:  # pragma: no cover - `tocopt ... | head`
         return EXIT_OK
@@ -631,4 +628,4 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     """Python warnings (slow solve ahead, large memory, a viewer exposed to the network,
     meshes outside the package folders) as one line ``tocopt: warning: ...`` on stderr."""
     text = " ".join(str(message).split())
-    print(f"tocopt: warning: {text}", file=sys.stderr if file is None else file)
+    say(f"tocopt: warning: {text}", file)

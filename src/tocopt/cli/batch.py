@@ -16,10 +16,11 @@ their rows say why); 2 bad arguments or a bad task table (nothing started); 130 
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
+
+from .terminal import say
 
 __all__ = ["add_parsers", "run"]
 
@@ -75,8 +76,8 @@ def _exit_code(report) -> int:
     from ..exit_codes import EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK
 
     if report.interrupted:
-        print("tocopt: interrupted; every finished task is on disk and in the table; run the "
-              "same command again to resume", file=sys.stderr)
+        say("tocopt: interrupted; every finished task is on disk and in the table; run the "
+            "same command again to resume")
         return EXIT_INTERRUPTED
     if all(r["status"] == "converged" for r in report.rows):
         return EXIT_OK
@@ -109,8 +110,7 @@ def run(args, usage_error, *, load_robot, numbers) -> int:
 
     if args.command == "batch":
         tasks = batch.read_tasks(args.tasks, robot.nq, degrees=args.deg)
-        print(f"tocopt: {len(tasks)} tasks for {robot.name} ({robot.nq} joints) into {args.out}",
-              file=sys.stderr, flush=True)
+        say(f"tocopt: {len(tasks)} tasks for {robot.name} ({robot.nq} joints) into {args.out}")
         report = batch.run_batch(tasks, robot, args.out, **common)
         print(report.summary())
         return _exit_code(report)
@@ -140,8 +140,8 @@ def run(args, usage_error, *, load_robot, numbers) -> int:
                             dt_bounds=dt_bounds)
     out = Path(args.out) if args.out else Path("results") / f"map-{robot.name}"
     batch.write_tasks(tasks, out / "tasks.jsonl")
-    print(f"tocopt: {len(tasks)} goals for joints {args.joints[0]} and {args.joints[1]} of "
-          f"{robot.name} into {out}", file=sys.stderr, flush=True)
+    say(f"tocopt: {len(tasks)} goals for joints {args.joints[0]} and {args.joints[1]} of "
+        f"{robot.name} into {out}")
     report = batch.run_batch(tasks, robot, out, **common)
     from ..viz.maps import save_map
 
