@@ -31,7 +31,7 @@ sys.path.insert(0, str(HERE))
 from suite import build, load_problems  # noqa: E402
 
 import tocopt  # noqa: E402
-from tocopt.solver import _Solver  # noqa: E402
+from tocopt.solver_loop import SolverRun  # noqa: E402
 from tocopt.settings import GaussNewtonSettings  # noqa: E402
 
 
@@ -44,12 +44,12 @@ def main(argv=None) -> int:
     _robot, problem, _qb, _vl = build(spec)
     gn_only = tocopt.SolverSettings(gauss_newton=GaussNewtonSettings(newton_wait=0))
     early = tocopt.solve(problem, gn_only.replace(max_iterations=args.iterations))
-    solver = _Solver(problem, gn_only)
+    solver = SolverRun(problem, gn_only)
     obj = solver.obj
     p = obj.pack(early.controls, early.dt)
     cur = obj.linearize(p)
     S = cur.lin.final_state_jacobian()
-    lower, upper = solver._step_box(p)
+    lower, upper = solver.step_box(p)
     d = solver.qp.step(S, cur.residual, solver.weights, solver.N, lower, upper,
                        scale=abs(cur.J))
     Sd = S @ d

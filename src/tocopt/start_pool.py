@@ -2,7 +2,7 @@
 to ``SolverSettings.workers`` at once, each in a forked process of its own.
 
 Both pools have the same three calls, so that the portfolio's decisions
-(:func:`tocopt.solver._portfolio`: which start to abandon, which restart to queue, which
+(:func:`tocopt.portfolio.run_portfolio`: which start to abandon, which restart to queue, which
 abandoned start to resume) are made by one loop on the same information either way:
 
 - ``launch(index, settings, U0, dt0, after, name)``: start run ``index``;
@@ -49,7 +49,7 @@ INTERRUPT_GRACE = 30.0
 
 class InlinePool:
     """The runs one after another in this process. ``make_solver(settings, after,
-    name)`` builds a ``tocopt.solver._Solver`` for the start ``name``."""
+    name)`` builds a :class:`tocopt.solver_loop.SolverRun` for the start ``name``."""
 
     def __init__(self, make_solver: Callable):
         self._make = make_solver
@@ -80,9 +80,9 @@ class InlinePool:
             after, name, U0, dt0 = start
             solver = self._make(settings, after, name)
             sol = solver.run(U0, dt0)
-        if solver._abandoned:
+        if solver.abandoned:
             self._solvers[index] = solver  # only an abandoned run can be resumed
-        return index, sol, solver._abandoned
+        return index, sol, solver.abandoned
 
     def interrupt(self):
         return []
@@ -115,8 +115,8 @@ def _child(conn, parent, problem, make, settings, U0, dt0, after, name) -> None:
         solver = make(settings, after, name)
         sol = solver.run(U0, dt0)
         while True:
-            conn.send(("done", _lean(sol, problem), solver._abandoned))
-            if not solver._abandoned:
+            conn.send(("done", _lean(sol, problem), solver.abandoned))
+            if not solver.abandoned:
                 break
             message = conn.recv()
             if message[0] != "resume":

@@ -35,6 +35,7 @@ from typing import Sequence
 import numpy as np
 
 from .errors import InputError
+from .solution import Solution
 
 __all__ = [
     "GENERATORS",
@@ -48,6 +49,7 @@ __all__ = [
     "resolve",
     "restart_names",
     "make_start",
+    "check_guess",
 ]
 
 #: The named generators; ``"random"`` takes a seed (``"random:3"``).
@@ -335,3 +337,21 @@ def make_start(problem, name: str) -> tuple[np.ndarray, float]:
     if base == "bang-bang":
         return bang_bang_start(problem)
     return random_start(problem, 0 if seed is None else seed)
+
+
+def check_guess(problem, guess) -> tuple[np.ndarray, float]:
+    """A user's initial guess as ``(U (N, m), dt)``, clipped into the bounds: ``guess`` is
+    ``(controls, dt)``, a :class:`tocopt.Solution`, or None for the paper's start
+    (:func:`paper_start`). InputError for anything else."""
+    if guess is None:
+        return paper_start(problem)
+    if isinstance(guess, Solution):
+        guess = (guess.controls, guess.dt)
+    try:
+        controls, dt = guess
+    except (TypeError, ValueError):
+        raise InputError("initial_guess must be (controls (N, m), dt) or a Solution") from None
+    U, t = problem.check_controls(controls, dt)
+    U = np.clip(U, problem.u_lower, problem.u_upper)
+    t = float(np.clip(t, *problem.dt_bounds))
+    return U, t

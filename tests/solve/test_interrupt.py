@@ -103,10 +103,10 @@ def test_interrupt_keeps_the_progress_of_the_current_stage(problem, after):
 def test_interrupt_during_the_wrap_up_keeps_the_iterate(problem, monkeypatch):
     """Ctrl-C that lands after the last iteration, in the final rollout and DOP853 check,
     returns the same iterate as the uninterrupted solve, with status INTERRUPTED."""
-    from tocopt import solver as solver_module
+    from tocopt import solver_loop as solver_module
 
     plain = tocopt.solve(problem)
-    real = solver_module._Solver._solution
+    real = solver_module.SolverRun._solution
     calls = []
 
     def interrupted_once(self, current, decision):
@@ -115,7 +115,7 @@ def test_interrupt_during_the_wrap_up_keeps_the_iterate(problem, monkeypatch):
             raise KeyboardInterrupt
         return real(self, current, decision)
 
-    monkeypatch.setattr(solver_module._Solver, "_solution", interrupted_once)
+    monkeypatch.setattr(solver_module.SolverRun, "_solution", interrupted_once)
     sol = tocopt.solve(problem)
     assert calls == [plain.status, tocopt.Status.INTERRUPTED]
     assert sol.status is tocopt.Status.INTERRUPTED

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt import solver as solver_module
+from tocopt import solver_loop as solver_module
 from tocopt.methods import gauss_newton
 from tocopt.settings import GaussNewtonSettings, StoppingSettings, SwitchingSettings
 

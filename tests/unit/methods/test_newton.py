@@ -224,10 +224,10 @@ def test_with_perturbation_jacobians_the_hessian_is_differenced_against_the_anal
     """The Hessian's forward differences use the analytic S at both ends: with
     ``jacobians="perturbation"`` the iterate's own S (forward differences of rollouts)
     is not the base they are taken from."""
-    from tocopt import solver as solver_module
+    from tocopt import solver_loop as solver_module
 
     pert = problem.replace(jacobians="perturbation", state_limits=False)
-    solver = solver_module._Solver(pert, tocopt.SolverSettings())
+    solver = solver_module.SolverRun(pert, tocopt.SolverSettings())
     point = _point(problem)
     current = solver.obj.linearize(point)
     seen = {}

@@ -14,6 +14,7 @@ import pytest
 from tocopt import Status
 from tocopt.methods import stopping
 from tocopt.methods.stopping import Action, Decision, StageState, decide
+from tocopt.portfolio_policy import far_from_goal
 
 TOL = np.full(4, 1e-4)
 INSIDE = np.array([5e-5, -5e-5, 1e-5, 0.0])      # within tolerance
@@ -130,19 +131,19 @@ def test_a_start_is_abandoned_only_far_from_the_goal_at_its_iteration():
     reach = np.full(4, 1e-2)
     far = np.array([2e-2, 0.0, 0.0, 0.0])
     near = np.array([9e-3, -9e-3, 0.0, 1e-3])
-    assert stopping.far_from_goal(100, 0, far, reach, 100)
-    assert not stopping.far_from_goal(100, 0, near, reach, 100)
-    assert not stopping.far_from_goal(99, 0, far, reach, 100)  # judged once, at `after`
-    assert not stopping.far_from_goal(101, 0, far, reach, 100)
-    assert not stopping.far_from_goal(100, 1, far, reach, 100)  # the first stage only
-    assert not stopping.far_from_goal(100, 0, far, reach, 0)  # 0: never
+    assert far_from_goal(100, 0, far, reach, 100)
+    assert not far_from_goal(100, 0, near, reach, 100)
+    assert not far_from_goal(99, 0, far, reach, 100)  # judged once, at `after`
+    assert not far_from_goal(101, 0, far, reach, 100)
+    assert not far_from_goal(100, 1, far, reach, 100)  # the first stage only
+    assert not far_from_goal(100, 0, far, reach, 0)  # 0: never
     d = stopping.abandoned(100, far, reach)
     assert d.action is Action.STOP and d.status is Status.STALLED
     assert "abandoned after 100 iterations" in d.message and "0.02" in d.message
 
 
 def test_a_second_opinion_follows_a_quick_converged_first_start():
-    from tocopt.methods.stopping import second_opinion_budget, second_opinion_due
+    from tocopt.portfolio_policy import second_opinion_budget, second_opinion_due
 
     assert second_opinion_due(Status.CONVERGED, 30, 30)
     assert not second_opinion_due(Status.CONVERGED, 31, 30)       # not quick
@@ -153,7 +154,7 @@ def test_a_second_opinion_follows_a_quick_converged_first_start():
 
 
 def test_which_abandoned_start_is_resumed():
-    from tocopt.methods.stopping import resume_choice
+    from tocopt.portfolio_policy import resume_choice
 
     # (abandoned, converged, t_final [s], J)
     assert resume_choice([(False, True, 0.40, 0.4)], 0.01) is None          # none abandoned
