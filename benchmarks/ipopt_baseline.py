@@ -715,27 +715,14 @@ def limits_cases() -> dict:
     return cases
 
 
-def _plain(x):
-    if isinstance(x, dict):
-        return {k: _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _plain(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    return x
-
-
 def write_json(path: Path, data) -> None:
     import json
 
     from tocopt.io import atomic_write
+    from tocopt.json_values import plain
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(path, lambda fh: fh.write(json.dumps(_plain(data), indent=1) + "\n"))
+    atomic_write(path, lambda fh: fh.write(json.dumps(plain(data, nonfinite_as_none=True), indent=1) + "\n"))
 
 
 def limits_main(args) -> int:

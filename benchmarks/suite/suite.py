@@ -92,26 +92,11 @@ def build(spec: dict):
     return robot, problem, q_bounds, v_limit
 
 
-def _plain(x):
-    if isinstance(x, dict):
-        return {k: _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _plain(x.tolist())
-    if isinstance(x, (float, np.floating)):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
-
-
 def write_json(path: Path, data) -> None:
     """Write ``data`` as JSON atomically (tocopt's writer: nothing half-written)."""
     from tocopt.io import atomic_write
+    from tocopt.json_values import plain
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(path, lambda fh: fh.write(json.dumps(_plain(data), indent=1) + "\n"))
+    atomic_write(path, lambda fh: fh.write(json.dumps(plain(data, nonfinite_as_none=True), indent=1) + "\n"))

@@ -68,6 +68,29 @@ def positive_int(value: Any, name: str) -> int:
     return int(value)
 
 
+def bounded_number(value: Any, name: str, *, low: float = 0.0, strict: bool = True) -> float:
+    """Return ``value`` as a finite float above ``low`` (at or above it if not ``strict``),
+    or raise InputError."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number, got {value!r}") from None
+    if not np.isfinite(x) or (x <= low if strict else x < low):
+        sign = ">" if strict else ">="
+        raise InputError(f"{name} must be finite and {sign} {low:g}, got {value!r}")
+    return x
+
+
+def whole_number(value: Any, name: str, low: int) -> int:
+    """Return ``value``, an int (not a bool, not a float), if it is >= ``low``; else raise
+    InputError."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise InputError(f"{name} must be a whole number >= {low}, got {value!r}")
+    if value < low:
+        raise InputError(f"{name} must be >= {low}, got {value}")
+    return int(value)
+
+
 def frozen(arr: np.ndarray) -> np.ndarray:
     """A read-only copy of ``arr``: immutable objects hand out arrays nobody can edit."""
     out = np.array(arr, dtype=float, copy=True)

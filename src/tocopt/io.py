@@ -29,6 +29,7 @@ import numpy as np
 
 from .atomic import atomic_write
 from .errors import InputError
+from .json_values import plain
 
 __all__ = [
     "FORMAT",
@@ -53,25 +54,6 @@ _REPRODUCE_RTOL = 1e-8
 
 
 # --------------------------------------------------------------------------- to / from dict
-def _plain(value: Any) -> Any:
-    """Numpy scalars and arrays (and tuples) as JSON-ready Python values."""
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.floating):
-        return float(value)
-    if hasattr(value, "value") and hasattr(value, "name") and not isinstance(value, (str, int, float)):
-        return value.value  # an Enum
-    return value
-
-
 def solution_to_dict(solution) -> dict:
     """The JSON-ready content of a result file.
 
@@ -103,7 +85,7 @@ def solution_to_dict(solution) -> dict:
             "only solutions of robot problems can be saved: an ODESystem's functions cannot "
             "be written to a file and rebuilt"
         )
-    return _plain(
+    return plain(
         {
             "format": FORMAT,
             "format_version": FORMAT_VERSION,

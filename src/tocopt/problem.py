@@ -16,7 +16,7 @@ import math
 import os
 import threading
 import warnings
-from dataclasses import asdict, dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -33,6 +33,8 @@ from .integration import (
     perturbation_linearize,
     resimulate,
 )
+from .json_values import plain
+
 
 def _available_memory() -> int | None:
     """Bytes of memory available to a new allocation (Linux: MemAvailable), or None."""
@@ -697,22 +699,9 @@ class TimeOptimalProblem:
             if _SKIP in f.metadata:
                 continue
             value = getattr(self, f.name)
-            convert = f.metadata.get(_AS, _json_ready)
+            convert = f.metadata.get(_AS, plain)
             out[f.metadata.get(_KEY, f.name)] = convert(value)
         return out
-
-
-def _json_ready(value):
-    """``value`` as plain JSON types: arrays and tuples as lists, dataclasses as dicts."""
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if is_dataclass(value) and not isinstance(value, type):
-        return asdict(value)
-    if isinstance(value, (tuple, list)):
-        return [_json_ready(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
 
 
 def _example_srdf(robot):

@@ -16,6 +16,7 @@ from typing import Any, Callable, Literal
 
 import numpy as np
 
+from ._validate import bounded_number, whole_number
 from .choices import JacobianMethod, LineSearchKind, QPSolver, SolverMethod
 from .errors import InputError
 
@@ -545,36 +546,19 @@ class SolverSettings:
         (the length a per-state Q must have).
         """
 
-        def number(value, name: str, *, low: float = 0.0, strict: bool = True) -> float:
-            try:
-                x = float(value)
-            except (TypeError, ValueError):
-                raise InputError(f"{name} must be a number, got {value!r}") from None
-            if not np.isfinite(x) or (x <= low if strict else x < low):
-                sign = ">" if strict else ">="
-                raise InputError(f"{name} must be finite and {sign} {low:g}, got {value!r}")
-            return x
-
-        def whole(value, name: str, low: int) -> int:
-            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-                raise InputError(f"{name} must be a whole number >= {low}, got {value!r}")
-            if value < low:
-                raise InputError(f"{name} must be >= {low}, got {value}")
-            return int(value)
-
         SolverMethod.parse(self.method, "method")
         for ls, name in ((self.cg_line_search, "cg_line_search"), (self.gn_line_search, "gn_line_search")):
             if not isinstance(ls, LineSearchSettings):
                 raise InputError(f"{name} must be a tocopt.LineSearchSettings")
             LineSearchKind.parse(ls.kind, f"{name}.kind")
-            whole(ls.trials, f"{name}.trials", 2)
-            whole(ls.refine, f"{name}.refine", 0)
-            whole(ls.max_trials, f"{name}.max_trials", 1)
-            if not (0 < number(ls.span, f"{name}.span") < 1):
+            whole_number(ls.trials, f"{name}.trials", 2)
+            whole_number(ls.refine, f"{name}.refine", 0)
+            whole_number(ls.max_trials, f"{name}.max_trials", 1)
+            if not (0 < bounded_number(ls.span, f"{name}.span") < 1):
                 raise InputError(f"{name}.span must lie in (0, 1), got {ls.span!r}")
-            if not (0 < number(ls.factor, f"{name}.factor") < 1):
+            if not (0 < bounded_number(ls.factor, f"{name}.factor") < 1):
                 raise InputError(f"{name}.factor must lie in (0, 1), got {ls.factor!r}")
-            if ls.expand is not None and not number(ls.expand, f"{name}.expand") > 1:
+            if ls.expand is not None and not bounded_number(ls.expand, f"{name}.expand") > 1:
                 raise InputError(f"{name}.expand must be None or > 1, got {ls.expand!r}")
         pen = self.penalty
         try:
@@ -588,23 +572,24 @@ class SolverSettings:
                 f"penalty.q_initial (the weight Q) must be a positive number or {n} positive "
                 f"numbers, got {pen.q_initial!r}"
             )
-        if number(pen.q_max, "penalty.q_max") < q.max():
+        if bounded_number(pen.q_max, "penalty.q_max") < q.max():
             raise InputError(
                 f"penalty.q_max ({pen.q_max:g}) must be >= the largest initial weight ({q.max():g})"
             )
-        number(pen.tol_position, "penalty.tol_position")
-        number(pen.tol_velocity, "penalty.tol_velocity")
-        if not (0 < number(pen.target, "penalty.target") <= 1):
+        bounded_number(pen.tol_position, "penalty.tol_position")
+        bounded_number(pen.tol_velocity, "penalty.tol_velocity")
+        if not (0 < bounded_number(pen.target, "penalty.target") <= 1):
             raise InputError(f"penalty.target must lie in (0, 1], got {pen.target!r}")
-        if number(pen.growth_max, "penalty.growth_max") < number(pen.growth_min, "penalty.growth_min", low=1.0, strict=False):
+        if bounded_number(pen.growth_max, "penalty.growth_max") < bounded_number(
+                pen.growth_min, "penalty.growth_min", low=1.0, strict=False):
             raise InputError("penalty.growth_max must be >= penalty.growth_min (>= 1)")
         gn = self.gauss_newton
-        number(gn.eps, "gauss_newton.eps")
-        number(gn.qp_eps_abs, "gauss_newton.qp_eps_abs")
-        whole(gn.qp_max_iter, "gauss_newton.qp_max_iter", 1)
+        bounded_number(gn.eps, "gauss_newton.eps")
+        bounded_number(gn.qp_eps_abs, "gauss_newton.qp_eps_abs")
+        whole_number(gn.qp_max_iter, "gauss_newton.qp_max_iter", 1)
         QPSolver.parse(gn.qp_solver, "gauss_newton.qp_solver")
-        number(gn.ip_tol, "gauss_newton.ip_tol")
-        whole(gn.ip_max_iter, "gauss_newton.ip_max_iter", 1)
+        bounded_number(gn.ip_tol, "gauss_newton.ip_tol")
+        whole_number(gn.ip_max_iter, "gauss_newton.ip_max_iter", 1)
         bt = self.blas_threads
         if bt is not None and (isinstance(bt, (bool, np.bool_))
                                or not isinstance(bt, (int, np.integer)) or bt < 1):
@@ -612,60 +597,60 @@ class SolverSettings:
         if not isinstance(gn.second_order_correction, (bool, np.bool_)):
             raise InputError("gauss_newton.second_order_correction must be True or False, "
                              f"got {gn.second_order_correction!r}")
-        whole(gn.newton_wait, "gauss_newton.newton_wait", 0)
-        whole(gn.newton_reuse, "gauss_newton.newton_reuse", 0)
-        whole(gn.newton_box_retries, "gauss_newton.newton_box_retries", 0)
-        whole(gn.newton_restoration, "gauss_newton.newton_restoration", 0)
-        number(gn.newton_reach, "gauss_newton.newton_reach")
+        whole_number(gn.newton_wait, "gauss_newton.newton_wait", 0)
+        whole_number(gn.newton_reuse, "gauss_newton.newton_reuse", 0)
+        whole_number(gn.newton_box_retries, "gauss_newton.newton_box_retries", 0)
+        whole_number(gn.newton_restoration, "gauss_newton.newton_restoration", 0)
+        bounded_number(gn.newton_reach, "gauss_newton.newton_reach")
         if gn.newton_far_after is not None:
-            whole(gn.newton_far_after, "gauss_newton.newton_far_after", 1)
+            whole_number(gn.newton_far_after, "gauss_newton.newton_far_after", 1)
         if not isinstance(gn.newton_correction, (bool, np.bool_)):
             raise InputError("gauss_newton.newton_correction must be True or False, "
                              f"got {gn.newton_correction!r}")
         for cut in ("newton_cut", "newton_cut_constrained"):
             value = getattr(gn, cut)
-            if not (0 < number(value, f"gauss_newton.{cut}") <= 1):
+            if not (0 < bounded_number(value, f"gauss_newton.{cut}") <= 1):
                 raise InputError(f"gauss_newton.{cut} must lie in (0, 1], got {value!r}")
         if gn.newton_release is not None:
-            number(gn.newton_release, "gauss_newton.newton_release", strict=False)
-        if not (0 < number(gn.newton_share, "gauss_newton.newton_share") < 0.5):
+            bounded_number(gn.newton_release, "gauss_newton.newton_release", strict=False)
+        if not (0 < bounded_number(gn.newton_share, "gauss_newton.newton_share") < 0.5):
             raise InputError(
                 f"gauss_newton.newton_share must lie in (0, 0.5), got {gn.newton_share!r}")
-        if not (0 < number(gn.reduced_share, "gauss_newton.reduced_share") < 0.5):
+        if not (0 < bounded_number(gn.reduced_share, "gauss_newton.reduced_share") < 0.5):
             raise InputError(
                 f"gauss_newton.reduced_share must lie in (0, 0.5), got {gn.reduced_share!r}"
             )
-        number(self.trust_region.du_fraction, "trust_region.du_fraction")
-        number(self.trust_region.ddt_max, "trust_region.ddt_max")
+        bounded_number(self.trust_region.du_fraction, "trust_region.du_fraction")
+        bounded_number(self.trust_region.ddt_max, "trust_region.ddt_max")
         sw = self.switching
-        whole(sw.n_cg, "switching.n_cg", 1)
-        number(sw.tol, "switching.tol")
-        number(sw.ftol, "switching.ftol", strict=False)
-        number(sw.stationarity_tol, "switching.stationarity_tol")
-        number(sw.stationarity_eps, "switching.stationarity_eps")
+        whole_number(sw.n_cg, "switching.n_cg", 1)
+        bounded_number(sw.tol, "switching.tol")
+        bounded_number(sw.ftol, "switching.ftol", strict=False)
+        bounded_number(sw.stationarity_tol, "switching.stationarity_tol")
+        bounded_number(sw.stationarity_eps, "switching.stationarity_eps")
         st = self.stopping
         if not isinstance(st, StoppingSettings):
             raise InputError("stopping must be a tocopt.StoppingSettings")
-        whole(st.max_refinements, "stopping.max_refinements", 0)
-        number(st.refine_gap, "stopping.refine_gap")
-        if not (0 <= number(st.dt_max_rtol, "stopping.dt_max_rtol", strict=False) < 1):
+        whole_number(st.max_refinements, "stopping.max_refinements", 0)
+        bounded_number(st.refine_gap, "stopping.refine_gap")
+        if not (0 <= bounded_number(st.dt_max_rtol, "stopping.dt_max_rtol", strict=False) < 1):
             raise InputError(f"stopping.dt_max_rtol must lie in [0, 1), got {st.dt_max_rtol!r}")
-        number(st.check_rtol, "stopping.check_rtol")
-        number(st.check_atol, "stopping.check_atol")
-        whole(sw.stall_window, "switching.stall_window", 0)
+        bounded_number(st.check_rtol, "stopping.check_rtol")
+        bounded_number(st.check_atol, "stopping.check_atol")
+        whole_number(sw.stall_window, "switching.stall_window", 0)
         if not isinstance(sw.skip_repeats, (bool, np.bool_)):
             raise InputError(f"switching.skip_repeats must be True or False, got {sw.skip_repeats!r}")
-        number(sw.stall_rtol, "switching.stall_rtol", strict=False)
-        whole(self.max_iterations, "max_iterations", 1)
+        bounded_number(sw.stall_rtol, "switching.stall_rtol", strict=False)
+        whole_number(self.max_iterations, "max_iterations", 1)
         if self.callback is not None and not callable(self.callback):
             raise InputError(f"callback must be callable (called with each IterationRecord), got {self.callback!r}")
         from .starts import check_spec
 
         check_spec(self.starts)
-        whole(self.abandon_after, "abandon_after", 0)
-        whole(self.workers, "workers", 1)
-        whole(self.second_opinion, "second_opinion", 0)
-        if not 0.0 <= number(self.resume_below, "resume_below", strict=False) < 1.0:
+        whole_number(self.abandon_after, "abandon_after", 0)
+        whole_number(self.workers, "workers", 1)
+        whole_number(self.second_opinion, "second_opinion", 0)
+        if not 0.0 <= bounded_number(self.resume_below, "resume_below", strict=False) < 1.0:
             raise InputError(f"resume_below must be in [0, 1) (0: an abandoned start is "
                              f"resumed only when no start converged), got "
                              f"{self.resume_below!r}")
