@@ -482,7 +482,7 @@ def _solve(args) -> int:
 
 
 def _solve_locked(args, problem, settings, out, signals, solve, Status) -> int:
-    from ..io import save, save_csv
+    from ..viz.outputs import write_outputs
 
     robot = problem.robot
     say(
@@ -495,41 +495,26 @@ def _solve_locked(args, problem, settings, out, signals, solve, Status) -> int:
         # raised outside the iterations (set-up or the final re-simulation): no iterate
         say("tocopt: interrupted before a result was available; nothing written")
         return signals.exit_code
-    # result.json first, with every stop signal held until it is complete
-    signals.hold()
-    written = [save(solution, out / "result.json")]
-    # The plotting and replay stacks are imported with the signals still held: a
-    # KeyboardInterrupt in the middle of importing their C extensions (matplotlib, zmq
-    # under meshcat) can leave one half set up. That is the likely cause of an abort at
-    # interpreter exit (SIGABRT instead of exit code 130) seen once, with a second Ctrl-C
-    # 0.1 s after the first.
-    from ..viz.plots import save_plots  # late: the plotting stack is only needed here
-
-    if not args.no_replay:
-        from ..viz.meshcat_replay import to_html
+    # result.json first, with every stop signal held until it is complete. The plotting
+    # and replay stacks are imported with the signals still held: a KeyboardInterrupt in
+    # the middle of importing their C extensions (matplotlib, zmq under meshcat) can leave
+    # one half set up. That is the likely cause of an abort at interpreter exit (SIGABRT
+    # instead of exit code 130) seen once, with a second Ctrl-C 0.1 s after the first.
     # The signals stay held while the files are written and are honoured between files:
     # every file on disk is whole, and no KeyboardInterrupt is raised inside matplotlib's
     # or meshcat's code.
+    signals.hold()
+    written: list = []
+
+    def checkpoint(done: list) -> None:
+        written[:] = done
+        signals.checkpoint()
+
     try:
-        signals.checkpoint()
-        written.append(save_csv(solution, out / "result.csv"))
-        plots: dict = {}
-
-        def between(done: dict) -> None:
-            plots.update(done)
-            signals.checkpoint()
-
-        try:
-            written += list(save_plots(solution, out, between=between).values())
-        except KeyboardInterrupt:
-            written += list(plots.values())
-            raise
-        if not args.no_replay:
-            signals.checkpoint()
-            with warnings.catch_warnings():  # the external meshes were named before the solve
-                warnings.filterwarnings("ignore", message="replay page embeds")
-                written.append(to_html(solution, out / "replay.html"))
-        signals.checkpoint()
+        with warnings.catch_warnings():  # the external meshes were named before the solve
+            warnings.filterwarnings("ignore", message="replay page embeds")
+            written = write_outputs(solution, out, replay=not args.no_replay,
+                                    checkpoint=checkpoint)
     except KeyboardInterrupt:
         say(f"tocopt: interrupted while writing into {out}; written completely: "
             f"{', '.join(p.name for p in written)}")

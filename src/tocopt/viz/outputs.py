@@ -23,7 +23,7 @@ import os
 import tempfile
 import threading
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 from ..errors import InputError
 
@@ -132,7 +132,8 @@ def lock_folder(out: str | os.PathLike, *, wait: bool = True) -> Iterator[Path]:
             os.close(fd)  # closing the descriptor releases the lock
 
 
-def write_outputs(solution, out: str | os.PathLike, *, replay: bool = True) -> list[Path]:
+def write_outputs(solution, out: str | os.PathLike, *, replay: bool = True,
+                  checkpoint: Callable[[list[Path]], None] | None = None) -> list[Path]:
     """Write result.json, result.csv, the three plots and replay.html into ``out``.
 
     ``result.json`` is written first and before the plotting stack is imported, so that
@@ -147,6 +148,11 @@ def write_outputs(solution, out: str | os.PathLike, *, replay: bool = True) -> l
         The folder, created if missing.
     replay : bool
         Also write replay.html (built without starting any server).
+    checkpoint : callable, optional
+        Called with the files written so far after the plotting stack is imported, before
+        each later file and once at the end. An exception it raises stops the writing and
+        the files written stay, whole: the command line honours its held stop signals
+        there, between files, rather than inside matplotlib's or meshcat's code.
 
     Returns
     -------
@@ -160,13 +166,21 @@ def write_outputs(solution, out: str | os.PathLike, *, replay: bool = True) -> l
     """
     from ..io import save, save_csv
 
+    step = checkpoint if checkpoint is not None else (lambda done: None)
     with lock_folder(out) as folder:
-        written = [save(solution, folder / "result.json"), save_csv(solution, folder / "result.csv")]
-        from .plots import save_plots  # late: the plotting stack is only needed here
+        written = [save(solution, folder / "result.json")]
+        # late: the plotting (and replay) stack is only needed here, after result.json
+        from .plots import save_plots
 
-        written += list(save_plots(solution, folder).values())
         if replay:
             from .meshcat_replay import to_html
-
+        step(list(written))
+        written.append(save_csv(solution, folder / "result.csv"))
+        plots = save_plots(solution, folder,
+                           between=lambda done: step(written + list(done.values())))
+        written += list(plots.values())
+        if replay:
+            step(list(written))
             written.append(to_html(solution, folder / "replay.html"))
+        step(list(written))
     return written
