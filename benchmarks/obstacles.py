@@ -79,8 +79,8 @@ def main() -> None:
         if "penalty" in label:
             # the rows never enter the QP: only the merit's quadratic price on the
             # violation (a penalty function, as the paper suggests) keeps the box away
-            problem._clearance.near[:] = -np.inf
-            problem._clearance.tight[:] = -np.inf
+            problem.clearance_constraint.near[:] = -np.inf
+            problem.clearance_constraint.tight[:] = -np.inf
         timer = _Timed()
         try:
             sol = tocopt.solve(problem, settings)
@@ -88,7 +88,7 @@ def main() -> None:
             timer.restore()
         rep = sol.clearance
         rows.append((label, sol, timer.seconds, rep))
-        kind = problem._clearance
+        kind = problem.clearance_constraint
         counts = dict(kind.counts) if kind is not None else {}
         print(f"{label:18s} {sol.status.value:10s} t_f = {sol.t_final:.6f} s  iterations {sol.iterations:3d}"
               f"  wall {sol.wall_time:7.2f} s  per iteration {sol.wall_time / max(sol.iterations, 1):.3f} s"

@@ -103,11 +103,11 @@ def phases(repeat: int) -> None:
 
     def chain_only():
         G = np.empty((20 * S, 16, 16))
-        chain = integration._robot_stage_chain(dyn.K, S, dt, per_block * S)
+        chain = integration.robot_stage_chain(dyn.K, S, dt, per_block * S)
         for k0 in range(0, 20, per_block):
             nb = (min(k0 + per_block, 20) - k0) * S
             chain(D[:, :nb], ks[:, :nb], G[k0 * S : k0 * S + nb])
-        return integration._chain_substeps(G.reshape(20, S, 16, 16), 10)
+        return integration.chain_substeps(G.reshape(20, S, 16, 16), 10)
 
     chain = timed(chain_only, repeat)
     pert = timed(lambda: problem.final_state_jacobian(U, dt, method="perturbation"), max(1, repeat // 3))

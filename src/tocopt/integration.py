@@ -45,6 +45,8 @@ __all__ = [
     "relinearized_final_state_jacobian",
     "costate_gradient",
     "perturbation_linearize",
+    "robot_stage_chain",
+    "chain_substeps",
     "resimulate",
     "MAX_SUBSTEPS",
     "HARD_MAX_SUBSTEPS",
@@ -328,7 +330,7 @@ def robot_linearize(dyn: RobotDynamics, x0, U, dt, S, keep=None):
     ``D[i, t] = [Minv, ddq_dq, ddq_dv]`` (m, 3m), the derivatives of ``a`` with respect to
     ``(tau, q, v)``, and ``W[i, t] = [tau_i, q_i, v_i, a_i]`` (4m,). The friction
     (``d tau / dv = -K``) and the chain rule through the stages are then applied to all
-    substeps of a block at once (:func:`_robot_stage_chain`). A block is about
+    substeps of a block at once (:func:`robot_stage_chain`). A block is about
     ``_STAGE_BLOCK`` substeps (whole intervals), so that ``D``, ``W`` and the chain's
     working arrays are reused while in the L2 cache.
 
@@ -352,7 +354,7 @@ def robot_linearize(dyn: RobotDynamics, x0, U, dt, S, keep=None):
     D = np.empty((4, per_block * S, m, 3 * m))
     nz = n + m + 1
     G = np.empty((T, nz, nz))
-    chain = _robot_stage_chain(K, S, dt, per_block * S)
+    chain = robot_stage_chain(K, S, dt, per_block * S)
     X = np.empty((N + 1, n))
     X[0] = x0
     # One substep, copied into W[:, t] and D[:, t] with one call each. Stage i's row of Y
@@ -441,7 +443,7 @@ def robot_linearize(dyn: RobotDynamics, x0, U, dt, S, keep=None):
             X_sub[k0 * S + 1 : k0 * S + t] = W[0, 1:t, m : 3 * m]
             X_sub[k0 * S + t] = x
         chain(D[:, :t], W[:, :t, 2 * m :], G[k0 * S : k1 * S])
-    A, B, c = _chain_substeps(G.reshape(N, S, nz, nz), n)
+    A, B, c = chain_substeps(G.reshape(N, S, nz, nz), n)
     return X, A, B, c
 
 
@@ -467,7 +469,7 @@ def _aba_derivative_views(data):
 _STAGE_BLOCK = 150
 
 
-def _robot_stage_chain(K, S, dt, b):
+def robot_stage_chain(K, S, dt, b):
     """The exact RK4 substep Jacobians of a robot from Pinocchio's raw ABA derivatives.
 
     Returns ``chain(D, ks, G)`` for blocks of up to ``b`` substeps, its working arrays
@@ -585,10 +587,10 @@ def _chain_stages(fx, fu, ks, N, S, dt):
     np.multiply(acc, h / 6.0, out=G[:, :n])
     G[:, :n] += eye_aug
     G[:, :n, -1] += (w / 6.0) * (ks[:, 0] + 2.0 * (ks[:, 1] + ks[:, 2]) + ks[:, 3])
-    return _chain_substeps(G.reshape(N, S, nz, nz), n)
+    return chain_substeps(G.reshape(N, S, nz, nz), n)
 
 
-def _chain_substeps(G, n):
+def chain_substeps(G, n):
     """Chain the substep Jacobians within each interval, all intervals at once.
 
     ``G`` (N, S, nz, nz) holds each substep's map ``z -> (x+, u, dt)`` with the rows of

@@ -600,6 +600,13 @@ class TimeOptimalProblem:
         self.__dict__.update(state)  # frozen dataclass: no __setattr__
         self.__dict__["_local"] = threading.local()
 
+    @property
+    def clearance_constraint(self):
+        """The clearance constraint built from ``scene``, ``clearance``, ``self_collision``
+        and ``srdf`` (:class:`tocopt.constraints.Clearance`), or None without a scene and
+        without self-collision."""
+        return self._clearance
+
     def constraints(self) -> tuple:
         """The path-constraint kinds this problem enforces (see :mod:`tocopt.constraints`):
         joint ranges and speed limits when ``state_limits`` is on; clearance with a scene

@@ -279,7 +279,7 @@ class Solution:
         ``self_collision``) over a DOP853 re-simulation at 20 samples per interval: a
         :class:`tocopt.constraints.ClearanceReport` (minimum [m], when, which bodies, the
         witness points), or None if the problem has no scene and no self-collision."""
-        kind = getattr(self.problem, "_clearance", None)
+        kind = getattr(self.problem, "clearance_constraint", None)
         if kind is None:
             return None
         from .constraints.clearance import clearance_report

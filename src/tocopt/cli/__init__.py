@@ -417,7 +417,7 @@ def _progress(rec) -> None:
 
 def _solve(args) -> int:
     from .. import solve
-    from ..viz.outputs import lock_folder
+    from ..folder_lock import lock_folder
     from ..settings import SolverSettings
     from ..solution import Status
 

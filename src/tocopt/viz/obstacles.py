@@ -98,7 +98,7 @@ def clearance_profile(solution, kind=None, dense_points: int = 20):
     """(t (k,), minimum distance over the pairs at each t (k,) [m]) of a DOP853
     re-simulation; ``kind`` (a :class:`tocopt.constraints.Clearance`) defaults to the
     problem's own."""
-    kind = kind if kind is not None else solution.problem._clearance
+    kind = kind if kind is not None else solution.problem.clearance_constraint
     _, t, X = solution.problem.resimulate(solution.controls, solution.dt,
                                           dense_points=dense_points, rtol=1e-10, atol=1e-12)
     d = kind.clearance - kind.values(X, exact=True)
