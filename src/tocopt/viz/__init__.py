@@ -23,6 +23,12 @@ result file and a batch run need neither matplotlib nor meshcat.
 """
 
 import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the names' homes, for type checkers and the API reference only
+    from .meshcat_replay import Replay, play, to_html
+    from .outputs import write_outputs
+    from .plots import plot_controls, plot_positions, plot_velocities, save_plots
 
 # Names resolved on first use (PEP 562), so that importing the replay module does not
 # import matplotlib (0.8 s) and the plots do not import meshcat: `tocopt solve` writes
