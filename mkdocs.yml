@@ -2,6 +2,10 @@ site_name: tocopt
 site_description: Time-optimal point-to-point motions for robot arms
 docs_dir: docs
 strict: true
+exclude_docs: |
+  /hooks/
+hooks:
+  - docs/hooks/cli_help.py
 
 theme:
   name: material
@@ -48,3 +52,7 @@ nav:
   - CLI reference: cli.md
   - API reference: api.md
   - Benchmarks: benchmarks.md
+
+validation:
+  anchors: warn
+  unrecognized_links: warn
