@@ -204,7 +204,7 @@ def _build_parser() -> _Parser:
                    help="a folder where the URDF's package:// meshes are found (repeatable; "
                    "default: the URDF's folder)")
     s.add_argument("--scene", metavar="FILE", default=None,
-                   help="obstacles: a YAML or JSON scene file (see README, 'Obstacles')")
+                   help="obstacles: a YAML or JSON scene file (format: docs/guide/obstacles.md)")
     s.add_argument("--clearance", type=float, default=None, metavar="M",
                    help="smallest distance kept to the obstacles (and, with --self-collision, "
                    "between the robot's own bodies) [m] (default 0)")
