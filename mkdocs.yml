@@ -28,6 +28,9 @@ plugins:
         python:
           paths: [src]
           options:
+            extensions:
+              - docs/hooks/sphinx_roles.py:SphinxRoles
+            filters: ["!^_"]
             docstring_style: numpy
             show_source: false
             show_root_heading: true
