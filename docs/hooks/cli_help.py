@@ -21,7 +21,7 @@ _SRC = Path(__file__).resolve().parents[2] / "src"
 
 
 def _help(args: list[str]) -> str:
-    env = dict(os.environ, COLUMNS="92")
+    env = dict(os.environ, COLUMNS="72")  # the width of the page's code column
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(_SRC), env.get("PYTHONPATH")]))
     run = subprocess.run([sys.executable, "-m", "tocopt.cli", *args, "--help"],
                          capture_output=True, text=True, env=env, timeout=120)
