@@ -12,8 +12,8 @@ way) from u = 0, dt = dt_min, default settings. Checked:
   (relative gap ~1.5e-6: the penalty lets tocopt stop ~1e-6 rad short of the goal);
   asserted to 1e-3.
 
-The paper reports 0.56 s; no reading of its tables gives that (see README, "Results
-against the paper"), so this test does not compare with it.
+The paper reports 0.56 s; no reading of its tables gives that (see docs/benchmarks.md,
+"Against the paper"), so this test does not compare with it.
 """
 
 from __future__ import annotations
