@@ -4,7 +4,7 @@ it, so pytest finds the fixtures from every folder; tests import the helpers fro
 Fixtures
 --------
 mk2_urdf : pathlib.Path
-    ``tocopt/robots/mk2.urdf`` (shipped in the package), the Eshed MK2 model of the paper.
+    ``robots/mk2.urdf`` (shipped in the package), the Eshed MK2 model of the paper.
 mk2 : tocopt.Robot
     The MK2 loaded from that URDF (limits and friction from its tags). Session-scoped.
 ur5 : tocopt.Robot

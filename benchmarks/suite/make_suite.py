@@ -11,7 +11,7 @@ files. The problem list is data; it is never edited by hand. Each problem is
 
 Groups:
 
-- ``mk2-random``: rest-to-rest moves of the MK2 (src/tocopt/robots/mk2.urdf), N = 12;
+- ``mk2-random``: rest-to-rest moves of the MK2 (robots/mk2.urdf), N = 12;
 - ``mk2-reading``: the paper's MK2 move (0 -> (90, -90, 90, 0, 0) deg) under the other
   readings of ``shared/mk2.md`` that are model changes: no friction, gravity flipped,
   standard DH (its own URDF), link-5 COM 10 cm along z5 or 5 cm along x5, link-1 Izz
@@ -21,7 +21,7 @@ Groups:
   examples/panda_move.py, N = 10): example-robot-data arms;
 - ``planar2`` / ``planar3``: vertical planar two- and three-link arms (generated URDFs)
   with their damping and with friction 0; ``two-link-nofriction``: the repository's
-  horizontal two-link arm (src/tocopt/robots/two_link.urdf) without friction, N = 20;
+  horizontal two-link arm (robots/two_link.urdf) without friction, N = 20;
 - ``chain``: random 2-6 joint chains drawn like tests/solve/test_properties.py (its
   ``chain_urdf`` writes them; the same ranges of masses, lengths, boxes, axes, damping,
   steps, effort margins, N in 6-10), drawn here with numpy from the seed;
@@ -73,7 +73,7 @@ import tocopt  # noqa: E402
 from suite import make_robot, write_json  # noqa: E402
 from test_properties import LIMIT, chain_urdf  # noqa: E402
 
-MK2 = "src/tocopt/robots/mk2.urdf"
+MK2 = "robots/mk2.urdf"
 MK2_Q0_DEG = [0.0, 0.0, 0.0, 0.0, 0.0]
 MK2_QF_DEG = [90.0, -90.0, 90.0, 0.0, 0.0]
 DT = [0.005, 0.25]
@@ -370,7 +370,7 @@ def main(argv=None) -> int:
                                            note=f"{tag}, no friction"),
                                  3, box, (0.5, 2.0), f"{tag}-nofriction")
     problems += random_moves(
-        rng, base("two-link-nofriction", {"urdf": "src/tocopt/robots/two_link.urdf"}, 20, friction=0.0,
+        rng, base("two-link-nofriction", {"urdf": "robots/two_link.urdf"}, 20, friction=0.0,
                   note="the repository's horizontal two-link arm without friction",
                   dt_bounds=[0.005, 0.15]),
         4, ([-2.5] * 2, [2.5] * 2), (0.5, 2.0), "two-link-nofriction")
@@ -444,7 +444,7 @@ def holdout(seed: int, out: Path = HOLDOUT) -> int:
                                            note=f"{tag}, no friction"),
                                  n[f"{tag}-nofriction"], box, (0.5, 2.0), f"holdout-{tag}-nofriction")
     problems += random_moves(
-        rng, base("two-link-nofriction", {"urdf": "src/tocopt/robots/two_link.urdf"}, 20, friction=0.0,
+        rng, base("two-link-nofriction", {"urdf": "robots/two_link.urdf"}, 20, friction=0.0,
                   note="the repository's horizontal two-link arm without friction",
                   dt_bounds=[0.005, 0.15]),
         n["two-link-nofriction"], ([-2.5] * 2, [2.5] * 2), (0.5, 2.0), "holdout-two-link-nofriction")

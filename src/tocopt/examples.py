@@ -1,15 +1,15 @@
 """The example cases of section 4 of the paper, in machine-readable form.
 
-``EXAMPLES`` maps a case name to the robot's URDF (shipped inside the package, in
-``tocopt/robots``, and found through :mod:`importlib.resources`), the rest-to-rest start and goal configurations [deg], the number of control
-intervals N and the bounds on the interval width dt [s]. :func:`example_problem` turns a
+``EXAMPLES`` maps a case name to the robot's URDF (one of the robots tocopt ships:
+:mod:`tocopt.robot_catalog`), the rest-to-rest start and goal configurations [deg], the
+number of control intervals N and the bounds on the interval width dt [s]. :func:`example_problem` turns a
 case into a :class:`tocopt.TimeOptimalProblem`.
 
-- ``"mk2"``: the 5-DOF Eshed MK2 of Tables 1-3 (readings in ``tocopt/robots/mk2.urdf``), from
+- ``"mk2"``: the 5-DOF Eshed MK2 of Tables 1-3 (readings in ``robots/mk2.urdf``), from
   q = 0 to (90, -90, 90, 0, 0) deg, N = 20, dt in [0.005, 0.25] s. Paper: t_f = 0.56 s.
 - ``"mk2-narrow"``: the same with the paper's narrow dt bounds [0.0275, 0.0285] s (its
   4-minute run).
-- ``"2dof"``: a planar two-link arm (``tocopt/robots/two_link.urdf``; the paper does not print
+- ``"2dof"``: a planar two-link arm (``robots/two_link.urdf``; the paper does not print
   its 2-DOF parameters, the URDF documents the stand-in), from (0, 0) to (90, 0) deg,
   N = 20, dt in [0.005, 0.15] s (the paper's bounds). Paper: t_f = 0.389 s.
 - ``"2dof-narrow"``: the same with the paper's narrow dt bounds [0.0385, 0.04] s (its
@@ -22,55 +22,11 @@ case into a :class:`tocopt.TimeOptimalProblem`.
 
 from __future__ import annotations
 
-import atexit
-import contextlib
-from importlib import resources
-from pathlib import Path
-
 import numpy as np
 
+from .robot_catalog import ROBOTS, ROBOTS_DIR, robot_file
+
 __all__ = ["EXAMPLES", "ROBOTS", "ROBOTS_DIR", "example_problem", "example_robot", "robot_file"]
-
-#: The URDFs shipped inside the package (``tocopt/robots``), by short name. They are
-#: mesh-free (cylinders and boxes), so they need no ``package://`` folders.
-ROBOTS: dict[str, str] = {"mk2": "mk2.urdf", "two_link": "two_link.urdf"}
-
-# Pinocchio reads URDFs by file name. A package installed from a wheel or a checkout is
-# a folder on disk and its resources are plain files; only an import from a zip archive
-# needs them extracted, kept until exit.
-_extracted = contextlib.ExitStack()
-atexit.register(_extracted.close)
-
-
-def robot_file(name: str) -> Path:
-    """The path of a URDF shipped with tocopt.
-
-    Parameters
-    ----------
-    name : str
-        A key of :data:`ROBOTS` (``"mk2"``, ``"two_link"``) or a file name in it
-        (``"mk2.urdf"``).
-
-    Raises
-    ------
-    InputError
-        No such robot ships with tocopt.
-    """
-    from .errors import InputError
-
-    file = ROBOTS.get(name, name)
-    if file not in ROBOTS.values():
-        raise InputError(
-            f"no robot {name!r} ships with tocopt; choose one of {sorted(ROBOTS)}"
-        )
-    resource = resources.files(__package__).joinpath("robots", file)
-    if isinstance(resource, Path):
-        return resource
-    return _extracted.enter_context(resources.as_file(resource))  # pragma: no cover - zip imports
-
-
-#: The folder of the packaged URDFs (``tocopt/robots`` inside the installed package).
-ROBOTS_DIR = robot_file("mk2").parent
 
 EXAMPLES: dict[str, dict] = {
     "mk2": dict(

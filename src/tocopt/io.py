@@ -30,6 +30,7 @@ import numpy as np
 from .atomic import atomic_write
 from .errors import InputError
 from .json_values import plain
+from .robot_catalog import ROBOTS, robot_file
 
 __all__ = [
     "FORMAT",
@@ -162,6 +163,10 @@ def _find_urdf(system: dict, base_dir: Path | None, where: str) -> Path:
         candidates.append(Path(source))
         if base_dir is not None and not Path(source).is_absolute():
             candidates.append(base_dir / source)
+    # a robot tocopt ships, recorded where an older layout or another install kept it
+    shipped = [Path(c).name for c in candidates
+               if Path(c).parent.name == "robots" and Path(c).name in ROBOTS.values()]
+    candidates += [robot_file(name) for name in dict.fromkeys(shipped)]
     for cand in candidates:
         if cand.is_file():
             if source and Path(source).is_file() and Path(source).resolve() == cand.resolve():

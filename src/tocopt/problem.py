@@ -34,6 +34,7 @@ from .integration import (
     resimulate,
 )
 from .json_values import plain
+from .robot_catalog import example_srdf
 
 
 def _available_memory() -> int | None:
@@ -471,7 +472,7 @@ class TimeOptimalProblem:
             else:
                 raise InputError(f"scene must be a tocopt.Scene or a scene file path, got {type(scene).__name__}")
         if srdf is None and self.self_collision:
-            srdf = _example_srdf(robot)
+            srdf = example_srdf(robot)
         kind = Clearance(robot, scene, c, self.self_collision, srdf)
         kind.check_state(q0, "start q0")
         kind.check_state(qf, "goal qf")
@@ -709,15 +710,3 @@ class TimeOptimalProblem:
             convert = f.metadata.get(_AS, plain)
             out[f.metadata.get(_KEY, f.name)] = convert(value)
         return out
-
-
-def _example_srdf(robot):
-    """The SRDF example-robot-data ships next to an example robot's URDF, or None."""
-    from pathlib import Path
-
-    src = str(getattr(robot, "source", ""))
-    if not src.startswith("example-robot-data:") or not robot.urdf_path:
-        return None
-    urdf = Path(robot.urdf_path)
-    cand = urdf.parent.parent / "srdf" / (urdf.stem.replace("_robot", "") + ".srdf")
-    return str(cand) if cand.is_file() else None

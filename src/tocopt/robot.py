@@ -8,7 +8,6 @@ one per workspace.
 
 from __future__ import annotations
 
-import importlib.metadata
 import math
 import os
 import re
@@ -22,38 +21,12 @@ import pinocchio as pin
 
 from ._validate import finite_vector, frozen
 from .errors import InputError
+from .robot_catalog import EXAMPLE_ROBOTS, example_robot_data_root
 
 __all__ = ["Robot", "EXAMPLE_ROBOTS", "MAX_JOINTS"]
 
 # Revolute joints with one degree of freedom and nq == nv: what the dynamics support.
 _REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}
-
-# name -> (package folder, URDF inside it, joints to lock at their neutral value)
-EXAMPLE_ROBOTS: dict[str, tuple[str, str, tuple[str, ...]]] = {
-    "ur3": ("ur_description", "urdf/ur3_robot.urdf", ()),
-    "ur5": ("ur_description", "urdf/ur5_robot.urdf", ()),
-    "ur10": ("ur_description", "urdf/ur10_robot.urdf", ()),
-    "panda": (
-        "panda_description",
-        "urdf/panda.urdf",
-        ("panda_finger_joint1", "panda_finger_joint2"),
-    ),
-}
-
-
-def _example_robot_data_root() -> Path:
-    """The ``robots`` folder that the ``example-robot-data`` wheel installs."""
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError:  # pragma: no cover - a dependency
-        raise InputError(
-            "example-robot-data is not installed: `pip install example-robot-data`"
-        ) from None
-    root = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
-    if not root.is_dir():  # pragma: no cover - depends on the wheel's layout
-        raise InputError(f"example-robot-data's robots folder is missing: {root}")
-    return root
-
 
 def _check_joints(model: pin.Model, source: str) -> None:
     """Refuse what the dynamics do not support, naming the joint."""
@@ -446,7 +419,7 @@ class Robot:
                 f"unknown example robot {name!r}; choose one of {sorted(EXAMPLE_ROBOTS)}"
             )
         folder, rel, locked = EXAMPLE_ROBOTS[key]
-        root = _example_robot_data_root()
+        root = example_robot_data_root()
         urdf = root / folder / rel
         robot = cls.from_urdf(
             urdf,

@@ -19,12 +19,13 @@ from tocopt.examples import EXAMPLES, ROBOTS, ROBOTS_DIR, example_robot, robot_f
 REPO = next(p for p in Path(__file__).resolve().parents if (p / "pyproject.toml").is_file())
 
 
-def test_robot_files_are_package_resources():
-    package = Path(tocopt.__file__).parent
+def test_robot_files_come_from_the_top_level_robots_folder_of_a_checkout():
+    # the tests run on a source checkout (an editable install): the URDFs' source is
+    # robots/ at the top; the wheel test below finds them inside the package
     for name, file in ROBOTS.items():
-        assert robot_file(name) == package / "robots" / file
+        assert robot_file(name) == REPO / "robots" / file
         assert robot_file(file) == robot_file(name) and robot_file(name).is_file()
-    assert ROBOTS_DIR == package / "robots"
+    assert ROBOTS_DIR == REPO / "robots"
     for case in EXAMPLES.values():
         assert case["urdf"] in ROBOTS.values()
     assert example_robot("mk2").urdf_path == str(robot_file("mk2").resolve())

@@ -1,5 +1,5 @@
 """The 2-DOF case of the paper's section 4 on the planar two-link arm of
-``tocopt/robots/two_link.urdf`` (parameters documented there; the paper does not print its own).
+``robots/two_link.urdf`` (parameters documented there; the paper does not print its own).
 
 (0, 0) -> (90, 0) deg rest to rest, N = 20, dt in [0.005, 0.15] s, default settings from
 the paper's start u = 0, dt = dt_min. Checked against:

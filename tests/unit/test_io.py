@@ -51,6 +51,24 @@ def test_round_trip_is_exact(mk2_result, tmp_path):
     assert temp_files(tmp_path) == []
 
 
+def test_a_shipped_robot_recorded_at_its_old_place_still_loads(mk2_result, tmp_path):
+    # result files written before the URDFs moved to the top-level robots/ folder record
+    # .../src/tocopt/robots/mk2.urdf; that path is gone, the shipped robot is found instead
+    data = tio.solution_to_dict(mk2_result)
+    old = "/nowhere/old-checkout/src/tocopt/robots/mk2.urdf"
+    data["problem"]["system"]["urdf_path"] = old
+    data["problem"]["system"]["source"] = old
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(data))
+    back = tocopt.load(path)  # the recorded motion is re-simulated on the found robot
+    _assert_same(mk2_result, back)
+    data["problem"]["system"]["urdf_path"] = data["problem"]["system"]["source"] = (
+        "/nowhere/src/tocopt/robots/not_shipped.urdf")
+    path.write_text(json.dumps(data))
+    with pytest.raises(tocopt.InputError, match="URDF is not found"):
+        tocopt.load(path)
+
+
 @pytest.mark.slow
 def test_round_trip_example_robot_data(tmp_path):
     robot = tocopt.Robot.from_example_robot_data("ur5", friction=0.3)

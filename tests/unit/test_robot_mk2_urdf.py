@@ -1,4 +1,4 @@
-"""``tocopt/robots/mk2.urdf`` against the paper's tables (Tables 1-3, read as in mk2.md).
+"""``robots/mk2.urdf`` against the paper's tables (Tables 1-3, read as in mk2.md).
 
 References used
 ---------------

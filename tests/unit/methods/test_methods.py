@@ -4,7 +4,7 @@ Whole solves (``SolverSettings(method=...)``):
 
 - MK2 (N = 20, the paper's start): Gauss-Newton alone and the switching rule reach the
   same t_f (measured: 0.4574558 s both) within 1e-3.
-- 2-DOF (``tocopt/robots/two_link.urdf``): the switching rule reaches 0.410611 s. Gauss-Newton
+- 2-DOF (``robots/two_link.urdf``): the switching rule reaches 0.410611 s. Gauss-Newton
   alone from the paper's start u = 0, dt = dt_min ends in *another* local optimum,
   0.460366 s (the elbow folds the other way); that it is a genuine local optimum and not a
   stall is checked by SLSQP with the hard terminal constraint started there (it stays, to
