@@ -66,12 +66,10 @@ HOLDOUT_COUNTS = {"mk2-random": 4, "ur5-random": 3, "panda-random": 3, "planar2-
                   "planar2-nofriction": 2, "planar3-friction": 2, "planar3-nofriction": 2,
                   "two-link-nofriction": 2, "chain": 6}
 sys.path.insert(0, str(HERE))
-sys.path.insert(0, str(ROOT / "tests"))  # the property tests' helpers
-sys.path.insert(0, str(ROOT / "tests" / "solve"))  # the property tests' chain writer
 
 import tocopt  # noqa: E402
 from suite import make_robot, write_json  # noqa: E402
-from test_properties import LIMIT, chain_urdf  # noqa: E402
+from tocopt.chain_urdf import LIMIT, chain_urdf  # noqa: E402
 
 MK2 = "robots/mk2.urdf"
 MK2_Q0_DEG = [0.0, 0.0, 0.0, 0.0, 0.0]

@@ -25,7 +25,6 @@
 from __future__ import annotations
 
 import json
-import sys
 
 import numpy as np
 import pytest
@@ -41,15 +40,20 @@ SUITE = ROOT / "benchmarks" / "suite"
 
 
 def _suite_move(pid: str):
-    sys.path.insert(0, str(SUITE))
-    try:
-        from suite import build, load_problems
-    finally:
-        sys.path.remove(str(SUITE))
-    spec = next(p for p in load_problems() if p["id"] == pid)
+    """The suite's move ``pid`` (read from its data, benchmarks/suite/problems.json) as a
+    torque-bounded problem, and its best-known t_f (reference.json)."""
+    spec = next(p for p in json.loads((SUITE / "problems.json").read_text())["problems"]
+                if p["id"] == pid)
+    assert spec.get("gravity") is None and not spec.get("limits")  # the kind of move read here
+    r, friction = spec["robot"], spec.get("friction")
+    robot = (tocopt.Robot.from_example_robot_data(r["example_robot_data"], friction=friction)
+             if "example_robot_data" in r else tocopt.Robot.from_urdf(ROOT / r["urdf"],
+                                                                      friction=friction))
+    problem = tocopt.TimeOptimalProblem(robot, spec["q0"], spec["qf"], N=int(spec["N"]),
+                                        dt_bounds=tuple(spec["dt_bounds"]), state_limits=False)
     best = json.loads((SUITE / "reference.json").read_text())
     best = best.get("problems", best)[pid]["t_final"]
-    return build(spec)[1], best
+    return problem, best
 
 
 @pytest.fixture(scope="module")

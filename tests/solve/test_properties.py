@@ -27,64 +27,9 @@ from hypothesis import strategies as st
 
 import tocopt
 from _status_check import assert_status_consistent
+from tocopt.chain_urdf import LIMIT, chain_urdf, unit_vector
 
 MAX_ITERATIONS = 150
-LIMIT = 2.5  # joint ranges [-LIMIT, LIMIT] rad
-
-
-def _f(x) -> str:
-    """A float as URDF text, exactly (repr of a Python float round-trips)."""
-    return repr(float(x))
-
-
-def _unit(v):
-    v = np.asarray(v, dtype=float)
-    n = np.linalg.norm(v)
-    return v / n if n > 1e-3 else np.array([0.0, 0.0, 1.0])
-
-
-def _perpendicular(axis, hint):
-    """A unit vector perpendicular to ``axis``, near ``hint``."""
-    p = np.asarray(hint, dtype=float) - axis * float(np.dot(axis, hint))
-    if np.linalg.norm(p) < 1e-3:
-        p = np.cross(axis, [1.0, 0.0, 0.0])
-        if np.linalg.norm(p) < 1e-3:
-            p = np.cross(axis, [0.0, 1.0, 0.0])
-    return _unit(p)
-
-
-def chain_urdf(links, efforts) -> str:
-    """URDF text of the chain; ``links`` as drawn by :func:`chains`."""
-    parts = ['<?xml version="1.0"?>', '<robot name="prop_chain">', '<link name="base"/>']
-    parent = "base"
-    previous = np.zeros(3)
-    for i, (link, effort) in enumerate(zip(links, efforts)):
-        name = f"link{i + 1}"
-        axis = link["axis"]
-        # the link extends perpendicular to its joint axis, like an arm's upper arm
-        direction = _perpendicular(axis, link["direction"])
-        com = direction * link["length"] / 2
-        a, b, c = link["box"]
-        mass = link["mass"]
-        ixx, iyy, izz = (mass * (b * b + c * c) / 12, mass * (a * a + c * c) / 12,
-                         mass * (a * a + b * b) / 12)
-        o = previous
-        parts += [
-            f'<joint name="joint{i + 1}" type="revolute"><parent link="{parent}"/>'
-            f'<child link="{name}"/><origin xyz="{_f(o[0])} {_f(o[1])} {_f(o[2])}"/>'
-            f'<axis xyz="{_f(axis[0])} {_f(axis[1])} {_f(axis[2])}"/>'
-            f'<limit effort="{_f(effort)}" lower="{-LIMIT}" upper="{LIMIT}" velocity="100"/>'
-            f'<dynamics damping="{_f(link["damping"])}"/></joint>',
-            f'<link name="{name}"><inertial><origin xyz="{_f(com[0])} {_f(com[1])} {_f(com[2])}"/>'
-            f'<mass value="{_f(mass)}"/><inertia ixx="{_f(ixx)}" ixy="0" ixz="0" iyy="{_f(iyy)}" '
-            f'iyz="0" izz="{_f(izz)}"/></inertial></link>',
-        ]
-        previous = direction * link["length"]
-        parent = name
-    parts.append("</robot>")
-    return "\n".join(parts)
-
-
 floats = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)  # noqa: E731
 vec3 = st.tuples(floats(-1, 1), floats(-1, 1), floats(-1, 1))
 
@@ -99,7 +44,7 @@ def chains(draw):
                 "mass": draw(floats(0.2, 2.0)),
                 "length": draw(floats(0.1, 0.4)),
                 "box": draw(st.tuples(floats(0.05, 0.2), floats(0.05, 0.2), floats(0.05, 0.2))),
-                "axis": _unit(draw(vec3)),
+                "axis": unit_vector(draw(vec3)),
                 "direction": draw(vec3),
                 "damping": draw(floats(0.1, 1.0)),
             }

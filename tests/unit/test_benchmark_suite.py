@@ -7,15 +7,16 @@
 - the MK2 read with standard DH (``mk2_standard_dh.urdf``) has the forward kinematics of
   the standard-DH product RotZ(q) TransX(a) RotX(alpha), computed here with numpy;
 - the other MK2 readings change exactly what they say: link 1's inertia about the joint
-  axis is 0.333 kg m^2, link 3's x and z moments are swapped, link 5's COM is moved;
-- the side-by-side comparator (``compare.py``) counts a difference in status, iterations
-  or t_f but not in CPU time, and its totals count "within 0.1 %" as the runner does.
+  axis is 0.333 kg m^2, link 3's x and z moments are swapped, link 5's COM is moved.
+
+The suite's scripts (compare.py, portfolio.py, make_suite.py) are tested beside them, in
+``benchmarks/suite/test_suite_tools.py``: the tests and the benchmarks import nothing from
+each other.
 """
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -134,87 +135,3 @@ def test_mk2_reading_urdfs_change_what_they_say():
             assert np.allclose(variant.jointPlacements[j].homogeneous,
                                base.jointPlacements[j].homogeneous)
             assert variant.inertias[j].mass == base.inertias[j].mass
-
-
-def test_compare_reports_what_differs_and_counts_within_as_the_runner_does():
-    import sys
-
-    sys.path.insert(0, str(SUITE))
-    try:
-        from compare import _differs, _totals
-    finally:
-        sys.path.remove(str(SUITE))
-    a = dict(status="converged", iterations=30, t_final=0.3, cpu=1.0)
-    assert not _differs(a, dict(a, t_final=0.3 * (1 + 1e-7), cpu=2.0))  # CPU is not a result
-    assert _differs(a, dict(a, t_final=0.3 * (1 + 1e-5)))
-    assert _differs(a, dict(a, iterations=31))
-    assert _differs(a, dict(a, status="stalled"))
-    assert _differs(a, dict(a, t_final=float("nan")))
-    ref = {"p": {"t_final": 0.3}, "q": {"t_final": 0.2}, "r": {"t_final": 0.5}}
-    rows = {"p": dict(a, t_final=0.3 * (1 + 0.9e-3)),  # within 0.1 %
-            "q": dict(a, t_final=0.2 * (1 + 1.1e-3)),  # a local optimum
-            "r": dict(a, status="max_iterations", iterations=500, t_final=0.4)}
-    t = _totals(rows, ref)
-    assert (t["converged"], t["within"], t["at_limit"]) == (2, 1, 1)
-    assert t["iterations_median"] == 30 and t["cpu_total"] == 3.0
-
-
-def test_a_fresh_draw_goes_to_its_own_folder(tmp_path):
-    """``make_suite.py --holdout --seed S --out DIR`` writes the set and its chains to DIR
-    (``problem_set(..., DIR)`` finds it); with the holdout's seed it draws the committed
-    holdout's moves, so another seed is the same kind of check on moves nobody ran."""
-    import subprocess
-    import sys
-
-    out = tmp_path / "draw"
-    committed = {f: f.read_bytes() for f in (SUITE / "holdout").rglob("*") if f.is_file()}
-    subprocess.run([sys.executable, str(SUITE / "make_suite.py"), "--holdout", "--seed", "2028",
-                    "--out", str(out)], check=True, capture_output=True, cwd=ROOT)
-    drawn = json.loads((out / "problems.json").read_text())["problems"]
-    assert [(p["id"], p["q0"], p["qf"], p["N"]) for p in drawn] == \
-        [(p["id"], p["q0"], p["qf"], p["N"]) for p in HOLDOUT]
-    chains = [p for p in drawn if p["group"] == "chain"]
-    assert chains and all(Path(p["robot"]["urdf"]).parent == out / "robots" for p in chains)
-    assert {f: f.read_bytes() for f in committed} == committed  # the holdout untouched
-    sys.path.insert(0, str(SUITE))
-    try:
-        from suite import build, load_problems, problem_set
-
-        problems, reference = problem_set(False, out)
-        assert (problems, reference) == (out / "problems.json", out / "reference.json")
-        _robot, problem, _qb, _vl = build(load_problems(problems)[-1])
-        assert problem.robot.nq == len(chains[-1]["q0"])
-    finally:
-        sys.path.remove(str(SUITE))
-
-
-def test_portfolio_keeps_the_best_converged_member_and_sums_its_cost():
-    """``portfolio.py``'s table: a problem counts for a portfolio when some member
-    converged within 0.1 % (a start below the best-known counts; one that did not
-    converge does not, however low its t_f), and the portfolio's CPU is its members'."""
-    import sys
-
-    sys.path.insert(0, str(SUITE))
-    try:
-        from portfolio import DEFAULT, portfolio_figures
-    finally:
-        sys.path.remove(str(SUITE))
-    refs = {"p": {"t_final": 1.0}, "q": {"t_final": 2.0}}
-
-    def row(t, status="converged", cpu=1.0):
-        return dict(t_final=t, status=status, cpu=cpu)
-
-    rows = {("p", DEFAULT): row(1.05, cpu=2.0), ("q", DEFAULT): row(2.0, cpu=4.0),
-            ("p", "a"): row(1.0005, cpu=1.0), ("q", "a"): row(2.1, cpu=1.0),
-            ("p", "b"): row(0.9, status="max_iterations", cpu=3.0),
-            ("q", "b"): row(1.999, cpu=2.0)}
-    ipopt = {"p": 10.0, "q": 20.0}
-    a = portfolio_figures(rows, ("a",), ["p", "q"], refs, ipopt)
-    assert (a["within"], a["n"], a["cpu_total"]) == (1, 2, 2.0)
-    b = portfolio_figures(rows, ("b",), ["p", "q"], refs, ipopt)
-    assert b["within"] == 1  # p's 0.9 s did not converge
-    ab = portfolio_figures(rows, ("a", "b"), ["p", "q"], refs, ipopt)
-    assert (ab["within"], ab["cpu_total"]) == (2, 7.0)
-    # per problem: (1 + 3) / 2 and (1 + 2) / 4 of the default; 4 / 10 and 3 / 20 of IPOPT
-    assert ab["ratio_default_median"] == pytest.approx(np.median([2.0, 0.75]))
-    assert ab["ratio_ipopt_median"] == pytest.approx(np.median([0.4, 0.15]))
