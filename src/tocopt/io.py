@@ -130,6 +130,8 @@ def solution_to_dict(solution) -> dict:
                 "starts": [rec.to_dict() for rec in solution.starts],
                 "clearance": None if getattr(solution, "clearance", None) is None
                 else solution.clearance.to_dict(),
+                "gains": None if getattr(solution, "gains", None) is None
+                else solution.gains.to_dict(),
             },
         }
     )
@@ -317,6 +319,7 @@ def _solution_from_dict(data: Any, *, where: str, base_dir, check: bool):
     from .problem import TimeOptimalProblem
     from .constraints.report import LimitsReport
     from .solution import FinalStateError, IterationRecord, Solution, StartRecord, Status
+    from .execution.feedback import Gains
 
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise InputError(
@@ -353,9 +356,14 @@ def _solution_from_dict(data: Any, *, where: str, base_dir, check: bool):
         uu = _array(data, "problem.u_upper", (m,), where)
         dtb = _array(data, "problem.dt_bounds", (2,), where)
         integ = integ_value
+        # files written before the torque margin: planned bounds = the given ones
+        margin = pd.get("torque_margin", 0.0)
+        if margin:
+            ul = _array(data, "problem.u_lower_physical", (m,), where)
+            uu = _array(data, "problem.u_upper_physical", (m,), where)
         problem = TimeOptimalProblem.from_states(
             robot, x0, xf, N, (float(dtb[0]), float(dtb[1])),
-            control_bounds=(ul, uu),
+            control_bounds=(ul, uu), torque_margin=margin,
             integrator=Integrator(**integ),
             jacobians=pd.get("jacobians", "analytic"),
             check_feasibility=False,
@@ -404,6 +412,9 @@ def _solution_from_dict(data: Any, *, where: str, base_dir, check: bool):
             initial_guess=dict(_get(data, "initial_guess", where)),
             limits=None if res.get("limits") is None else LimitsReport.from_dict(res["limits"]),
             starts=tuple(StartRecord.from_dict(r) for r in res.get("starts", ())),
+            # files written before gains were saved hold none
+            gains=None if res.get("gains") is None else Gains.from_dict(
+                res["gains"], N, m, n, f"{where}: 'result.gains'"),
         )
     except KeyError as exc:
         raise InputError(f"{where}: not a complete tocopt result: 'result.{exc.args[0]}' is missing") from None

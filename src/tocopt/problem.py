@@ -208,6 +208,13 @@ class TimeOptimalProblem:
         An SRDF whose ``<disable_collisions>`` pairs are left out of the self-collision
         pairs. For ``Robot.from_example_robot_data`` arms the SRDF shipped with
         example-robot-data is used when none is given.
+    torque_margin : float
+        Share of the torque range kept back for a feedback controller, in [0, 1)
+        (default 0): the motion is planned within bounds shrunk about their midpoint to
+        ``1 - torque_margin`` of their width (for the symmetric bounds of a URDF, each
+        bound times ``1 - torque_margin``). ``u_lower``, ``u_upper`` are the planned
+        bounds; ``u_lower_physical``, ``u_upper_physical`` those given (the robot's, or
+        ``control_bounds``).
 
     Raises
     ------
@@ -237,10 +244,13 @@ class TimeOptimalProblem:
     self_collision: bool = False
     srdf: Any = field(default=None, metadata={
         _AS: lambda srdf: None if srdf is None else os.fspath(srdf)})
+    torque_margin: float = 0.0
     x0: np.ndarray = field(init=False, repr=False)
     xf: np.ndarray = field(init=False, repr=False)
     u_lower: np.ndarray = field(init=False, repr=False)
     u_upper: np.ndarray = field(init=False, repr=False)
+    u_lower_physical: np.ndarray = field(init=False, repr=False)
+    u_upper_physical: np.ndarray = field(init=False, repr=False)
     stiffness: float = field(init=False, repr=False, metadata={
         _SKIP: "computed from the system and the boundary states"})
     _local: threading.local = field(init=False, repr=False, compare=False, metadata={
@@ -304,6 +314,11 @@ class TimeOptimalProblem:
         if bad:
             listing = ", ".join(f"'{names[i]}' [{ul[i]:g}, {uu[i]:g}]" for i in bad)
             raise InputError(f"control bounds need lower < upper; {listing}")
+        set_("u_lower_physical", frozen(ul))
+        set_("u_upper_physical", frozen(uu))
+        margin = self._check_margin(self.torque_margin)
+        set_("torque_margin", margin)
+        ul, uu = planned_bounds(ul, uu, margin)
 
         if self.state_limits is None:
             set_("state_limits", False)
@@ -474,6 +489,18 @@ class TimeOptimalProblem:
         kind.check_state(q0, "start q0")
         kind.check_state(qf, "goal qf")
         return kind
+
+    @staticmethod
+    def _check_margin(value) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise InputError(f"torque_margin must be a number in [0, 1), got {value!r}")
+        margin = float(value)
+        if not (0.0 <= margin < 1.0):
+            raise InputError(
+                f"torque_margin must be in [0, 1) (the share of the torque range kept for "
+                f"feedback, e.g. 0.1), got {value!r}"
+            )
+        return margin
 
     @staticmethod
     def _check_state_limits(robot, q0, qf, v0, vf) -> None:
@@ -700,6 +727,17 @@ class TimeOptimalProblem:
             convert = f.metadata.get(_AS, _json_ready)
             out[f.metadata.get(_KEY, f.name)] = convert(value)
         return out
+
+
+def planned_bounds(lower, upper, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Torque bounds [N m] shrunk about their midpoint to ``1 - margin`` of their width
+    (shapes (m,)); ``margin`` in [0, 1)."""
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    if margin == 0.0:
+        return lower.copy(), upper.copy()
+    mid, half = 0.5 * (lower + upper), 0.5 * (upper - lower) * (1.0 - margin)
+    return mid - half, mid + half
 
 
 def _json_ready(value):

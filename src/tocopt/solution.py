@@ -227,6 +227,8 @@ class Solution:
         converged start with the smallest t_f (else the one nearest the goal).
         ``iterations``, ``history``, ``rollouts``, ``linearizations`` and ``qp_counts``
         are that start's run; ``wall_time`` is the whole solve, every start included.
+    gains : tocopt.execution.feedback.Gains or None
+        Feedback gains saved with the motion (:meth:`with_gains`), else None.
     """
 
     problem: Any
@@ -250,6 +252,7 @@ class Solution:
     #: them (``tocopt.constraints.solution_limits(sol)`` measures them anyway)
     limits: Any = None
     starts: tuple = ()
+    gains: Any = None
 
     @property
     def starts_run(self) -> int:
@@ -366,6 +369,30 @@ class Solution:
         return "\njoint limits (DOP853, 20 samples per interval):\n" + "\n".join(self.limits.lines())
 
     # ------------------------------------------------------------------ user side
+    def sample(self, rate_hz: float):
+        """The motion at a controller's rate ``rate_hz`` [Hz], re-simulated with DOP853:
+        ``t, q, v, a, tau = solution.sample(1000)`` (see
+        :func:`tocopt.execution.sampling.sample`)."""
+        from .execution.sampling import sample
+
+        return sample(self, rate_hz)
+
+    def feedback_gains(self, Q=None, R=None, Q_final=None) -> np.ndarray:
+        """Time-varying LQR gains K_k, shape (N, m, n), for ``u = u*_k + K_k (x - x*_k)``
+        at the knots (see :func:`tocopt.execution.feedback.feedback_gains`)."""
+        from .execution.feedback import feedback_gains
+
+        return feedback_gains(self, Q=Q, R=R, Q_final=Q_final)
+
+    def with_gains(self, Q=None, R=None, Q_final=None) -> "Solution":
+        """A copy of this solution holding its feedback gains and their weights (saved with
+        it by :meth:`save`); the weights as in :meth:`feedback_gains`."""
+        from dataclasses import replace
+
+        from .execution.feedback import gains_for
+
+        return replace(self, gains=gains_for(self.problem, self.controls, self.dt, Q, R, Q_final))
+
     def save(self, path) -> "Path":
         """Write this solution to a JSON result file, atomically (see :func:`tocopt.io.save`).
 

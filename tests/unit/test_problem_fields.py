@@ -48,6 +48,7 @@ def _other_values(problem):
         "self_collision": True,
         "srdf": str(Path(tocopt.Robot.from_example_robot_data("ur5").urdf_path).parents[1]
                     / "srdf" / "ur5.srdf"),
+        "torque_margin": 0.1,
     }
 
 
@@ -105,4 +106,8 @@ def test_description_round_trips_through_a_result_file(base, tmp_path):
         np.testing.assert_array_equal(getattr(back.problem, name), getattr(changed, name))
     # the resolved inputs: q0/v0 and qf/vf are x0 and xf, the control bounds u_lower/upper
     np.testing.assert_array_equal(back.problem.x0, np.r_[np.full(5, 0.01), np.full(5, 0.02)])
-    np.testing.assert_array_equal(back.problem.u_upper, 0.8 * base.u_upper)
+    np.testing.assert_array_equal(back.problem.u_upper_physical, 0.8 * base.u_upper)
+    # planned within the 10 % margin: the range [-0.9 ub, 0.8 ub] shrunk about its middle
+    mid, half = -0.05 * base.u_upper, 0.85 * base.u_upper * 0.9
+    np.testing.assert_allclose(back.problem.u_upper, mid + half, rtol=1e-15)
+    np.testing.assert_allclose(back.problem.u_lower, mid - half, rtol=1e-15)

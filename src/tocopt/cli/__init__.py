@@ -197,6 +197,9 @@ def _build_parser() -> _Parser:
                    help="also resume an abandoned start whose t_f was more than R (relative) "
                    "under the best converged one's, the better kept (default 0.01; 0: only "
                    "when no start converged)")
+    s.add_argument("--torque-margin", type=float, default=None, metavar="S",
+                   help="share of each joint's torque range kept for feedback, in [0, 1): "
+                   "plan within the bounds shrunk to 1 - S of their width (default 0)")
     s.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default results/<example> or results/<robot name>)")
     s.add_argument("--no-replay", action="store_true", help="do not write replay.html")
@@ -313,6 +316,8 @@ def _setup(args) -> tuple:
         raise _UsageError("--clearance needs --scene FILE or --self-collision")
     if srdf is not None and not self_collision:
         raise _UsageError("--srdf is read with --self-collision only")
+    if getattr(args, "torque_margin", None):
+        problem = problem.replace(torque_margin=args.torque_margin)
     if scene is not None or self_collision:
         problem = problem.replace(scene=scene, clearance=0.0 if clearance is None else clearance,
                                   self_collision=self_collision, srdf=srdf)
@@ -488,6 +493,7 @@ def _solve_locked(args, problem, settings, out, signals, solve, Status) -> int:
     say(
         f"tocopt: solving {robot.name} ({robot.nq} joints, from {robot.source}), N = {problem.N}, "
         f"dt in [{problem.dt_bounds[0]:g}, {problem.dt_bounds[1]:g}] s, preset {args.preset}"
+        + (f", torque margin {problem.torque_margin:g}" if problem.torque_margin else "")
     )
     try:
         solution = solve(problem, settings)

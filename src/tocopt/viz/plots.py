@@ -95,22 +95,32 @@ def plot_controls(solution, *, figsize: tuple[float, float] | None = None) -> Fi
     -------
     matplotlib.figure.Figure
         Axes ``fig.axes[i]`` for joint i: the step line ``u_i(t)`` [N m] over ``[0, t_f]`` [s]
-        and two dashed horizontal lines at the lower and upper torque bounds.
+        and two dashed horizontal lines at the lower and upper torque bounds; with a
+        torque margin these are the planned bounds, and two dotted lines mark the
+        physical ones.
     """
     U = np.asarray(solution.controls)
     N, m = U.shape
     edges = solution.times
     lo, hi = solution.problem.u_lower, solution.problem.u_upper
+    # with a torque margin the plan stays inside the physical bounds: draw both
+    plo = getattr(solution.problem, "u_lower_physical", lo)
+    phi = getattr(solution.problem, "u_upper_physical", hi)
+    margin = bool(getattr(solution.problem, "torque_margin", 0.0))
     labels = _labels(solution)
     fig = Figure(figsize=figsize or (7.5, 1.5 + 1.35 * m), layout="constrained")
     axes = fig.subplots(m, 1, sharex=True, squeeze=False)[:, 0]
     for i, ax in enumerate(axes):
         color = f"C{i % 10}"
         ax.stairs(U[:, i], edges, baseline=None, color=color, linewidth=1.8, label="u")
-        ax.axhline(lo[i], color="0.35", linestyle="--", linewidth=1.0, label="bounds")
+        ax.axhline(lo[i], color="0.35", linestyle="--", linewidth=1.0,
+                   label="planned bounds" if margin else "bounds")
         ax.axhline(hi[i], color="0.35", linestyle="--", linewidth=1.0)
-        span = hi[i] - lo[i]
-        ax.set_ylim(lo[i] - 0.12 * span, hi[i] + 0.12 * span)
+        if margin:
+            ax.axhline(plo[i], color="C3", linestyle=":", linewidth=1.2, label="physical bounds")
+            ax.axhline(phi[i], color="C3", linestyle=":", linewidth=1.2)
+        span = phi[i] - plo[i]
+        ax.set_ylim(plo[i] - 0.12 * span, phi[i] + 0.12 * span)
         ax.set_ylabel("[N m]")
         ax.set_title(labels[i], fontsize="small", loc="left")
         ax.grid(True, alpha=0.3)
