@@ -13,6 +13,8 @@ The public names::
     tocopt.solve                 the optimiser
     tocopt.solve_many            many problems at once on Dask (tocopt.batch)
     tocopt.Scene                 obstacles (boxes, spheres, cylinders, meshes...) for clearance
+    tocopt.robustness            the motion on perturbed models, open loop and with feedback
+    Solution.sample              the motion at a controller's rate (tocopt.execution)
     tocopt.InputError            raised for bad input, before any work
 """
 
@@ -35,6 +37,9 @@ from .settings import (
 from .solution import FinalStateError, IterationRecord, Solution, StartRecord, Status
 from .solver import solve
 from .batch import solve_many  # Dask is imported only when it is called
+from .execution.feedback import Gains
+from .execution.robustness import RobustnessReport, robustness
+from .execution.sampling import Samples
 
 __all__ = [
     "Robot",
@@ -65,6 +70,10 @@ __all__ = [
     "InputError",
     "InfeasibleProblemError",
     "load",
+    "robustness",
+    "RobustnessReport",
+    "Samples",
+    "Gains",
 ]
 
 from ._version import __version__  # noqa: E402

@@ -377,21 +377,23 @@ class Solution:
 
         return sample(self, rate_hz)
 
-    def feedback_gains(self, Q=None, R=None, Q_final=None) -> np.ndarray:
-        """Time-varying LQR gains K_k, shape (N, m, n), for ``u = u*_k + K_k (x - x*_k)``
-        at the knots (see :func:`tocopt.execution.feedback.feedback_gains`)."""
+    def feedback_gains(self, Q=None, R=None, Q_final=None, substeps: int = 1) -> np.ndarray:
+        """Time-varying LQR gains K_k, shape (N substeps, m, n), for
+        ``u = u*_k + K_k (x - x*_k)`` at the knots (see
+        :func:`tocopt.execution.feedback.feedback_gains`)."""
         from .execution.feedback import feedback_gains
 
-        return feedback_gains(self, Q=Q, R=R, Q_final=Q_final)
+        return feedback_gains(self, Q=Q, R=R, Q_final=Q_final, substeps=substeps)
 
-    def with_gains(self, Q=None, R=None, Q_final=None) -> "Solution":
+    def with_gains(self, Q=None, R=None, Q_final=None, substeps: int = 1) -> "Solution":
         """A copy of this solution holding its feedback gains and their weights (saved with
         it by :meth:`save`); the weights as in :meth:`feedback_gains`."""
         from dataclasses import replace
 
         from .execution.feedback import gains_for
 
-        return replace(self, gains=gains_for(self.problem, self.controls, self.dt, Q, R, Q_final))
+        return replace(self, gains=gains_for(self.problem, self.controls, self.dt, Q, R, Q_final,
+                                             substeps))
 
     def save(self, path) -> "Path":
         """Write this solution to a JSON result file, atomically (see :func:`tocopt.io.save`).

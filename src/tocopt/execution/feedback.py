@@ -12,7 +12,10 @@ is solved by the backward Riccati recursion. The feedback law is then
     u_k = u*_k + K_k (x_k - x*_k),
 
 held on interval k like the planned torque, with ``x*_k`` the planned state at the
-switch ``t_k = k dt``. The torque it adds is the share of the torque range that a
+switch ``t_k = k dt``. With ``substeps = s > 1`` the feedback runs s times per control
+interval (a controller faster than the plan's switches): the same motion on the grid of
+``N s`` intervals of width ``dt / s``, each planned torque held on s of them, is
+linearised and the gains are those of that grid, ``K_j`` held on ``[j dt/s, (j+1) dt/s)``. The torque it adds is the share of the torque range that a
 ``torque_margin`` keeps free.
 
 Default weights (Bryson's rule, each entry one over the square of an acceptable size):
@@ -57,22 +60,28 @@ class Gains:
         Torque weight.
     Q_final : ndarray, shape (n, n)
         State weight at the end.
+    substeps : int
+        Feedback updates per control interval; ``K`` then has ``N substeps`` rows.
     """
 
     K: np.ndarray
     Q: np.ndarray
     R: np.ndarray
     Q_final: np.ndarray
+    substeps: int = 1
 
     def to_dict(self) -> dict:
         return {"K": self.K.tolist(), "Q": self.Q.tolist(), "R": self.R.tolist(),
-                "Q_final": self.Q_final.tolist()}
+                "Q_final": self.Q_final.tolist(), "substeps": self.substeps}
 
     @classmethod
     def from_dict(cls, d: dict, N: int, m: int, n: int, where: str = "gains") -> "Gains":
         """Gains from :meth:`to_dict`'s output, shapes checked (:class:`InputError`)."""
-        out = {}
-        for key, shape in (("K", (N, m, n)), ("Q", (n, n)), ("R", (m, m)), ("Q_final", (n, n))):
+        s = d.get("substeps", 1) if isinstance(d, dict) else None
+        if isinstance(s, bool) or not isinstance(s, int) or s < 1:
+            raise InputError(f"{where}: 'substeps' must be a whole number >= 1, got {s!r}")
+        out = {"substeps": s}
+        for key, shape in (("K", (N * s, m, n)), ("Q", (n, n)), ("R", (m, m)), ("Q_final", (n, n))):
             try:
                 arr = np.array(d[key], dtype=float)
             except (KeyError, TypeError, ValueError):
@@ -151,21 +160,35 @@ def _weight(value, size: int, name: str, definite: bool) -> np.ndarray:
     return W
 
 
-def gains_for(problem, controls, dt, Q=None, R=None, Q_final=None) -> Gains:
+def fine_grid(problem, controls, dt, substeps: int):
+    """The same motion on ``substeps`` times as many intervals: (problem, controls
+    (N s, m), dt / s)."""
+    if substeps == 1:
+        return problem, np.asarray(controls, dtype=float), float(dt)
+    h = float(dt) / substeps
+    fine = problem.replace(N=problem.N * substeps, dt_bounds=(h, h))
+    return fine, np.repeat(np.asarray(controls, dtype=float), substeps, axis=0), h
+
+
+def gains_for(problem, controls, dt, Q=None, R=None, Q_final=None, substeps: int = 1) -> Gains:
     """:class:`Gains` along the motion of ``controls`` (N, m) [N m] at interval width ``dt``
-    [s]; weights default to :func:`default_weights` (a matrix or its diagonal each)."""
+    [s]; weights default to :func:`default_weights` (a matrix or its diagonal each);
+    ``substeps`` feedback updates per interval."""
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or not 1 <= substeps <= 10_000:
+        raise InputError(f"substeps must be a whole number from 1 to 10000, got {substeps!r}")
     n, m = problem.n, problem.m
     Qd, Rd, Qfd = default_weights(problem) if problem.is_robot else (np.eye(n), np.eye(m), np.eye(n))
     Qw = Qd if Q is None else _weight(Q, n, "Q", definite=False)
     Rw = Rd if R is None else _weight(R, m, "R", definite=True)
     Qf = (Qfd if Q is None else FINAL_WEIGHT * Qw) if Q_final is None else _weight(
         Q_final, n, "Q_final", definite=False)
-    lin = problem.linearize(controls, dt)
+    fine, U, h = fine_grid(problem, controls, dt, int(substeps))
+    lin = fine.linearize(U, h)
     K, _ = riccati_gains(lin.A, lin.B, Qw, Rw, Qf)
-    return Gains(K, Qw, Rw, Qf)
+    return Gains(K, Qw, Rw, Qf, int(substeps))
 
 
-def feedback_gains(solution, Q=None, R=None, Q_final=None) -> np.ndarray:
+def feedback_gains(solution, Q=None, R=None, Q_final=None, substeps: int = 1) -> np.ndarray:
     """Time-varying LQR gains along a solution, shape (N, m, n).
 
     Parameters
@@ -179,15 +202,17 @@ def feedback_gains(solution, Q=None, R=None, Q_final=None) -> np.ndarray:
         ``h_i`` half the width of joint i's physical torque range.
     Q_final : array_like, shape (n, n) or (n,), optional
         State weight at t_f; default ``100 Q``.
+    substeps : int
+        Feedback updates per control interval (default 1: at the switches only).
 
     Returns
     -------
-    ndarray, shape (N, m, n)
-        ``K[k]`` for ``u_k = u*_k + K[k] (x_k - x*_k)`` on interval k, x = [q, v].
+    ndarray, shape (N substeps, m, n)
+        ``K[j]`` for ``u_j = u*_j + K[j] (x_j - x*_j)`` on (sub-)interval j, x = [q, v].
 
     Raises
     ------
     InputError
         A weight of the wrong shape, not symmetric or not (semi-)definite.
     """
-    return gains_for(solution.problem, solution.controls, solution.dt, Q, R, Q_final).K
+    return gains_for(solution.problem, solution.controls, solution.dt, Q, R, Q_final, substeps).K
