@@ -19,10 +19,10 @@ def test_each_switch_is_one_sample_at_its_own_time(mk2_result, sampled):
     assert np.all(np.diff(t) > 0)
     assert t[0] == 0.0 and t[-1] == N * dt
     np.testing.assert_array_equal(t[sampled.knots], dt * np.arange(N + 1))
-    # every 1 ms tick is a sample, or lies within a microsecond of a switch
+    # every 1 ms tick is a sample, or lies within 2 us (SNAP of a period) of a switch
     ticks = np.arange(int(N * dt * 1000) + 1) / 1000.0
     gap = np.min(np.abs(ticks[:, None] - t[None, :]), axis=1)
-    assert np.all(gap < 1e-15 + 1e-9)
+    assert np.all(gap < 1e-15 + 2e-6)
 
 
 def test_switch_states_are_the_checks_and_agree_with_the_knots(mk2_result, sampled):

@@ -5,11 +5,13 @@
     tocopt solve ROBOT --q0 A B ... --qf A B ... [--deg] [-N 20] [--dt-bounds MIN MAX]
                  [--preset default|paper] [--friction K] [--starts K|NAME ...]
                  [--restarts NAME ...|none] [--workers K] [--abandon-after K] [--second-opinion K]
-                 [--resume-below R] [--out DIR] [--no-replay]
+                 [--resume-below R] [--torque-margin S] [--out DIR] [--no-replay]
     tocopt solve --example mk2|2dof|mk2-narrow|2dof-narrow [-N ...] [--out DIR]
     tocopt replay RESULT.json [--html FILE]
     tocopt batch TASKS --robot R --out DIR [--scheduler ADDR] [--workers K]
     tocopt map ROBOT --joints 1 2 [--grid 15] [--out DIR]
+    tocopt export RESULT --rate HZ --format csv|parquet|ros [--with-gains] [--force] --out PATH
+    tocopt robustness RESULT [--samples 100] [--mass-error 0.05] [--friction-error 0.2] [--out DIR]
 
 ``batch`` and ``map`` are described in :mod:`tocopt.cli.batch`.
 
@@ -147,7 +149,7 @@ def _build_parser() -> _Parser:
         "piecewise-constant torques.",
     )
     parser.add_argument("--version", action="version", version=f"tocopt {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="{solve,replay,batch,map}", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="{solve,replay,batch,map,export,robustness}", parser_class=_Parser)
 
     s = sub.add_parser("solve", help="solve a time-optimal rest-to-rest motion and write the results")
     s.add_argument("robot", nargs="?", metavar="ROBOT",
@@ -230,8 +232,11 @@ def _build_parser() -> _Parser:
                    "ssh -L")
 
     from .batch import add_parsers
+    from . import export, robustness
 
     add_parsers(sub)
+    export.add_parsers(sub)
+    robustness.add_parsers(sub)
     return parser
 
 
@@ -612,6 +617,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from .batch import run
 
             return run(args, _UsageError, load_robot=_load_robot, numbers=_numbers)
+        if args.command in ("export", "robustness"):
+            from importlib import import_module
+
+            return import_module(f".{args.command}", __name__).run(args)
         return _replay(args)
     except (_UsageError, InputError) as exc:
         message = " ".join(str(exc).split())  # one line, whatever the message holds

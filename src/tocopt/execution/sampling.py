@@ -26,8 +26,9 @@ __all__ = ["Samples", "sample_times", "sample", "check_rate", "MAX_RATE_HZ", "SN
 MAX_RATE_HZ = 1.0e6
 
 #: A clock sample closer than this share of the sample period to a control switch is
-#: taken at the switch itself, so that no two samples lie a rounding error apart.
-SNAP = 1e-6
+#: taken at the switch itself, so that no two samples lie a rounding error apart (at
+#: 1 MHz they stay more than 1 ns apart: distinct in a ROS time_from_start).
+SNAP = 2e-3
 
 # the solver's check tolerances, for solutions whose settings do not record them
 _CHECK_RTOL, _CHECK_ATOL = 1e-10, 1e-12
