@@ -72,3 +72,51 @@ def test_solve_with_a_torque_margin_plans_inside_and_costs_time(mk2_result, tmp_
     assert np.all(np.abs(sol.controls) <= p.u_upper * (1 + 1e-12))
     assert np.any(np.isclose(np.abs(sol.controls), p.u_upper, rtol=1e-6))  # it uses them
     assert sol.t_final > mk2_result.t_final  # less torque, a slower motion
+
+
+def _state(pid: int):
+    """(parent pid, state letter) of a process from /proc, or None if it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return int(fields[1]), fields[0]
+
+
+def _running(pid: int) -> bool:
+    st = _state(pid)
+    return st is not None and st[1] != "Z"
+
+
+def _children(pid: int) -> list[int]:
+    import os
+
+    return [int(e) for e in os.listdir("/proc") if e.isdigit()
+            and (_state(int(e)) or (None,))[0] == pid and _running(int(e))]
+
+
+@pytest.mark.skipif(not __import__("os").path.isdir("/proc"), reason="reads /proc (Linux)")
+def test_the_worker_processes_end_with_their_parent(result_file):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    code = ("import tocopt; s = tocopt.load(%r); "
+            "tocopt.robustness(s, samples=400, workers=2)" % str(result_file))
+    proc = subprocess.Popen([sys.executable, "-c", code], env=dict(os.environ))
+    try:
+        deadline = time.monotonic() + 120
+        while len(_children(proc.pid)) < 2 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        workers = _children(proc.pid)
+        assert len(workers) >= 2, "the workers did not start"
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)  # no chance to clean up: the workers must go alone
+        proc.wait()
+    deadline = time.monotonic() + 10
+    while any(map(_running, workers)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(map(_running, workers))

@@ -63,9 +63,6 @@ class Samples:
     def __iter__(self):
         return iter((self.t, self.q, self.v, self.a, self.tau))
 
-    def __len__(self) -> int:
-        return 5
-
     @property
     def interval(self) -> np.ndarray:
         """The control interval k of each sample, shape (K,) (N - 1 for t_f)."""

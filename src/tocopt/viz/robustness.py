@@ -65,7 +65,7 @@ def plot_robustness(report, *, title: str = "", figsize: tuple[float, float] = (
     return fig
 
 
-def save_robustness_plot(report, path: str | os.PathLike, *, title: str = "", dpi: int = 100) -> Path:
+def save_robustness_plot(report, path: str | os.PathLike, *, title: str = "", dpi: int = 72) -> Path:
     """Write :func:`plot_robustness` as a PNG, atomically; returns the path."""
     fig = plot_robustness(report, title=title)
     return atomic_write(Path(path), lambda f: fig.savefig(f, format="png", dpi=dpi), binary=True)
