@@ -120,3 +120,22 @@ def test_the_worker_processes_end_with_their_parent(result_file):
     while any(map(_running, workers)) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not any(map(_running, workers))
+
+
+def test_aprogress_line_only_on_a_terminal(monkeypatch):
+    import io
+
+    from tocopt.cli.robustness import progress_line
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    monkeypatch.setattr("sys.stderr", io.StringIO())
+    assert progress_line() is None
+    term = Terminal()
+    monkeypatch.setattr("sys.stderr", term)
+    show = progress_line()
+    show(1, 2)
+    show(2, 2)
+    assert term.getvalue() == "\rrobustness: 1/2 models\rrobustness: 2/2 models\n"

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from .terminal import say
 
-__all__ = ["add_parsers", "run"]
+__all__ = ["add_parsers", "run", "progress_line"]
 
 #: Runs from which a progress line is shown (on a terminal only).
 PROGRESS_FROM = 10
@@ -49,7 +49,7 @@ def add_parsers(sub) -> None:
                    help="write robustness.json and robustness.png into DIR")
 
 
-def _progress_line():
+def progress_line():
     """A progress callback writing one overwritten line, or None off a terminal."""
     if not sys.stderr.isatty():
         return None
@@ -80,7 +80,7 @@ def run(args) -> int:
     if not solution.converged:
         say(f"tocopt: warning: {args.result} is {solution.status.value}, not converged: the "
             "nominal motion itself misses the goal")
-    progress = _progress_line() if args.samples >= PROGRESS_FROM else None
+    progress = progress_line() if args.samples >= PROGRESS_FROM else None
     report = robustness(solution, samples=args.samples, mass_error=args.mass_error,
                         friction_error=args.friction_error, torque_noise=args.torque_noise,
                         seed=args.seed, tolerance=args.tolerance, workers=args.workers,
