@@ -328,7 +328,8 @@ class Solution:
         return (
             f"status: {self.status.value} ({self.message})\n"
             f"t_f = {self.t_final:.6f} s (N = {self.problem.N}, dt = {self.dt:.6f} s)\n"
-            f"final-state error (DOP853): position {e.position:.2e} rad, velocity "
+            + self._margin_summary()
+            + f"final-state error (DOP853): position {e.position:.2e} rad, velocity "
             f"{e.velocity:.2e} rad/s; integration error {e.integration:.1e}\n"
             f"iterations: {self.iterations}, rollouts: {self.rollouts}, linearisations: "
             f"{self.linearizations}, wall time: {self.wall_time:.2f} s"
@@ -356,6 +357,13 @@ class Solution:
                            "iterations" for r in self.starts if r.abandoned)
                  + f"; iterations over all starts: {sum(r.iterations for r in self.starts)}")
         return text
+
+    def _margin_summary(self) -> str:
+        margin = getattr(self.problem, "torque_margin", 0.0)
+        if not margin:
+            return ""
+        return (f"torque margin {100 * margin:g} %: planned within {100 * (1 - margin):g} % of "
+                "the torque range, the rest kept for feedback\n")
 
     def _limits_summary(self) -> str:
         if self.limits is None:

@@ -64,8 +64,13 @@ def test_solve_with_a_torque_margin_plans_inside_and_costs_time(mk2_result, tmp_
     import tocopt
 
     assert main(["solve", "--example", "mk2", "--torque-margin", "0.1", "--no-replay",
-                 "--out", str(tmp_path)]) == 0
+                 "--with-gains", "--out", str(tmp_path)]) == 0
+    assert "torque margin 10 %: planned within 90 %" in capsys.readouterr().out
     sol = tocopt.load(tmp_path / "result.json")
+    # the gains saved with it are those of its motion, default weights
+    from tocopt.execution.feedback import gains_for
+
+    np.testing.assert_array_equal(sol.gains.K, gains_for(sol.problem, sol.controls, sol.dt).K)
     p = sol.problem
     assert p.torque_margin == 0.1
     np.testing.assert_allclose(p.u_upper, 0.9 * p.u_upper_physical, rtol=1e-15)

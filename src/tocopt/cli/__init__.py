@@ -202,6 +202,9 @@ def _build_parser() -> _Parser:
     s.add_argument("--torque-margin", type=float, default=None, metavar="S",
                    help="share of each joint's torque range kept for feedback, in [0, 1): "
                    "plan within the bounds shrunk to 1 - S of their width (default 0)")
+    s.add_argument("--with-gains", action="store_true",
+                   help="also save feedback LQR gains (default weights) in result.json, for "
+                   "tocopt export --with-gains and tocopt robustness")
     s.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default results/<example> or results/<robot name>)")
     s.add_argument("--no-replay", action="store_true", help="do not write replay.html")
@@ -506,6 +509,8 @@ def _solve_locked(args, problem, settings, out, signals, solve, Status) -> int:
         # raised outside the iterations (set-up or the final re-simulation): no iterate
         say("tocopt: interrupted before a result was available; nothing written")
         return signals.exit_code
+    if args.with_gains:
+        solution = solution.with_gains()
     # result.json first, with every stop signal held until it is complete
     signals.hold()
     written = [save(solution, out / "result.json")]
