@@ -25,6 +25,7 @@ from ._validate import finite_array, finite_scalar, finite_vector, frozen, posit
 from .choices import JacobianMethod
 from .dynamics import Dynamics, ODEDynamics
 from .errors import InfeasibleProblemError, InputError
+from .torque_margin import check_margin, planned_bounds
 from .integration import (
     HARD_MAX_SUBSTEPS,
     MAX_SUBSTEPS,
@@ -316,7 +317,7 @@ class TimeOptimalProblem:
             raise InputError(f"control bounds need lower < upper; {listing}")
         set_("u_lower_physical", frozen(ul))
         set_("u_upper_physical", frozen(uu))
-        margin = self._check_margin(self.torque_margin)
+        margin = check_margin(self.torque_margin)
         set_("torque_margin", margin)
         ul, uu = planned_bounds(ul, uu, margin)
 
@@ -489,18 +490,6 @@ class TimeOptimalProblem:
         kind.check_state(q0, "start q0")
         kind.check_state(qf, "goal qf")
         return kind
-
-    @staticmethod
-    def _check_margin(value) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-            raise InputError(f"torque_margin must be a number in [0, 1), got {value!r}")
-        margin = float(value)
-        if not (0.0 <= margin < 1.0):
-            raise InputError(
-                f"torque_margin must be in [0, 1) (the share of the torque range kept for "
-                f"feedback, e.g. 0.1), got {value!r}"
-            )
-        return margin
 
     @staticmethod
     def _check_state_limits(robot, q0, qf, v0, vf) -> None:
@@ -727,17 +716,6 @@ class TimeOptimalProblem:
             convert = f.metadata.get(_AS, _json_ready)
             out[f.metadata.get(_KEY, f.name)] = convert(value)
         return out
-
-
-def planned_bounds(lower, upper, margin: float) -> tuple[np.ndarray, np.ndarray]:
-    """Torque bounds [N m] shrunk about their midpoint to ``1 - margin`` of their width
-    (shapes (m,)); ``margin`` in [0, 1)."""
-    lower = np.asarray(lower, dtype=float)
-    upper = np.asarray(upper, dtype=float)
-    if margin == 0.0:
-        return lower.copy(), upper.copy()
-    mid, half = 0.5 * (lower + upper), 0.5 * (upper - lower) * (1.0 - margin)
-    return mid - half, mid + half
 
 
 def _json_ready(value):

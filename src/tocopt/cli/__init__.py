@@ -505,12 +505,12 @@ def _solve_locked(args, problem, settings, out, signals, solve, Status) -> int:
     )
     try:
         solution = solve(problem, settings)
+        if args.with_gains:  # one linearisation, before anything is written
+            solution = solution.with_gains()
     except KeyboardInterrupt:
         # raised outside the iterations (set-up or the final re-simulation): no iterate
         say("tocopt: interrupted before a result was available; nothing written")
         return signals.exit_code
-    if args.with_gains:
-        solution = solution.with_gains()
     # result.json first, with every stop signal held until it is complete
     signals.hold()
     written = [save(solution, out / "result.json")]
