@@ -127,7 +127,7 @@ def test_the_worker_processes_end_with_their_parent(result_file):
     assert not any(map(_running, workers))
 
 
-def test_aprogress_line_only_on_a_terminal(monkeypatch):
+def test_a_progress_line_only_on_a_terminal(monkeypatch):
     import io
 
     from tocopt.cli.robustness import progress_line
