@@ -144,3 +144,11 @@ def test_a_progress_line_only_on_a_terminal(monkeypatch):
     show(1, 2)
     show(2, 2)
     assert term.getvalue() == "\rrobustness: 1/2 models\rrobustness: 2/2 models\n"
+
+
+def test_robustness_refuses_an_output_folder_that_is_a_file(result_file, tmp_path, capsys):
+    (tmp_path / "f").write_text("x")
+    assert main(["robustness", str(result_file), "--samples", "1", "--workers", "1",
+                 "--out", str(tmp_path / "f")]) == 2
+    assert "is an existing file" in capsys.readouterr().err
+    assert (tmp_path / "f").read_text() == "x"

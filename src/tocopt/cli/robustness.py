@@ -67,15 +67,20 @@ def run(args) -> int:
     import json
 
     from ..atomic import atomic_write
+    from ..errors import InputError
     from ..execution.robustness import robustness
     from ..exit_codes import EXIT_OK
     from ..io import load
 
     out = None
     if args.out is not None:
-        from ..viz.outputs import check_output_folder
+        from ..execution.export import check_target
 
-        out = check_output_folder(args.out)
+        out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise InputError(f"the output folder '{out}' is an existing file; give a folder (--out DIR)")
+        for name in ("robustness.json", "robustness.png"):
+            check_target(out / name)
     solution = load(args.result)
     if not solution.converged:
         say(f"tocopt: warning: {args.result} is {solution.status.value}, not converged: the "
