@@ -25,6 +25,7 @@ from ._validate import finite_array, finite_scalar, finite_vector, frozen, posit
 from .choices import JacobianMethod
 from .dynamics import Dynamics, ODEDynamics
 from .errors import InfeasibleProblemError, InputError
+from .torque_margin import check_margin, planned_bounds
 from .integration import (
     HARD_MAX_SUBSTEPS,
     MAX_SUBSTEPS,
@@ -211,6 +212,13 @@ class TimeOptimalProblem:
         An SRDF whose ``<disable_collisions>`` pairs are left out of the self-collision
         pairs. For ``Robot.from_example_robot_data`` arms the SRDF shipped with
         example-robot-data is used when none is given.
+    torque_margin : float
+        Share of the torque range kept back for a feedback controller, in [0, 1)
+        (default 0): the motion is planned within bounds shrunk about their midpoint to
+        ``1 - torque_margin`` of their width (for the symmetric bounds of a URDF, each
+        bound times ``1 - torque_margin``). ``u_lower``, ``u_upper`` are the planned
+        bounds; ``u_lower_physical``, ``u_upper_physical`` those given (the robot's, or
+        ``control_bounds``).
 
     Raises
     ------
@@ -240,10 +248,13 @@ class TimeOptimalProblem:
     self_collision: bool = False
     srdf: Any = field(default=None, metadata={
         _AS: lambda srdf: None if srdf is None else os.fspath(srdf)})
+    torque_margin: float = 0.0
     x0: np.ndarray = field(init=False, repr=False)
     xf: np.ndarray = field(init=False, repr=False)
     u_lower: np.ndarray = field(init=False, repr=False)
     u_upper: np.ndarray = field(init=False, repr=False)
+    u_lower_physical: np.ndarray = field(init=False, repr=False)
+    u_upper_physical: np.ndarray = field(init=False, repr=False)
     stiffness: float = field(init=False, repr=False, metadata={
         _SKIP: "computed from the system and the boundary states"})
     _local: threading.local = field(init=False, repr=False, compare=False, metadata={
@@ -307,6 +318,11 @@ class TimeOptimalProblem:
         if bad:
             listing = ", ".join(f"'{names[i]}' [{ul[i]:g}, {uu[i]:g}]" for i in bad)
             raise InputError(f"control bounds need lower < upper; {listing}")
+        set_("u_lower_physical", frozen(ul))
+        set_("u_upper_physical", frozen(uu))
+        margin = check_margin(self.torque_margin)
+        set_("torque_margin", margin)
+        ul, uu = planned_bounds(ul, uu, margin)
 
         if self.state_limits is None:
             set_("state_limits", False)

@@ -227,6 +227,8 @@ class Solution:
         converged start with the smallest t_f (else the one nearest the goal).
         ``iterations``, ``history``, ``rollouts``, ``linearizations`` and ``qp_counts``
         are that start's run; ``wall_time`` is the whole solve, every start included.
+    gains : tocopt.execution.feedback.Gains or None
+        Feedback gains saved with the motion (:meth:`with_gains`), else None.
     """
 
     problem: Any
@@ -250,6 +252,7 @@ class Solution:
     #: them (``tocopt.constraints.solution_limits(sol)`` measures them anyway)
     limits: Any = None
     starts: tuple = ()
+    gains: Any = None
 
     @property
     def starts_run(self) -> int:
@@ -325,7 +328,8 @@ class Solution:
         return (
             f"status: {self.status.value} ({self.message})\n"
             f"t_f = {self.t_final:.6f} s (N = {self.problem.N}, dt = {self.dt:.6f} s)\n"
-            f"final-state error (DOP853): position {e.position:.2e} rad, velocity "
+            + self._margin_summary()
+            + f"final-state error (DOP853): position {e.position:.2e} rad, velocity "
             f"{e.velocity:.2e} rad/s; integration error {e.integration:.1e}\n"
             f"iterations: {self.iterations}, rollouts: {self.rollouts}, linearisations: "
             f"{self.linearizations}, wall time: {self.wall_time:.2f} s"
@@ -354,6 +358,13 @@ class Solution:
                  + f"; iterations over all starts: {sum(r.iterations for r in self.starts)}")
         return text
 
+    def _margin_summary(self) -> str:
+        margin = getattr(self.problem, "torque_margin", 0.0)
+        if not margin:
+            return ""
+        return (f"torque margin {100 * margin:g} %: planned within {100 * (1 - margin):g} % of "
+                "the torque range, the rest kept for feedback\n")
+
     def _limits_summary(self) -> str:
         if self.limits is None:
             if getattr(self.problem, "is_robot", False):
@@ -366,6 +377,32 @@ class Solution:
         return "\njoint limits (DOP853, 20 samples per interval):\n" + "\n".join(self.limits.lines())
 
     # ------------------------------------------------------------------ user side
+    def sample(self, rate_hz: float):
+        """The motion at a controller's rate ``rate_hz`` [Hz], re-simulated with DOP853:
+        ``t, q, v, a, tau = solution.sample(1000)`` (see
+        :func:`tocopt.execution.sampling.sample`)."""
+        from .execution.sampling import sample
+
+        return sample(self, rate_hz)
+
+    def feedback_gains(self, Q=None, R=None, Q_final=None, substeps: int = 1) -> np.ndarray:
+        """Time-varying LQR gains K_k, shape (N substeps, m, n), for
+        ``u = u*_k + K_k (x - x*_k)`` at the knots (see
+        :func:`tocopt.execution.feedback.feedback_gains`)."""
+        from .execution.feedback import feedback_gains
+
+        return feedback_gains(self, Q=Q, R=R, Q_final=Q_final, substeps=substeps)
+
+    def with_gains(self, Q=None, R=None, Q_final=None, substeps: int = 1) -> "Solution":
+        """A copy of this solution holding its feedback gains and their weights (saved with
+        it by :meth:`save`); the weights as in :meth:`feedback_gains`."""
+        from dataclasses import replace
+
+        from .execution.feedback import gains_for
+
+        return replace(self, gains=gains_for(self.problem, self.controls, self.dt, Q, R, Q_final,
+                                             substeps))
+
     def save(self, path) -> "Path":
         """Write this solution to a JSON result file, atomically (see :func:`tocopt.io.save`).
 

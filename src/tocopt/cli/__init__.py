@@ -5,11 +5,13 @@
     tocopt solve ROBOT --q0 A B ... --qf A B ... [--deg] [-N 20] [--dt-bounds MIN MAX]
                  [--preset default|paper] [--friction K] [--starts K|NAME ...]
                  [--restarts NAME ...|none] [--workers K] [--abandon-after K] [--second-opinion K]
-                 [--resume-below R] [--out DIR] [--no-replay]
+                 [--resume-below R] [--torque-margin S] [--out DIR] [--no-replay]
     tocopt solve --example mk2|2dof|mk2-narrow|2dof-narrow [-N ...] [--out DIR]
     tocopt replay RESULT.json [--html FILE]
     tocopt batch TASKS --robot R --out DIR [--scheduler ADDR] [--workers K]
     tocopt map ROBOT --joints 1 2 [--grid 15] [--out DIR]
+    tocopt export RESULT --rate HZ --format csv|parquet|ros [--with-gains] [--force] --out PATH
+    tocopt robustness RESULT [--samples 100] [--mass-error 0.05] [--friction-error 0.2] [--out DIR]
 
 ``batch`` and ``map`` are described in :mod:`tocopt.cli.batch`.
 
@@ -147,7 +149,7 @@ def _build_parser() -> _Parser:
         "piecewise-constant torques.",
     )
     parser.add_argument("--version", action="version", version=f"tocopt {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="{solve,replay,batch,map}", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="{solve,replay,batch,map,export,robustness}", parser_class=_Parser)
 
     s = sub.add_parser("solve", help="solve a time-optimal rest-to-rest motion and write the results")
     s.add_argument("robot", nargs="?", metavar="ROBOT",
@@ -197,6 +199,12 @@ def _build_parser() -> _Parser:
                    help="also resume an abandoned start whose t_f was more than R (relative) "
                    "under the best converged one's, the better kept (default 0.01; 0: only "
                    "when no start converged)")
+    s.add_argument("--torque-margin", type=float, default=None, metavar="S",
+                   help="share of each joint's torque range kept for feedback, in [0, 1): "
+                   "plan within the bounds shrunk to 1 - S of their width (default 0)")
+    s.add_argument("--with-gains", action="store_true",
+                   help="also save feedback LQR gains (default weights) in result.json, for "
+                   "tocopt export --with-gains and tocopt robustness")
     s.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default results/<example> or results/<robot name>)")
     s.add_argument("--no-replay", action="store_true", help="do not write replay.html")
@@ -227,8 +235,11 @@ def _build_parser() -> _Parser:
                    "ssh -L")
 
     from .batch import add_parsers
+    from . import export, robustness
 
     add_parsers(sub)
+    export.add_parsers(sub)
+    robustness.add_parsers(sub)
     return parser
 
 
@@ -313,6 +324,8 @@ def _setup(args) -> tuple:
         raise _UsageError("--clearance needs --scene FILE or --self-collision")
     if srdf is not None and not self_collision:
         raise _UsageError("--srdf is read with --self-collision only")
+    if getattr(args, "torque_margin", None):
+        problem = problem.replace(torque_margin=args.torque_margin)
     if scene is not None or self_collision:
         problem = problem.replace(scene=scene, clearance=0.0 if clearance is None else clearance,
                                   self_collision=self_collision, srdf=srdf)
@@ -488,9 +501,12 @@ def _solve_locked(args, problem, settings, out, signals, solve, Status) -> int:
     say(
         f"tocopt: solving {robot.name} ({robot.nq} joints, from {robot.source}), N = {problem.N}, "
         f"dt in [{problem.dt_bounds[0]:g}, {problem.dt_bounds[1]:g}] s, preset {args.preset}"
+        + (f", torque margin {problem.torque_margin:g}" if problem.torque_margin else "")
     )
     try:
         solution = solve(problem, settings)
+        if args.with_gains:  # one linearisation, before anything is written
+            solution = solution.with_gains()
     except KeyboardInterrupt:
         # raised outside the iterations (set-up or the final re-simulation): no iterate
         say("tocopt: interrupted before a result was available; nothing written")
@@ -591,6 +607,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from .batch import run
 
             return run(args, _UsageError, load_robot=_load_robot, numbers=_numbers)
+        if args.command in ("export", "robustness"):
+            from importlib import import_module
+
+            return import_module(f".{args.command}", __name__).run(args)
         return _replay(args)
     except (_UsageError, InputError) as exc:
         message = " ".join(str(exc).split())  # one line, whatever the message holds
