@@ -66,7 +66,7 @@ Q5 = ["0", "0", "0", "0", "0"]
 @pytest.mark.parametrize("argv, expected", [
     (["solve"], "give a ROBOT"),
     (["solve", "missing.urdf", "--q0", "0", "--qf", "1"], "URDF file not found"),
-    (["solve", "ur7", "--q0", "0", "--qf", "1"], "unknown robot 'ur7'"),
+    (["solve", "ur7", "--q0", "0", "--qf", "1"], "no robot named 'ur7'"),
     (["solve", URDF, "--q0", *Q5, "--qf", "1", "1", "1", "x", "1"], "'x' is not a number"),
     (["solve", URDF, "--q0", *Q5, "--qf", *Q5, "--dt-bounds", "0.2", "0.1"], "0 < MIN <= MAX"),
     (["solve", URDF, "--q0", *Q5, "--qf", *Q5, "--dt-bounds", "0", "0.1"], "0 < MIN <= MAX"),

@@ -13,7 +13,10 @@
 
 ``batch`` and ``map`` are described in :mod:`tocopt.cli.batch`.
 
-``ROBOT`` is a URDF file or the name of an example-robot-data arm (ur3, ur5, ur10, panda).
+``ROBOT`` is the name of a robot shipped with tocopt (mk2, two_link) or of an
+example-robot-data arm (ur3, ur5, ur10, panda), or the path of a URDF file: an argument
+is a path when it contains ``/`` or ends in ``.urdf`` (``./ur5`` is a file or folder,
+``ur5`` the arm).
 ``solve`` writes ``result.json``, ``result.csv``, ``controls.png``, ``positions.png``,
 ``velocities.png`` and ``replay.html`` into DIR (each file atomically), prints one progress
 line per iteration on stderr and a summary on stdout.
@@ -151,8 +154,9 @@ def _build_parser() -> _Parser:
 
     s = sub.add_parser("solve", help="solve a time-optimal rest-to-rest motion and write the results")
     s.add_argument("robot", nargs="?", metavar="ROBOT",
-                   help="a URDF file, a robot shipped with tocopt (mk2, two_link), or an "
-                   "example-robot-data arm: ur3, ur5, ur10, panda")
+                   help="a robot shipped with tocopt (mk2, two_link), an example-robot-data "
+                   "arm (ur3, ur5, ur10, panda), or a URDF file: a path ending in .urdf or "
+                   "containing / (./ur5 is a file, ur5 the arm)")
     s.add_argument("--example", metavar="NAME",
                    help="a case of the paper: mk2, 2dof (also mk2-narrow, 2dof-narrow)")
     s.add_argument("--q0", nargs="+", metavar="ANGLE", help="start configuration, one angle per joint [rad]")
@@ -248,27 +252,28 @@ def _with_speed_limits(robot, load, speeds):
 
 
 def _load_robot(spec: str, friction, package_dirs=(), speeds=None):
-    """A URDF file, a robot shipped with tocopt (mk2, two_link) or an example-robot-data
-    arm (ur3, ur5, ur10, panda), in that order; ``speeds``: --velocity-limits."""
+    """A robot shipped with tocopt (mk2, two_link), an example-robot-data arm (ur3, ur5,
+    ur10, panda) or a URDF file; ``speeds``: --velocity-limits. The argument is a path
+    only if it looks like one (:func:`looks_like_path`): a folder ``ur5`` in the working
+    directory does not hide the arm."""
     from ..examples import ROBOTS, robot_file
     from ..robot import EXAMPLE_ROBOTS, Robot
+    from .robot_argument import looks_like_path, not_found_message
 
-    path = Path(spec)
-    if path.is_file():
+    path, as_path = Path(spec), looks_like_path(spec)
+    if as_path and path.is_file():
         def load(**kw):
             return Robot.from_urdf(path, friction=friction, package_dirs=package_dirs, **kw)
 
         return _with_speed_limits(load(), load, speeds)
-    if path.is_dir():
-        raise InputError(f"ROBOT {spec!r} is a folder; give a .urdf file")
-    if spec.lower() in ROBOTS:
+    if not as_path and spec.lower() in ROBOTS:
         if package_dirs:
             raise _UsageError("--package-dir is for URDF files; the robots tocopt ships need none")
         def load(**kw):
             return Robot.from_urdf(robot_file(spec.lower()), friction=friction, **kw)
 
         return _with_speed_limits(load(), load, speeds)
-    if spec.lower() in EXAMPLE_ROBOTS:
+    if not as_path and spec.lower() in EXAMPLE_ROBOTS:
         if package_dirs:
             raise _UsageError("--package-dir is for URDF files; the example-robot-data arms find their meshes")
 
@@ -276,12 +281,7 @@ def _load_robot(spec: str, friction, package_dirs=(), speeds=None):
             return Robot.from_example_robot_data(spec.lower(), friction=friction, **kw)
 
         return _with_speed_limits(load(), load, speeds)
-    if spec.lower().endswith(".urdf") or os.sep in spec:
-        raise InputError(f"URDF file not found: {spec!r}")
-    raise InputError(
-        f"unknown robot {spec!r}: give a URDF file or one of "
-        f"{', '.join(sorted(ROBOTS) + sorted(EXAMPLE_ROBOTS))}"
-    )
+    raise InputError(not_found_message(spec, sorted(ROBOTS) + sorted(EXAMPLE_ROBOTS)))
 
 
 def safe_folder_name(name: str, default: str = "robot") -> str:
