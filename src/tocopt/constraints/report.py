@@ -10,6 +10,9 @@ __all__ = ["LimitsReport", "limits_report", "solution_limits", "DENSE_POINTS"]
 
 #: samples per interval of the DOP853 check (the acceptance test samples at least 20)
 DENSE_POINTS = 20
+#: how far a range end may be passed [rad], and a speed limit, as a share of it
+RANGE_TOLERANCE = 1e-4
+SPEED_TOLERANCE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -94,8 +97,27 @@ class LimitsReport:
             )
         word = "within" if self.within else "VIOLATED"
         out.append(f"  limits {word}: worst {self.worst} at t = {self.worst_time:.4f} s "
-                   f"({self.worst_value:+.3g})")
+                   f"({self.worst_in_words()})")
         return out
+
+    def worst_in_words(self) -> str:
+        """How far the worst row is from its limit, in its unit and with the side said:
+        ``86.8 rad/s under the limit of 100 rad/s``, ``1.42e-05 rad outside the range,
+        within the tolerance of 0.0001 rad``."""
+        value = self.worst_value
+        if not np.isfinite(value):
+            return "no finite limit"
+        speeds = [f"joint '{name}' speed" for name in self.joint_names]
+        if self.worst in speeds:
+            limit = float(self.speed_limit[speeds.index(self.worst)])
+            size, unit, tolerance = abs(value) * limit, "rad/s", SPEED_TOLERANCE * limit
+            text = f"{size:.3g} rad/s {'under' if value <= 0 else 'over'} the limit of {limit:.4g} rad/s"
+        else:
+            size, unit, tolerance = abs(value), "rad", RANGE_TOLERANCE
+            text = f"{size:.3g} rad {'inside' if value <= 0 else 'outside'} the range"
+        if value > 0 and self.within:
+            text += f", within the tolerance of {tolerance:.3g} {unit}"
+        return text
 
 
 def limits_report(robot, t_dense, X_dense, enforced: bool = True, margins=None) -> LimitsReport:
@@ -115,16 +137,16 @@ def limits_report(robot, t_dense, X_dense, enforced: bool = True, margins=None) 
     lo_c = dlo[i_lo, np.arange(m)]
     hi_c = dhi[i_hi, np.arange(m)]
     names = list(robot.joint_names)
-    # the worst row: ranges in rad (tolerance 1e-4), speeds as share of the limit (1e-3);
-    # compared in units of their tolerance
+    # the worst row: ranges in rad, speeds as share of the limit; compared in units of
+    # their tolerance
     cands = []
     for i in range(m):
-        cands.append((-lo_c[i] / 1e-4, -lo_c[i], f"joint '{names[i]}' lower range end",
-                      t_dense[i_lo[i]]))
-        cands.append((-hi_c[i] / 1e-4, -hi_c[i], f"joint '{names[i]}' upper range end",
-                      t_dense[i_hi[i]]))
+        cands.append((-lo_c[i] / RANGE_TOLERANCE, -lo_c[i],
+                      f"joint '{names[i]}' lower range end", t_dense[i_lo[i]]))
+        cands.append((-hi_c[i] / RANGE_TOLERANCE, -hi_c[i],
+                      f"joint '{names[i]}' upper range end", t_dense[i_hi[i]]))
         if np.isfinite(vmax[i]):
-            cands.append(((ratio[i] - 1) / 1e-3, ratio[i] - 1, f"joint '{names[i]}' speed",
+            cands.append(((ratio[i] - 1) / SPEED_TOLERANCE, ratio[i] - 1, f"joint '{names[i]}' speed",
                           t_dense[i_v[i]]))
     score, value, label, when = max(cands, key=lambda c: c[0])
     return LimitsReport(
