@@ -288,8 +288,14 @@ def resimulated_error(solution) -> tuple[float, float]:
 
 #: Headless Chromium for the page-rendering tests, or None.
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
-#: Skip a page-rendering test where there is no browser, except under CI: .ci/run installs
-#: Chromium, so there a missing browser is a failure, not a skip.
-needs_chromium = pytest.mark.skipif(
-    CHROMIUM is None and not os.environ.get("CI"),
-    reason="no Chromium to render the page (apt-get install chromium; .ci/run does)")
+#: The mark of a page-rendering test; conftest.py's setup hook skips it, or fails it
+#: under CI, where there is no browser (:func:`missing_chromium_fails`).
+needs_chromium = pytest.mark.needs_chromium
+NO_CHROMIUM = "no Chromium to render the page (apt-get install chromium; .ci/run does)"
+
+
+def missing_chromium_fails(environ=os.environ) -> bool:
+    """Whether a page-rendering test without a browser is a failure rather than a skip:
+    under CI (``CI`` set to anything but empty, ``0``, ``false`` or ``no``), as .ci/run
+    installs Chromium and a skip there would hide that the pages went untested."""
+    return environ.get("CI", "").strip().lower() not in ("", "0", "false", "no")
