@@ -3,7 +3,7 @@
 ::
 
     tocopt solve ROBOT --q0 A B ... --qf A B ... [--deg] [-N 20] [--dt-bounds MIN MAX]
-                 [--preset default|paper] [--friction K] [--starts K|NAME ...]
+                 [--preset default|paper] [--friction K] [--torque-limit U ...] [--starts K|NAME ...]
                  [--restarts NAME ...|none] [--workers K] [--abandon-after K] [--second-opinion K]
                  [--resume-below R] [--out DIR] [--no-replay]
     tocopt solve --example mk2|2dof|mk2-narrow|2dof-narrow [-N ...] [--out DIR]
@@ -176,6 +176,9 @@ def _build_parser() -> _Parser:
     s.add_argument("--velocity-limits", nargs="+", metavar="V", default=None,
                    help="joint speed limits [rad/s], one value for all joints or one per joint "
                    "(default: the URDF's <limit velocity>)")
+    s.add_argument("--torque-limit", nargs="+", metavar="U", default=None,
+                   help="torque limits [N m], bounds -U..U, one value for all joints or one per "
+                   "joint (default: the URDF's <limit effort>; as u_max in batch tables)")
     s.add_argument("--max-iterations", type=int, default=None, metavar="K",
                    help="iteration limit (default 500)")
     s.add_argument("--starts", nargs="+", metavar="K|NAME", default=None,
@@ -237,18 +240,32 @@ def _build_parser() -> _Parser:
 
 
 # --------------------------------------------------------------------------- solve
+def _per_joint(values: list[float], robot, option: str) -> list[float]:
+    """``values`` given for all joints at once (one value) or one per joint, as one per joint."""
+    if len(values) == 1:
+        values = values * robot.nq
+    if len(values) != robot.nq:
+        raise _UsageError(
+            f"{option} has {len(values)} values; robot {robot.name!r} has "
+            f"{robot.nq} joints ({', '.join(robot.joint_names)}): give one, or one per joint"
+        )
+    return values
+
+
 def _with_speed_limits(robot, load, speeds):
     """``robot`` reloaded with --velocity-limits (one value for all joints, or one each)."""
     if speeds is None:
         return robot
-    if len(speeds) == 1:
-        speeds = speeds * robot.nq
-    if len(speeds) != robot.nq:
-        raise _UsageError(
-            f"--velocity-limits has {len(speeds)} values; robot {robot.name!r} has "
-            f"{robot.nq} joints ({', '.join(robot.joint_names)}): give one, or one per joint"
-        )
-    return load(velocity_limits=speeds)
+    return load(velocity_limits=_per_joint(speeds, robot, "--velocity-limits"))
+
+
+def _torque_bounds(torques, robot):
+    """The problem's control_bounds from --torque-limit [N m], or None for the URDF's:
+    symmetric, as a batch table's u_max."""
+    if torques is None:
+        return None
+    upper = _per_joint(torques, robot, "--torque-limit")
+    return (tuple(-u for u in upper), tuple(upper))
 
 
 def _load_robot(spec: str, friction, package_dirs=(), speeds=None):
@@ -340,6 +357,10 @@ def _setup_motion(args) -> tuple:
         raise _UsageError(f"--velocity-limits must be > 0 rad/s, got {min(speeds):g}")
     if speeds is not None and args.no_limits:
         raise _UsageError("--velocity-limits has no effect with --no-limits; give one of them")
+    torques = _numbers(args.torque_limit, "--torque-limit")
+    if torques is not None and min(torques) <= 0:
+        raise _UsageError(f"--torque-limit must be > 0 N m on every joint (the bounds are "
+                          f"-U..U), got {min(torques):g}")
     state_limits = not args.no_limits
 
     if args.example is not None:
@@ -359,15 +380,17 @@ def _setup_motion(args) -> tuple:
             return Robot.from_urdf(urdf, friction=friction, package_dirs=args.package_dir or (), **kw)
 
         robot = _with_speed_limits(load(), load, speeds)
+        bounds = _torque_bounds(torques, robot)
         problem = example_problem(args.example, N=args.N, dt_bounds=dt_bounds, robot=robot)
-        if not state_limits:
-            problem = problem.replace(state_limits=False)
+        if not state_limits or bounds is not None:
+            problem = problem.replace(state_limits=state_limits, control_bounds=bounds)
         out = Path(args.out) if args.out else Path("results") / args.example
         return problem, out
 
     if args.robot is None:
         raise _UsageError("give a ROBOT (URDF file or ur3/ur5/ur10/panda) or --example NAME")
     robot = _load_robot(args.robot, friction, args.package_dir or (), speeds)
+    bounds = _torque_bounds(torques, robot)
     m = robot.nq
     q = {}
     for name in ("q0", "qf"):
@@ -384,7 +407,7 @@ def _setup_motion(args) -> tuple:
         problem = TimeOptimalProblem(
             robot, q["q0"], q["qf"], N=20 if args.N is None else args.N,
             dt_bounds=(0.005, 0.25) if dt_bounds is None else tuple(dt_bounds),
-            state_limits=state_limits,
+            state_limits=state_limits, control_bounds=bounds,
         )
     except InputError as exc:
         hinted = _degrees_hint(args, exc)
