@@ -18,6 +18,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..atomic import atomic_write
+from .limit_lines import draw_limits
 
 __all__ = ["plot_controls", "plot_positions", "plot_velocities", "save_plots", "DenseMotion", "dense_motion"]
 
@@ -149,56 +150,19 @@ def _plot_states(solution, which: str, dense: DenseMotion | None, degrees: bool,
                 markersize=9, color=st["color"])
     ax.plot([], [], linestyle="none", marker="o", markersize=3.5, color="0.3", label="knots t_k = k dt")
     ax.plot([], [], linestyle="none", marker="*", markersize=9, color="0.3", label="goal")
-    _draw_limits(ax, solution, which, scale, m)
+    draw_limits(ax, solution, which, scale, m, unit)
     ax.set_xlabel("t [s]")
     ax.set_ylabel(f"[{unit}]")
     ax.set_xlim(0.0, solution.t_final * 1.02)
     ax.grid(True, alpha=0.3)
     # below the axes, not inside: with m curves spread over the whole height, "best"
     # still covers one of them (the MK2's velocities)
-    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", fontsize="small",
-               ncols=min(4, m + 2))
+    handles, labels = ax.get_legend_handles_labels()
+    # the limits' entries carry their values: with one that long, three columns fit the width
+    ncols = min(4 if max(map(len, labels)) <= 30 else 3, len(labels))
+    fig.legend(handles, labels, loc="outside lower center", fontsize="small", ncols=ncols)
     ax.set_title(_title(solution, what), fontsize="medium")
     return fig
-
-
-def _draw_limits(ax, solution, which: str, scale: float, m: int) -> None:
-    """Each joint's range ends (positions) or +-speed limit (velocities), dashed in the
-    joint's colour. The view keeps the motion's own scale: a limit far outside it (a UR5
-    range of +-2 pi under a 1 rad move) is left out of view rather than squashing the
-    curves; one within half the motion's span of it is shown."""
-    problem = solution.problem
-    robot = getattr(problem, "robot", None)
-    if not getattr(problem, "is_robot", False) or robot is None:
-        return
-    if which == "q":
-        pairs = [(robot.position_lower[i], robot.position_upper[i]) for i in range(m)]
-    else:
-        vmax = np.asarray(robot.velocity_limit, float)
-        pairs = [(-vmax[i], vmax[i]) for i in range(m)]
-    y0, y1 = ax.get_ylim()
-    span = max(y1 - y0, 1e-12)
-    lo_view, hi_view = y0, y1
-    drawn = False
-    enforced = bool(getattr(problem, "state_limits", False))
-    for i, (lo, hi) in enumerate(pairs):
-        st = _style(i)
-        for value in (lo, hi):
-            if not np.isfinite(value):
-                continue
-            y = scale * value
-            # a LineCollection, not a Line2D: the axes' lines stay the motion's curves
-            ax.hlines(y, 0.0, solution.t_final * 1.02, colors=st["color"], linestyles="--",
-                      linewidth=0.9, alpha=0.8)
-            drawn = True
-            if y0 - 0.5 * span <= y <= y1 + 0.5 * span:
-                lo_view, hi_view = min(lo_view, y), max(hi_view, y)
-    if drawn:
-        pad = 0.03 * (hi_view - lo_view)
-        ax.set_ylim(lo_view - pad, hi_view + pad)
-        what = "range" if which == "q" else "speed limit"
-        ax.plot([], [], color="0.3", linestyle="--", linewidth=0.9,
-                label=f"{what}{'' if enforced else ' (not enforced)'}")
 
 
 def plot_positions(solution, *, degrees: bool = False, dense: DenseMotion | None = None,
