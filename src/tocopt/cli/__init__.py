@@ -3,7 +3,7 @@
 ::
 
     tocopt solve ROBOT --q0 A B ... --qf A B ... [--deg] [-N 20] [--dt-bounds MIN MAX]
-                 [--preset default|paper] [--friction K] [--starts K|NAME ...]
+                 [--preset default|paper] [--friction K] [--torque-limit U ...] [--starts K|NAME ...]
                  [--restarts NAME ...|none] [--workers K] [--abandon-after K] [--second-opinion K]
                  [--resume-below R] [--torque-margin S] [--out DIR] [--no-replay]
     tocopt solve --example mk2|2dof|mk2-narrow|2dof-narrow [-N ...] [--out DIR]
@@ -15,7 +15,10 @@
 
 ``batch`` and ``map`` are described in :mod:`tocopt.cli.batch`.
 
-``ROBOT`` is a URDF file or the name of an example-robot-data arm (ur3, ur5, ur10, panda).
+``ROBOT`` is the name of a robot shipped with tocopt (mk2, two_link) or of an
+example-robot-data arm (ur3, ur5, ur10, panda), or the path of a URDF file: an argument
+is a path when it contains ``/`` or ends in ``.urdf`` (``./ur5`` is a file or folder,
+``ur5`` the arm).
 ``solve`` writes ``result.json``, ``result.csv``, ``controls.png``, ``positions.png``,
 ``velocities.png`` and ``replay.html`` into DIR (each file atomically), prints one progress
 line per iteration on stderr and a summary on stdout.
@@ -153,8 +156,9 @@ def _build_parser() -> _Parser:
 
     s = sub.add_parser("solve", help="solve a time-optimal rest-to-rest motion and write the results")
     s.add_argument("robot", nargs="?", metavar="ROBOT",
-                   help="a URDF file, a robot shipped with tocopt (mk2, two_link), or an "
-                   "example-robot-data arm: ur3, ur5, ur10, panda")
+                   help="a robot shipped with tocopt (mk2, two_link), an example-robot-data "
+                   "arm (ur3, ur5, ur10, panda), or a URDF file: a path ending in .urdf or "
+                   "containing / (./ur5 is a file, ur5 the arm)")
     s.add_argument("--example", metavar="NAME",
                    help="a case of the paper: mk2, 2dof (also mk2-narrow, 2dof-narrow)")
     s.add_argument("--q0", nargs="+", metavar="ANGLE", help="start configuration, one angle per joint [rad]")
@@ -174,6 +178,9 @@ def _build_parser() -> _Parser:
     s.add_argument("--velocity-limits", nargs="+", metavar="V", default=None,
                    help="joint speed limits [rad/s], one value for all joints or one per joint "
                    "(default: the URDF's <limit velocity>)")
+    s.add_argument("--torque-limit", nargs="+", metavar="U", default=None,
+                   help="torque limits [N m], bounds -U..U, one value for all joints or one per "
+                   "joint (default: the URDF's <limit effort>; as u_max in batch tables)")
     s.add_argument("--max-iterations", type=int, default=None, metavar="K",
                    help="iteration limit (default 500)")
     s.add_argument("--starts", nargs="+", metavar="K|NAME", default=None,
@@ -244,42 +251,57 @@ def _build_parser() -> _Parser:
 
 
 # --------------------------------------------------------------------------- solve
+def _per_joint(values: list[float], robot, option: str) -> list[float]:
+    """``values`` given for all joints at once (one value) or one per joint, as one per joint."""
+    if len(values) == 1:
+        values = values * robot.nq
+    if len(values) != robot.nq:
+        raise _UsageError(
+            f"{option} has {len(values)} values; robot {robot.name!r} has "
+            f"{robot.nq} joints ({', '.join(robot.joint_names)}): give one, or one per joint"
+        )
+    return values
+
+
 def _with_speed_limits(robot, load, speeds):
     """``robot`` reloaded with --velocity-limits (one value for all joints, or one each)."""
     if speeds is None:
         return robot
-    if len(speeds) == 1:
-        speeds = speeds * robot.nq
-    if len(speeds) != robot.nq:
-        raise _UsageError(
-            f"--velocity-limits has {len(speeds)} values; robot {robot.name!r} has "
-            f"{robot.nq} joints ({', '.join(robot.joint_names)}): give one, or one per joint"
-        )
-    return load(velocity_limits=speeds)
+    return load(velocity_limits=_per_joint(speeds, robot, "--velocity-limits"))
+
+
+def _torque_bounds(torques, robot):
+    """The problem's control_bounds from --torque-limit [N m], or None for the URDF's:
+    symmetric, as a batch table's u_max."""
+    if torques is None:
+        return None
+    upper = _per_joint(torques, robot, "--torque-limit")
+    return (tuple(-u for u in upper), tuple(upper))
 
 
 def _load_robot(spec: str, friction, package_dirs=(), speeds=None):
-    """A URDF file, a robot shipped with tocopt (mk2, two_link) or an example-robot-data
-    arm (ur3, ur5, ur10, panda), in that order; ``speeds``: --velocity-limits."""
+    """A robot shipped with tocopt (mk2, two_link), an example-robot-data arm (ur3, ur5,
+    ur10, panda) or a URDF file; ``speeds``: --velocity-limits. The argument is a path
+    only if it looks like one (:func:`looks_like_path`): a folder ``ur5`` in the working
+    directory does not hide the arm."""
     from ..examples import ROBOTS, robot_file
     from ..robot import EXAMPLE_ROBOTS, Robot
+    from .robot_argument import looks_like_path, not_found_message
 
-    path = Path(spec)
-    if path.is_file():
+    path, as_path = Path(spec), looks_like_path(spec)
+    if as_path and path.is_file():
         def load(**kw):
             return Robot.from_urdf(path, friction=friction, package_dirs=package_dirs, **kw)
 
         return _with_speed_limits(load(), load, speeds)
-    if path.is_dir():
-        raise InputError(f"ROBOT {spec!r} is a folder; give a .urdf file")
-    if spec.lower() in ROBOTS:
+    if not as_path and spec.lower() in ROBOTS:
         if package_dirs:
             raise _UsageError("--package-dir is for URDF files; the robots tocopt ships need none")
         def load(**kw):
             return Robot.from_urdf(robot_file(spec.lower()), friction=friction, **kw)
 
         return _with_speed_limits(load(), load, speeds)
-    if spec.lower() in EXAMPLE_ROBOTS:
+    if not as_path and spec.lower() in EXAMPLE_ROBOTS:
         if package_dirs:
             raise _UsageError("--package-dir is for URDF files; the example-robot-data arms find their meshes")
 
@@ -287,12 +309,7 @@ def _load_robot(spec: str, friction, package_dirs=(), speeds=None):
             return Robot.from_example_robot_data(spec.lower(), friction=friction, **kw)
 
         return _with_speed_limits(load(), load, speeds)
-    if spec.lower().endswith(".urdf") or os.sep in spec:
-        raise InputError(f"URDF file not found: {spec!r}")
-    raise InputError(
-        f"unknown robot {spec!r}: give a URDF file or one of "
-        f"{', '.join(sorted(ROBOTS) + sorted(EXAMPLE_ROBOTS))}"
-    )
+    raise InputError(not_found_message(spec, sorted(ROBOTS) + sorted(EXAMPLE_ROBOTS)))
 
 
 def safe_folder_name(name: str, default: str = "robot") -> str:
@@ -353,6 +370,10 @@ def _setup_motion(args) -> tuple:
         raise _UsageError(f"--velocity-limits must be > 0 rad/s, got {min(speeds):g}")
     if speeds is not None and args.no_limits:
         raise _UsageError("--velocity-limits has no effect with --no-limits; give one of them")
+    torques = _numbers(args.torque_limit, "--torque-limit")
+    if torques is not None and min(torques) <= 0:
+        raise _UsageError(f"--torque-limit must be > 0 N m on every joint (the bounds are "
+                          f"-U..U), got {min(torques):g}")
     state_limits = not args.no_limits
 
     if args.example is not None:
@@ -372,15 +393,17 @@ def _setup_motion(args) -> tuple:
             return Robot.from_urdf(urdf, friction=friction, package_dirs=args.package_dir or (), **kw)
 
         robot = _with_speed_limits(load(), load, speeds)
+        bounds = _torque_bounds(torques, robot)
         problem = example_problem(args.example, N=args.N, dt_bounds=dt_bounds, robot=robot)
-        if not state_limits:
-            problem = problem.replace(state_limits=False)
+        if not state_limits or bounds is not None:
+            problem = problem.replace(state_limits=state_limits, control_bounds=bounds)
         out = Path(args.out) if args.out else Path("results") / args.example
         return problem, out
 
     if args.robot is None:
         raise _UsageError("give a ROBOT (URDF file or ur3/ur5/ur10/panda) or --example NAME")
     robot = _load_robot(args.robot, friction, args.package_dir or (), speeds)
+    bounds = _torque_bounds(torques, robot)
     m = robot.nq
     q = {}
     for name in ("q0", "qf"):
@@ -397,7 +420,7 @@ def _setup_motion(args) -> tuple:
         problem = TimeOptimalProblem(
             robot, q["q0"], q["qf"], N=20 if args.N is None else args.N,
             dt_bounds=(0.005, 0.25) if dt_bounds is None else tuple(dt_bounds),
-            state_limits=state_limits,
+            state_limits=state_limits, control_bounds=bounds,
         )
     except InputError as exc:
         hinted = _degrees_hint(args, exc)
