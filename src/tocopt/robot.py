@@ -23,7 +23,7 @@ import pinocchio as pin
 from ._validate import finite_vector, frozen
 from .errors import InputError
 
-__all__ = ["Robot", "EXAMPLE_ROBOTS", "MAX_JOINTS"]
+__all__ = ["Robot", "EXAMPLE_ROBOTS", "MAX_JOINTS", "MAX_LINKS", "MAX_MAGNITUDE"]
 
 # Revolute joints with one degree of freedom and nq == nv: what the dynamics support.
 _REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}
@@ -90,7 +90,32 @@ def _check_joints(model: pin.Model, source: str) -> None:
 # fewer than 50; this cap refuses a runaway file before Pinocchio builds it.
 MAX_JOINTS = 200
 
+# <link> and <joint> elements (fixed ones included) tocopt reads from one URDF. Pinocchio's
+# URDF parser recurses once per link along a chain: a chain of 6000 fixed joints overflows
+# its stack and kills the process (3000 load). Real arms, with their sensor and tool
+# frames, have under 100 links; this cap keeps a margin of 3 below the crash.
+MAX_LINKS = 1000
+
+# The largest magnitude of a URDF value, per unit. Beyond these the products of the
+# dynamics (m l^2 and the inverse of the joint-space inertia) lose every digit in float64
+# and the re-simulation fails (izz="1e308" or an origin at 1e308 m gave "DOP853 failed");
+# the largest industrial arms are a few metres across and a few tonnes.
+MAX_MAGNITUDE = {"m": 1e3, "rad": 1e3, "kg": 1e6, "kg m^2": 1e6, "1": 1e3}
+
 _FLOAT = re.compile(r"\s+")
+
+
+def _principal_moments(inertia: np.ndarray) -> np.ndarray:
+    """The principal moments [kg m^2] of a symmetric (3, 3) inertia, ascending."""
+    return np.sort(np.linalg.eigvalsh(inertia))
+
+
+def _physical(mass: float, moments: np.ndarray) -> bool:
+    """A real body: mass >= 0 [kg] and ascending principal moments >= 0 that satisfy the
+    triangle inequality I1 + I2 >= I3 (to 1e-9 of the largest)."""
+    scale = max(float(np.abs(moments).max()), 1e-300)
+    return bool(mass >= 0 and moments[0] >= -1e-9 * scale
+                and moments[0] + moments[1] >= moments[2] - 1e-9 * scale)
 
 
 def _numbers(text: str | None, count: int) -> list[float] | None:
@@ -116,6 +141,34 @@ class _URDFChecker:
         self.path = path
         self.locked = set(locked)
         self.joints = 0
+        self.elements = {"link": 0, "joint": 0}
+        self.inertials: dict[str, tuple[float, list[float]]] = {}  # link -> (mass, 6 moments)
+        self.moved_by: dict[str, str] = {}  # child link -> joint
+
+    def count(self, tag: str) -> None:
+        """Refuse a URDF of more than :data:`MAX_LINKS` links or joints, while it is read."""
+        self.elements[tag] += 1
+        if self.elements[tag] > MAX_LINKS:
+            self.fail(
+                f"more than {MAX_LINKS} <{tag}> elements; Pinocchio's URDF parser recurses "
+                f"once per link and a chain of a few thousand crashes it, so tocopt reads "
+                f"URDFs of up to {MAX_LINKS} links and {MAX_LINKS} joints (fixed ones included)"
+            )
+
+    def finish(self) -> None:
+        """Every link's own inertia physical: a negative mass merged by a fixed joint into
+        a heavier link hides in the merged body, which is all the built model shows."""
+        for link, (mass, (ixx, iyy, izz, ixy, ixz, iyz)) in self.inertials.items():
+            moments = _principal_moments(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
+            if not _physical(mass, moments):
+                joint = self.moved_by.get(link)
+                by = f" (moved by joint '{joint}')" if joint else ""
+                self.fail(
+                    f"link '{link}'{by} has a non-physical inertia (mass {mass:g} kg, "
+                    f"principal moments {', '.join(f'{x:.4g}' for x in moments)} kg m^2); a "
+                    "real body needs mass >= 0 and moments >= 0 with each at most the sum of "
+                    "the other two"
+                )
 
     def fail(self, message: str):
         raise InputError(f"{self.path}: {message}")
@@ -127,15 +180,24 @@ class _URDFChecker:
         values = _numbers(text, count)
         if values is None:
             self.fail(f"{where} <{elem.tag} {attr}=\"{text}\">: needs {count} finite numbers [{unit}]")
+        self.magnitude(values, elem, attr, text, where, unit)
         return values
 
-    def scalar(self, elem, attr: str, where: str, unit: str, *, minimum=None, positive=False):
+    def magnitude(self, values, elem, attr, text, where, unit, capped=True):
+        cap = MAX_MAGNITUDE.get(unit) if capped else None
+        if cap is not None and max(abs(v) for v in values) > cap:
+            self.fail(f"{where} <{elem.tag} {attr}=\"{text}\">: magnitudes above {cap:g} {unit} "
+                      "are beyond what the dynamics represent in float64; give the real value")
+
+    def scalar(self, elem, attr: str, where: str, unit: str, *, minimum=None, positive=False,
+               capped=True):
         text = elem.get(attr)
         if text is None:
             return None
         values = _numbers(text, 1)
         if values is None:
             self.fail(f"{where} <{elem.tag} {attr}=\"{text}\">: needs a finite number [{unit}]")
+        self.magnitude(values, elem, attr, text, where, unit, capped)
         x = values[0]
         if positive and not x > 0:
             self.fail(f"{where} <{elem.tag} {attr}=\"{text}\">: must be > 0 {unit}")
@@ -159,12 +221,14 @@ class _URDFChecker:
             if mass is not None:
                 if mass.get("value") is None:
                     self.fail(f"{w} <mass>: needs value=\"...\" [kg]")
-                # finite here; its sign is checked with the moments, on the built model
-                self.scalar(mass, "value", w, "kg")
+                # finite here; its sign is checked with the moments, by finish()
+                value = self.scalar(mass, "value", w, "kg")
             inertia = inertial.find("inertia")
             if inertia is not None:
-                for attr in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz"):
-                    self.scalar(inertia, attr, w, "kg m^2")
+                moments = [self.scalar(inertia, attr, w, "kg m^2") or 0.0
+                           for attr in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")]
+                if mass is not None:
+                    self.inertials[str(link.get("name"))] = (value, moments)
         for kind in ("visual", "collision"):
             for shape in link.findall(kind):
                 w = f"{where} <{kind}>"
@@ -190,6 +254,9 @@ class _URDFChecker:
         jtype = joint.get("type")
         where = f"joint '{name}'"
         locked = name in self.locked
+        child = joint.find("child")
+        if child is not None and child.get("link") is not None:
+            self.moved_by[child.get("link")] = str(name)
         if jtype in ("continuous", "prismatic", "floating", "planar") and not locked:
             self.fail(
                 f"joint '{name}' is {jtype}; tocopt supports revolute joints only "
@@ -214,7 +281,7 @@ class _URDFChecker:
         limit = joint.find("limit")
         if limit is not None:
             for attr, unit in (("lower", "rad"), ("upper", "rad"), ("velocity", "rad/s")):
-                self.scalar(limit, attr, where, unit)
+                self.scalar(limit, attr, where, unit, capped=False)
         dynamics = joint.find("dynamics")
         if dynamics is not None:
             self.scalar(dynamics, "damping", where, "N m s/rad", minimum=0.0)
@@ -274,8 +341,10 @@ def _check_urdf(path: Path, locked: Sequence[str] = ()) -> None:
                     depth -= 1
                     if depth == 1:  # a direct child of <robot>: checked, then its memory freed
                         if elem.tag == "link":
+                            checker.count("link")
                             checker.link(elem)
                         elif elem.tag == "joint":
+                            checker.count("joint")
                             checker.joint(elem)
                         elem.clear()
                 # expat rescans a token that spans chunks from its start at every chunk:
@@ -287,6 +356,7 @@ def _check_urdf(path: Path, locked: Sequence[str] = ()) -> None:
         parser.close()
     except ET.ParseError as exc:
         raise InputError(f"{path}: the URDF is not well-formed XML ({exc})") from None
+    checker.finish()
 
 
 @dataclass(frozen=True, eq=False)
@@ -601,10 +671,8 @@ class Robot:
         # numbers, and the dynamics of a non-physical body are not those of a real arm.
         for jid in range(1, model.njoints):
             inertia = model.inertias[jid]
-            moments = np.sort(np.linalg.eigvalsh(np.array(inertia.inertia)))
-            scale = max(float(moments[-1]), 1e-300)
-            if (inertia.mass < 0 or moments[0] < -1e-9 * scale
-                    or moments[0] + moments[1] < moments[2] - 1e-9 * scale):
+            moments = _principal_moments(np.array(inertia.inertia))
+            if not _physical(inertia.mass, moments):
                 raise InputError(
                     f"{source}: the body moved by joint '{model.names[jid]}' has a "
                     f"non-physical inertia (mass {inertia.mass:g} kg, principal moments "
