@@ -471,6 +471,12 @@ class TimeOptimalProblem:
         if srdf is None and self.self_collision:
             srdf = _example_srdf(robot)
         kind = Clearance(robot, scene, c, self.self_collision, srdf)
+        if kind.rows == 0:
+            # no pair to keep apart: the solve would run, then its clearance report fail
+            raise InputError(
+                "the scene and self-collision give no pair of bodies to keep apart (an "
+                f"empty scene, or every pair excluded: {kind.excluded}); leave them out"
+            )
         kind.check_state(q0, "start q0")
         kind.check_state(qf, "goal qf")
         return kind

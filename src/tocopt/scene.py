@@ -31,8 +31,12 @@ the Gauss-Newton step, and never larger than to the mesh itself, so a clearance 
 hull holds for the mesh): split a non-convex fixture into convex parts, one entry each.
 
 Safety of the reader: files above :data:`MAX_FILE_BYTES` are refused, YAML goes through
-``yaml.safe_load``'s loader with aliases refused (no "billion laughs"), and every error
-is an :class:`~tocopt.InputError` naming the file, the line (YAML) or entry and the field.
+``yaml.safe_load``'s loader with aliases refused (no "billion laughs"), deep nesting and
+numbers of thousands of digits are refused, a scene holds at most :data:`MAX_OBSTACLES`
+obstacles, every number is a real number (not ``true`` nor a quoted ``'0.1'``) of
+magnitude at most :data:`MAX_MAGNITUDE`, every shape but a halfspace has its ``xyz``,
+names hold no control characters, and every error is an :class:`~tocopt.InputError`
+naming the file, the line (YAML) or entry and the field.
 """
 
 from __future__ import annotations
@@ -40,6 +44,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
+import unicodedata
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -48,10 +54,19 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["Scene", "Obstacle", "SHAPES", "MAX_FILE_BYTES"]
+__all__ = ["Scene", "Obstacle", "SHAPES", "MAX_FILE_BYTES", "MAX_OBSTACLES", "MAX_MAGNITUDE"]
 
 #: largest scene file read [bytes]
 MAX_FILE_BYTES = 1_000_000
+#: most obstacles in one scene. Pinocchio's GeometryModel.addGeometryObject takes time
+#: growing with the shapes already added, so setting up the clearance rows is quadratic
+#: in the count (MK2, measured: 500 obstacles 0.12 s, 1000 1.7 s, 2000 14 s), and every
+#: obstacle adds one distance row per robot body to every substep of every iteration.
+MAX_OBSTACLES = 500
+#: largest magnitude of a number in a scene: lengths [m], angles [rad], scales. A cell is
+#: metres across; at 1e308 m a position overflows to inf in the distance queries and in
+#: the saved result.
+MAX_MAGNITUDE = 1e3
 #: the shape keys an obstacle may have (``plane`` is read as ``halfspace``)
 SHAPES = ("box", "sphere", "cylinder", "capsule", "halfspace", "mesh")
 _ALIASES = {"plane": "halfspace"}
@@ -157,6 +172,11 @@ class Obstacle:
         name = entry.get("name")
         if not isinstance(name, str) or not name.strip():
             raise InputError(f"{at}every obstacle needs a name (a non-empty string)")
+        if any(unicodedata.category(c) in ("Cc", "Cf") for c in name):
+            # names are printed in messages, progress and reports: a raw ESC or newline
+            # would drive the terminal
+            raise InputError(f"{at}obstacle name {name!r} holds control characters; use "
+                             "printable characters only")
         at = f"{at}obstacle {name!r}: "
         unknown = sorted(str(k) for k in entry if k not in _KNOWN)
         if unknown:
@@ -218,6 +238,9 @@ class Obstacle:
             mesh = str(p.resolve())
         if "scale" in entry and shape != "mesh":
             raise InputError(f"{at}scale applies to meshes only")
+        if "xyz" not in entry and shape != "halfspace":
+            raise InputError(f"{at}xyz [m] is missing: give the position of the shape's "
+                             "centre in the robot's base frame, e.g. xyz: [0.5, 0, 0.2]")
         obs = cls(name=name, shape=shape, size=tuple(float(s) for s in size),
                   xyz=tuple(float(x) for x in xyz), rotation=R, mesh=mesh, where=where)
         if mesh is not None:
@@ -320,15 +343,28 @@ def _rot(rpy, quat) -> dict:
     return out
 
 
+def _real(x) -> bool:
+    """A real number as YAML, JSON or numpy give one: not a bool, not a string."""
+    return (isinstance(x, (int, float, np.integer, np.floating))
+            and not isinstance(x, (bool, np.bool_)))
+
+
 def _vec(value, n, what) -> np.ndarray:
     if isinstance(value, (str, bytes, dict)) or value is None:
-        raise InputError(f"{what} must be {n} number(s), got {value!r}")
+        raise InputError(f"{what} must be {n} number(s), got {value!r:.80}")
+    if isinstance(value, (list, tuple)) and not all(_real(x) for x in value):
+        raise InputError(f"{what} must be {n} number(s) (not true/false nor quoted), got {value!r:.80}")
+    if isinstance(value, np.ndarray) and value.dtype.kind not in "iuf":
+        raise InputError(f"{what} must be {n} number(s), got an array of {value.dtype}")
     try:
         a = np.array(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
         raise InputError(f"{what} must be {n} number(s), got {value!r}") from None
     if a.size != n or isinstance(value, bool) or not np.all(np.isfinite(a)):
-        raise InputError(f"{what} must be {n} finite number(s), got {value!r}")
+        raise InputError(f"{what} must be {n} finite number(s), got {value!r:.80}")
+    if np.any(np.abs(a) > MAX_MAGNITUDE):
+        raise InputError(f"{what}: {value!r:.80} is beyond the {MAX_MAGNITUDE:g} cap on a "
+                         "scene's numbers (a cell is metres across); give the real value")
     return a
 
 
@@ -350,6 +386,7 @@ class Scene:
 
     def __init__(self, obstacles: Sequence[Obstacle] = (), source: str = "python") -> None:
         obs = tuple(obstacles)
+        _check_count(len(obs), source)
         seen: dict[str, str] = {}
         for o in obs:
             if not isinstance(o, Obstacle):
@@ -412,6 +449,8 @@ class Scene:
                 data = json.loads(text)
             except json.JSONDecodeError as exc:
                 raise InputError(f"{p}:{exc.lineno}: not valid JSON ({exc.msg})") from None
+            except (RecursionError, ValueError) as exc:
+                raise InputError(f"{p}: not a scene file: {_parse_limit(exc)}") from None
             entries = _entries(data, str(p))
             return cls([Obstacle.from_dict(e, f"{p} entry {i + 1}", base)
                         for i, e in enumerate(entries)], str(p))
@@ -427,11 +466,32 @@ def _entries(data, source) -> list:
     if extra:
         raise InputError(f"{source}: unknown top-level key(s) {extra}; only 'obstacles' is read")
     entries = data["obstacles"]
-    if entries is None:
-        return []
+    if entries is None or entries == []:
+        # an empty scene has no clearance row: the whole solve would run, then its
+        # clearance report fail
+        raise InputError(f"{source}: 'obstacles' is empty; list at least one obstacle, or "
+                         "leave out the scene")
     if not isinstance(entries, list):
         raise InputError(f"{source}: 'obstacles' must be a list of entries")
+    _check_count(len(entries), source)
     return entries
+
+
+def _check_count(count: int, source: str) -> None:
+    if count > MAX_OBSTACLES:
+        raise InputError(
+            f"{source}: {count} obstacles, above the cap of {MAX_OBSTACLES}: setting up the "
+            "clearance rows takes time growing with the square of the count (2000 "
+            "obstacles: 14 s) and each obstacle adds a distance row per robot body to "
+            "every substep; merge small obstacles into boxes or meshes"
+        )
+
+
+def _parse_limit(exc: BaseException) -> str:
+    """The message for a file past the parser's own limits (nesting, digits)."""
+    if isinstance(exc, RecursionError):
+        return "nesting too deep (a scene is a list of flat entries)"
+    return " ".join(str(exc).split())[:200]
 
 
 def _read_yaml(text: str, p: Path, base: Path) -> list[Obstacle]:
@@ -447,6 +507,13 @@ def _read_yaml(text: str, p: Path, base: Path) -> list[Obstacle]:
                                  "are not accepted in scene files; write the values out")
             return super().compose_node(parent, index)
 
+    # YAML 1.1 (PyYAML) reads a plain 1e-3 or 1e5 as a string; YAML 1.2 and JSON read a
+    # number. Read them as numbers, so that strings ('0.1', quoted) can be refused.
+    _Loader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+        list("-+0123456789"))
+
     try:
         loader = _Loader(text)
         try:
@@ -460,6 +527,10 @@ def _read_yaml(text: str, p: Path, base: Path) -> list[Obstacle]:
         mark = getattr(exc, "problem_mark", None)
         line = f":{mark.line + 1}" if mark is not None else ""
         raise InputError(f"{p}{line}: not valid YAML ({getattr(exc, 'problem', None) or exc})") from None
+    except InputError:
+        raise
+    except (RecursionError, ValueError) as exc:
+        raise InputError(f"{p}: not a scene file: {_parse_limit(exc)}") from None
     entries = _entries(data, str(p))
     # the line of each entry, from the composed node tree
     seq = next(v for k, v in root.value if k.value == "obstacles")

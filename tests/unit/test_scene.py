@@ -73,7 +73,7 @@ def test_json_scene_and_round_trip(tmp_path):
 
 
 @pytest.mark.parametrize("text, line, words", [
-    ("obstacles:\n  - name: a\n    sphere: 0.1\n  - name: b\n    cone: 0.2\n", 4, "unknown key"),
+    ("obstacles:\n  - name: a\n    sphere: 0.1\n    xyz: [0, 0, 0]\n  - name: b\n    cone: 0.2\n", 5, "unknown key"),
     ("obstacles:\n  - name: a\n    sphere: -0.1\n", 2, "radius"),
     ("obstacles:\n  - name: a\n    box: [1, 2]\n", 2, "box"),
     ("obstacles:\n  - name: a\n    sphere: 0.1\n    xyz: [0, 0]\n", 2, "xyz"),
@@ -83,7 +83,7 @@ def test_json_scene_and_round_trip(tmp_path):
     ("obstacles:\n  - name: a\n    sphere: 0.1\n    box: [1, 1, 1]\n", 2, "exactly one shape"),
     ("obstacles:\n  - name: a\n    cylinder: {radius: 0.1}\n", 2, "radius: R, length: L"),
     ("obstacles:\n  - sphere: 0.1\n", 2, "name"),
-    ("obstacles:\n  - name: a\n    sphere: 0.1\n  - name: a\n    sphere: 0.2\n", 4, "twice"),
+    ("obstacles:\n  - name: a\n    sphere: 0.1\n    xyz: [0, 0, 0]\n  - name: a\n    sphere: 0.2\n    xyz: [0, 0, 1]\n", 5, "twice"),
     ("obstacles:\n  - name: a\n    sphere: [0.1\n", 4, "not valid YAML"),
 ])
 def test_bad_entries_name_the_line(tmp_path, text, line, words):
@@ -95,7 +95,7 @@ def test_bad_entries_name_the_line(tmp_path, text, line, words):
 
 
 def test_json_errors_name_the_entry(tmp_path):
-    p = _write(tmp_path, json.dumps({"obstacles": [{"name": "a", "sphere": 0.1},
+    p = _write(tmp_path, json.dumps({"obstacles": [{"name": "a", "sphere": 0.1, "xyz": [0, 0, 0]},
                                                    {"name": "b", "torus": 1}]}), "c.json")
     with pytest.raises(tocopt.InputError, match=r"c.json entry 2: obstacle 'b': unknown key"):
         Scene.from_file(p)
