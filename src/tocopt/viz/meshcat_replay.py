@@ -46,7 +46,7 @@ from ..errors import InputError
 from ..atomic import atomic_write
 from .obstacles import draw_obstacles
 
-__all__ = ["to_html", "play", "Replay", "frame_configurations", "external_meshes", "LOOPBACK",
+__all__ = ["to_html", "play", "Replay", "frame_configurations", "MAX_FRAMES", "external_meshes", "LOOPBACK",
            "loopback_host"]
 
 LOOPBACK = "127.0.0.1"
@@ -77,6 +77,13 @@ def loopback_host(host) -> str:
 _FOV = math.radians(75.0)
 
 
+#: most frames of one replay. Each frame is recorded in Python (about 4 ms on the MK2) and
+#: embedded in the page (about 750 bytes): 10000 frames, 5.5 minutes at 30 fps, make a
+#: page of about 8 MB written in about 40 s. A slow --speed multiplies the count
+#: (1e-9 asked for 90 GiB of frames).
+MAX_FRAMES = 10_000
+
+
 # --------------------------------------------------------------------------- pieces
 def frame_configurations(solution, *, fps: float = 30.0, speed: float = 0.25,
                          hold: float = 0.5) -> np.ndarray:
@@ -104,6 +111,18 @@ def frame_configurations(solution, *, fps: float = 30.0, speed: float = 0.25,
         raise InputError(f"speed must be a positive factor of real time, got {speed!r}")
     if not (hold >= 0 and math.isfinite(hold)):
         raise InputError(f"hold must be >= 0 s, got {hold!r}")
+    t_f = solution.t_final
+    count = t_f / speed * fps + hold * fps  # in float: t_f / 1e-300 is inf, not an int
+    if not count <= MAX_FRAMES:
+        slowest = t_f * fps / max(MAX_FRAMES - hold * fps - 2, 1.0)
+        if slowest > 0:  # 3 digits, rounded up, so that the speed named is accepted
+            step = 10.0 ** (math.floor(math.log10(slowest)) - 2)
+            slowest = math.ceil(slowest / step) * step
+        raise InputError(
+            f"speed {speed:g} makes {count:.3g} frames of a {t_f:.4g} s motion at {fps:g} fps, "
+            f"above the cap of {MAX_FRAMES} (each frame is recorded and embedded in the "
+            f"page): give a speed of at least {slowest:.3g}"
+        )
     from .plots import dense_motion
 
     dense = dense_motion(solution, 20)
