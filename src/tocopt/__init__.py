@@ -16,6 +16,10 @@ The public names::
     tocopt.InputError            raised for bad input, before any work
 """
 
+from . import startup as _startup
+
+_startup.guard()  # the command only: a Ctrl-C while importing ends it with one line
+
 from .choices import JacobianMethod, LineSearchKind, QPSolver, SolverMethod
 from .errors import InfeasibleProblemError, InputError
 from .io import load

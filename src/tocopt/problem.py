@@ -49,6 +49,16 @@ def _available_memory() -> int | None:
         return None
 
 
+def qp_bytes(N: int, m: int, n: int) -> int:
+    """Bytes of the Gauss-Newton step's QP: proxsuite's dense QP over the N m + 1
+    variables and n equality multipliers keeps about four (d, d) float64 matrices, d =
+    N m + 1 + n (measured at d = 1000, 2000, 4000: 3.7 to 4.0 times 8 d^2 bytes after its
+    set-up). Its inequality rows (the working set of the path constraints near their
+    bounds, a few per interval) are not counted."""
+    d = N * m + 1 + n
+    return 32 * d * d
+
+
 def _stiffest_joint(robot, q0, qf) -> tuple[int, float]:
     """(joint index, time constant [s]) of the fastest friction mode ``M(q)^-1 K`` over
     the straight line from q0 to qf: the joint that mode moves most."""
@@ -373,9 +383,21 @@ class TimeOptimalProblem:
                 f"this problem needs about {estimate / 2**30:.1f} GiB for its Jacobians ({what}); "
                 f"{available / 2**30:.1f} GiB is available: lower N or dt_max, or lock joints"
             )
+        qp = qp_bytes(self.N, m, n)
+        qp_what = (f"{qp / 2**30:.1f} GiB for the Gauss-Newton QP (proxsuite's dense QP of "
+                   f"N m + 1 + n = {self.num_variables + n} variables)")
+        if available is not None and estimate + qp > available:
+            raise InputError(
+                f"this problem needs about {(estimate + qp) / 2**30:.1f} GiB: "
+                f"{estimate / 2**30:.1f} GiB for its Jacobians ({what}) and {qp_what}; "
+                f"{available / 2**30:.1f} GiB is available: lower N, or lock joints"
+            )
         if estimate > 2**30:
             warnings.warn(f"this problem needs about {estimate / 2**30:.1f} GiB for its Jacobians "
                           f"({what})", RuntimeWarning, stacklevel=3)
+        elif estimate + qp > 2**30:
+            warnings.warn(f"this problem needs about {(estimate + qp) / 2**30:.1f} GiB, "
+                          f"{qp_what}", RuntimeWarning, stacklevel=3)
 
     def _stiff_message(self, needed: int, names, warn: bool = False) -> str:
         dt_max = self.dt_bounds[1]

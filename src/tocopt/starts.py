@@ -52,6 +52,12 @@ __all__ = [
 
 #: The named generators; ``"random"`` takes a seed (``"random:3"``).
 GENERATORS = ("paper", "interpolated", "projected", "bang-bang", "random")
+
+#: most starts of one solve: each start is one more whole solve (the MK2's takes about
+#: a second, so 1000 starts take about 20 minutes on one core); a count of 10^8 built a
+#: list of 10^8 names before any solve. Sweeps over many problems are
+#: :func:`tocopt.solve_many`'s.
+MAX_STARTS = 1000
 #: the generators that need a path in joint space (a robot problem)
 _ROBOT_ONLY = ("interpolated", "projected", "bang-bang")
 #: the generators whose start is on the goal: their runs restore the Newton steps onto it
@@ -235,13 +241,10 @@ def _parse(name) -> tuple[str, int | None]:
         return base, None
     if not seed:
         return base, None
-    try:
-        value = int(seed)
-    except ValueError:
-        raise InputError(f"start {name!r}: the seed after ':' must be a whole number") from None
-    if value < 0:
-        raise InputError(f"start {name!r}: the seed must be >= 0")
-    return base, value
+    if not (seed.isascii() and seed.isdigit() and len(seed) <= 19):
+        raise InputError(f"start {name!r:.80}: the seed after ':' must be a whole number of "
+                         "at most 19 digits (0-9)")
+    return base, int(seed)
 
 
 def check_spec(spec) -> None:
@@ -252,12 +255,18 @@ def check_spec(spec) -> None:
     if isinstance(spec, (int, np.integer)):
         if spec < 1:
             raise InputError(f"starts must be >= 1 (1: the paper's start only), got {spec}")
+        if spec > MAX_STARTS:
+            raise InputError(f"starts must be at most {MAX_STARTS}, got {spec}: each start is "
+                             "one more whole solve (tocopt.solve_many runs sweeps)")
         return
     if isinstance(spec, str) or not isinstance(spec, Sequence) or len(spec) == 0:
         raise InputError(
             f"starts must be a whole number >= 1 or a non-empty list of start names "
             f"from {list(GENERATORS)}, got {spec!r}"
         )
+    if len(spec) > MAX_STARTS:
+        raise InputError(f"at most {MAX_STARTS} starts, got {len(spec)}: each start is one "
+                         "more whole solve")
     for name in spec:
         _parse(name)
 

@@ -138,6 +138,14 @@ def _numbers(values: Sequence[str] | None, option: str) -> list[float] | None:
     return out
 
 
+def _whole(text: str) -> int:
+    """A whole-number option: ASCII digits only (``int`` also reads ``'٣'``, and fails on
+    ``'²'`` or 5000 digits outside argparse's message), at most 18 of them."""
+    if not re.fullmatch(r"[+-]?[0-9]{1,18}", text):
+        raise argparse.ArgumentTypeError(f"{text!r:.40} is not a whole number (digits 0-9)")
+    return int(text)
+
+
 def _build_parser() -> _Parser:
     from .._version import __version__
 
@@ -158,7 +166,7 @@ def _build_parser() -> _Parser:
     s.add_argument("--q0", nargs="+", metavar="ANGLE", help="start configuration, one angle per joint [rad]")
     s.add_argument("--qf", nargs="+", metavar="ANGLE", help="goal configuration, one angle per joint [rad]")
     s.add_argument("--deg", action="store_true", help="--q0 and --qf are in degrees")
-    s.add_argument("-N", type=int, default=None, metavar="N", help="number of control intervals (default 20)")
+    s.add_argument("-N", type=_whole, default=None, metavar="N", help="number of control intervals (default 20)")
     s.add_argument("--dt-bounds", nargs=2, metavar=("MIN", "MAX"), default=None,
                    help="bounds on the interval width dt [s] (default 0.005 0.25)")
     s.add_argument("--preset", choices=("default", "paper"), default="default",
@@ -172,7 +180,7 @@ def _build_parser() -> _Parser:
     s.add_argument("--velocity-limits", nargs="+", metavar="V", default=None,
                    help="joint speed limits [rad/s], one value for all joints or one per joint "
                    "(default: the URDF's <limit velocity>)")
-    s.add_argument("--max-iterations", type=int, default=None, metavar="K",
+    s.add_argument("--max-iterations", type=_whole, default=None, metavar="K",
                    help="iteration limit (default 500)")
     s.add_argument("--starts", nargs="+", metavar="K|NAME", default=None,
                    help="solve from several initial guesses and keep the best: a count, or "
@@ -182,14 +190,14 @@ def _build_parser() -> _Parser:
                    help="starts to go on from when a start is abandoned far from the goal, "
                    "in order (default bang-bang projected; 'none': never restart; not made on problems "
                    "with joint limits or obstacles)")
-    s.add_argument("--workers", type=int, default=None, metavar="K",
+    s.add_argument("--workers", type=_whole, default=None, metavar="K",
                    help="run up to K of the starts at once, each in a process of its own "
                    "(default 1: one after another; the same runs, decided alike, in less "
                    "wall time where cores are free)")
-    s.add_argument("--abandon-after", type=int, default=None, metavar="K",
+    s.add_argument("--abandon-after", type=_whole, default=None, metavar="K",
                    help="abandon a start still far from the goal after K iterations "
                    "(default 100; 0: never)")
-    s.add_argument("--second-opinion", type=int, default=None, metavar="K",
+    s.add_argument("--second-opinion", type=_whole, default=None, metavar="K",
                    help="after a first start that converged within K iterations, solve from "
                    "the first restart too (within 3K iterations) and keep the better "
                    "(default 0: never)")
@@ -429,10 +437,13 @@ def _solve(args) -> int:
             raise _UsageError(f"--max-iterations must be >= 1, got {args.max_iterations}")
         changes["max_iterations"] = args.max_iterations
     if args.starts is not None:
-        from ..starts import check_spec
+        from ..starts import MAX_STARTS, check_spec
 
         spec = args.starts
-        if len(spec) == 1 and spec[0].isdigit():
+        if len(spec) == 1 and spec[0].isascii() and spec[0].isdigit():
+            if len(spec[0]) > 19:
+                raise _UsageError(f"--starts {spec[0][:19]}...: at most {MAX_STARTS} starts "
+                                  "(each start is one more whole solve)")
             spec = int(spec[0])
         check_spec(spec)
         changes["starts"] = spec if isinstance(spec, int) else tuple(spec)
@@ -592,10 +603,13 @@ def _replay(args) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``tocopt`` command; returns the exit code (see the module docstring)."""
-    parser = _build_parser()
+    from .. import startup
+
     previous_showwarning = warnings.showwarning
     warnings.showwarning = _one_line_warning
     try:
+        startup.release()  # from here on a stop signal is this function's to answer
+        parser = _build_parser()
         args = parser.parse_args(argv)
         if args.command is None:
             parser.print_help(sys.stderr)

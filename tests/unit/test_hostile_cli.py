@@ -1,0 +1,113 @@
+"""Command-line numbers and the command's first seconds: a QP beyond the machine's
+memory refused before it is allocated, counts of starts capped and read as ASCII digits,
+and a Ctrl-C while the package is still being imported answered with one line."""
+
+from __future__ import annotations
+
+import resource
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import tocopt
+import tocopt.problem as tp
+from tocopt.cli import main
+from tocopt.starts import MAX_STARTS, check_spec
+from tocopt.startup import started_as_command
+from fixtures import TWO_LINK_URDF
+
+
+def _rss() -> int:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * resource.getpagesize()
+
+
+def test_the_qp_estimate_is_what_proxsuite_allocates():
+    """The estimate against proxsuite's own allocation: a dense QP as the Gauss-Newton
+    step builds it (N m + 1 + n variables, n equality rows, a box), set up once."""
+    import proxsuite
+
+    N, m = 600, 2
+    n = 2 * m
+    d = N * m + 1 + n
+    before = _rss()
+    qp = proxsuite.proxqp.dense.QP(d, n, 0, True)
+    qp.init(np.eye(d), np.zeros(d), np.zeros((n, d)), np.zeros(n), None, None, None,
+            -np.ones(d), np.ones(d))
+    grown = _rss() - before
+    del qp
+    estimate = tp.qp_bytes(N, m, n)
+    assert 0.7 * estimate <= grown <= 1.3 * estimate, (grown, estimate)
+
+
+def test_a_qp_beyond_the_memory_is_refused_up_front(monkeypatch):
+    # -N 100000 on the two-link arm passed the Jacobians' estimate, then proxsuite's
+    # allocation failed with MemoryError: std::bad_alloc after the set-up
+    robot = tocopt.Robot.from_urdf(TWO_LINK_URDF)
+    monkeypatch.setattr(tp, "_available_memory", lambda: 64 * 2**30)
+    with pytest.raises(tocopt.InputError) as info:
+        tocopt.TimeOptimalProblem(robot, [0, 0], [1, 0], N=100_000)
+    message = str(info.value)
+    d = 100_000 * 2 + 1 + 4
+    assert f"{d} variables" in message and "Gauss-Newton QP" in message
+    assert f"{32 * d * d / 2**30:.1f} GiB for the Gauss-Newton QP" in message
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--starts", "100000000"], [f"at most {MAX_STARTS}", "100000000"]),
+    (["--starts", "9" * 5000], [f"at most {MAX_STARTS}"]),
+    (["--starts", "²"], ["unknown start '²'"]),
+    (["--starts", "random:²"], ["'random:²'", "digits (0-9)"]),
+    (["-N", "²"], ["-N", "not a whole number"]),
+    (["-N", "٣"], ["-N", "not a whole number"]),
+    (["-N", "1" * 5000], ["-N", "not a whole number"]),
+    (["--workers", "1e3"], ["--workers", "not a whole number"]),
+])
+def test_counts_are_ascii_and_capped(capsys, argv, words):
+    code = main(["solve", "two_link", "--q0", "0", "0", "--qf", "1", "0", "--no-replay", *argv])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.count("\n") == 1 and err.startswith("tocopt: error:"), err
+    for word in words:
+        assert word in err, (word, err)
+
+
+def test_the_starts_cap_holds_for_lists_and_counts():
+    check_spec(MAX_STARTS)
+    with pytest.raises(tocopt.InputError, match=f"at most {MAX_STARTS}"):
+        check_spec(MAX_STARTS + 1)
+    with pytest.raises(tocopt.InputError, match=f"at most {MAX_STARTS}"):
+        check_spec(["paper"] * (MAX_STARTS + 1))
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["/usr/bin/python3", "/venv/bin/tocopt", "solve"], True),
+    (["python", "-m", "tocopt.cli", "solve"], True),
+    (["python", "-X", "importtime", "-u", "-m", "tocopt.cli"], True),
+    (["python", "-mtocopt.cli"], True),
+    (["python", "-m", "pytest", "tests"], False),
+    (["python", "-c", "import tocopt"], False),
+    (["python", "script.py", "tocopt"], False),
+    (["python"], False),
+])
+def test_only_the_command_is_guarded(argv, expected):
+    assert started_as_command(argv) is expected
+
+
+def test_a_ctrl_c_while_importing_is_one_line_and_130(tmp_path):
+    # the package's import takes a second or more (pinocchio, scipy, proxsuite): the
+    # signal at 0.4 s lands inside it, as the message (not main's) shows
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tocopt.cli", "solve", "two_link", "--q0", "0", "0", "--qf",
+         "1", "0", "--no-replay", "--out", str(tmp_path / "out")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(0.4)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGINT, err
+    assert err == "tocopt: interrupted while starting; nothing was done\n", err
+    assert not (tmp_path / "out").exists()
