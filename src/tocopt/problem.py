@@ -336,6 +336,7 @@ class TimeOptimalProblem:
             self._check_scales(system, x0[:m], xf[:m], ul, uu, v0, vf)
         if self.state_limits:
             self._check_state_limits(system, x0[:m], xf[:m], v0, vf)
+            self._check_speed_reach(system, x0[:m], xf[:m])
         set_("_clearance", self._clearance_kind(system, is_robot, x0[:m], xf[:m]))
 
         # Stiffness: the fastest friction time constant over the start, the goal and the
@@ -502,6 +503,26 @@ class TimeOptimalProblem:
         kind.check_state(q0, "start q0")
         kind.check_state(qf, "goal qf")
         return kind
+
+    # Below this many rad of travel within the whole horizon N dt_max, a speed limit is a
+    # locked joint: its rows, scaled by the limit, then overflow (1e-300 rad/s gave numpy
+    # overflow warnings and a `stalled` solve).
+    _SMALLEST_REACH = 1e-6
+
+    def _check_speed_reach(self, robot, q0, qf) -> None:
+        """Refuse, before the solve, a speed limit that lets a joint move less than
+        :attr:`_SMALLEST_REACH` rad within ``N dt_max``. (A limit that merely makes the
+        goal too far is the solve's to answer: status ``unreachable``, naming the joint.)"""
+        horizon = self.N * self.dt_bounds[1]
+        names, vmax = robot.joint_names, robot.velocity_limit
+        for i in range(len(names)):
+            reach = vmax[i] * horizon
+            if reach < self._SMALLEST_REACH:
+                raise InputError(
+                    f"joint '{names[i]}' has a speed limit of {vmax[i]:.4g} rad/s: it moves at "
+                    f"most {reach:.3g} rad within N dt_max = {horizon:g} s; give its real "
+                    "speed limit, or lock the joint (locked_joints=[...])"
+                )
 
     @staticmethod
     def _check_state_limits(robot, q0, qf, v0, vf) -> None:

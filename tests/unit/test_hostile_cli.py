@@ -111,3 +111,22 @@ def test_a_ctrl_c_while_importing_is_one_line_and_130(tmp_path):
     assert proc.returncode == 128 + signal.SIGINT, err
     assert err == "tocopt: interrupted while starting; nothing was done\n", err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("vmax", [1e-300, 1e-12])
+def test_a_speed_limit_that_locks_the_joint_is_refused(vmax):
+    # 1e-300 rad/s ended `stalled` with numpy overflow warnings
+    robot = tocopt.Robot.from_urdf(TWO_LINK_URDF, velocity_limits=[vmax, 100.0])
+    horizon = 20 * 0.25
+    with pytest.raises(tocopt.InputError) as info:
+        tocopt.TimeOptimalProblem(robot, [0, 0], [1, 0], N=20, dt_bounds=(0.005, 0.25))
+    message = str(info.value)
+    assert "joint 'shoulder'" in message and f"{vmax * horizon:.3g} rad" in message
+
+
+def test_a_speed_limit_that_only_slows_the_joint_is_the_solves_to_answer():
+    # 1e-3 rad/s moves the joint 5 mrad within N dt_max: set up, left to the solve
+    # (status `unreachable`, tests/solve/test_limits_solve.py)
+    robot = tocopt.Robot.from_urdf(TWO_LINK_URDF, velocity_limits=[1e-3, 100.0])
+    problem = tocopt.TimeOptimalProblem(robot, [0, 0], [1, 0], N=20, dt_bounds=(0.005, 0.25))
+    assert problem.robot.velocity_limit[0] == 1e-3
