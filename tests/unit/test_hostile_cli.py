@@ -4,7 +4,6 @@ and a Ctrl-C while the package is still being imported answered with one line.""
 
 from __future__ import annotations
 
-import resource
 import signal
 import subprocess
 import sys
@@ -21,25 +20,34 @@ from tocopt.startup import started_as_command
 from fixtures import TWO_LINK_URDF
 
 
-def _rss() -> int:
+_MEASURE_QP = """
+import resource, sys
+import numpy as np
+import proxsuite
+
+def rss():
     with open("/proc/self/statm") as f:
         return int(f.read().split()[1]) * resource.getpagesize()
 
+d, n = int(sys.argv[1]), int(sys.argv[2])
+before = rss()
+qp = proxsuite.proxqp.dense.QP(d, n, 0, True)
+qp.init(np.eye(d), np.zeros(d), np.zeros((n, d)), np.zeros(n), None, None, None,
+        -np.ones(d), np.ones(d))
+print(rss() - before)
+"""
+
 
 def test_the_qp_estimate_is_what_proxsuite_allocates():
-    """The estimate against proxsuite's own allocation: a dense QP as the Gauss-Newton
-    step builds it (N m + 1 + n variables, n equality rows, a box), set up once."""
-    import proxsuite
-
+    """The estimate against proxsuite's own allocation, in a fresh process (in this one,
+    memory freed by earlier tests is reused): a dense QP as the Gauss-Newton step builds
+    it (N m + 1 + n variables, n equality rows, a box), set up once."""
     N, m = 600, 2
     n = 2 * m
     d = N * m + 1 + n
-    before = _rss()
-    qp = proxsuite.proxqp.dense.QP(d, n, 0, True)
-    qp.init(np.eye(d), np.zeros(d), np.zeros((n, d)), np.zeros(n), None, None, None,
-            -np.ones(d), np.ones(d))
-    grown = _rss() - before
-    del qp
+    proc = subprocess.run([sys.executable, "-c", _MEASURE_QP, str(d), str(n)],
+                          capture_output=True, text=True, timeout=120, check=True)
+    grown = int(proc.stdout)
     estimate = tp.qp_bytes(N, m, n)
     assert 0.7 * estimate <= grown <= 1.3 * estimate, (grown, estimate)
 
