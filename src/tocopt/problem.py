@@ -49,6 +49,12 @@ def _available_memory() -> int | None:
         return None
 
 
+# The interval widths accepted [s]: the torque scale divides by dt_min^2, which under-
+# and overflows beyond these (--dt-bounds 1.3e154 1.3e154 raised OverflowError); a motor's
+# control period is a millisecond or more, and an interval of 11 days is no motion.
+_DT_RANGE = (1e-9, 1e6)
+
+
 def qp_bytes(N: int, m: int, n: int) -> int:
     """Bytes of the Gauss-Newton step's QP: proxsuite's dense QP over the N m + 1
     variables and n equality multipliers keeps about four (d, d) float64 matrices, d =
@@ -278,6 +284,11 @@ class TimeOptimalProblem:
         if not (0 < lo <= hi):
             raise InputError(
                 f"dt_bounds must satisfy 0 < dt_min <= dt_max, got ({lo:g}, {hi:g}) s"
+            )
+        if not (_DT_RANGE[0] <= lo and hi <= _DT_RANGE[1]):
+            raise InputError(
+                f"dt_bounds ({lo:g}, {hi:g}) s are outside [{_DT_RANGE[0]:g}, {_DT_RANGE[1]:g}] s, "
+                "the interval widths tocopt's scales are computed for; give the bounds in seconds"
             )
         set_("dt_bounds", (lo, hi))
         set_("jacobians", JacobianMethod.parse(self.jacobians, "jacobians").value)

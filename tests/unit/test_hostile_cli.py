@@ -138,3 +138,13 @@ def test_a_speed_limit_that_only_slows_the_joint_is_the_solves_to_answer():
     robot = tocopt.Robot.from_urdf(TWO_LINK_URDF, velocity_limits=[1e-3, 100.0])
     problem = tocopt.TimeOptimalProblem(robot, [0, 0], [1, 0], N=20, dt_bounds=(0.005, 0.25))
     assert problem.robot.velocity_limit[0] == 1e-3
+
+
+@pytest.mark.parametrize("bounds", [(1.3407807929942597e154, 1.3407807929942597e154),
+                                    (1e-300, 1e-300), (1e-10, 0.1), (0.1, 1e7)])
+def test_interval_widths_that_overflow_the_scales_are_refused(bounds):
+    # found by tests/hostile/test_fuzz.py: dt_min^2 raised OverflowError (1.3e154) and
+    # underflows to a division by zero (1e-300)
+    robot = tocopt.Robot.from_urdf(TWO_LINK_URDF)
+    with pytest.raises(tocopt.InputError, match=r"outside \[1e-09, 1e\+06\] s"):
+        tocopt.TimeOptimalProblem(robot, [0, 0], [1, 0], N=10, dt_bounds=bounds)
