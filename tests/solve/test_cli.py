@@ -76,7 +76,7 @@ Q5 = ["0", "0", "0", "0", "0"]
     (["solve", URDF, "--q0", *Q5, "--qf", *Q5, "-N", "0"], "-N must be a positive"),
     (["solve", "--example", "nope"], "unknown example 'nope'"),
     (["solve", "--example", "mk2", "--q0", "1"], "leave out --q0"),
-    (["solve", "-N", "abc", "--example", "mk2"], "invalid int value"),
+    (["solve", "-N", "abc", "--example", "mk2"], "'abc' is not a whole number"),
     (["solve", "--example", "mk2", "--preset", "fast"], "invalid choice"),
     (["replay", "missing.json"], "result file not found"),
     (["frobnicate"], "invalid choice"),

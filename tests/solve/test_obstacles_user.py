@@ -50,9 +50,10 @@ def test_bad_scene_arguments(extra, expected, capsys, tmp_path, monkeypatch):
 
 def test_bad_scene_file_names_the_line(capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "cell.yaml").write_text("obstacles:\n  - name: a\n    sphere: 0.1\n  - name: b\n    cone: 1\n")
+    (tmp_path / "cell.yaml").write_text("obstacles:\n  - name: a\n    sphere: 0.1\n    xyz: [2, 0, 0]\n"
+                                        "  - name: b\n    cone: 1\n")
     assert main(["solve", "ur5", "--q0", *UR5_Q0, "--qf", *UR5_QF, "--scene", "cell.yaml"]) == 2
-    assert "cell.yaml:4: obstacle 'b': unknown key" in capsys.readouterr().err
+    assert "cell.yaml:5: obstacle 'b': unknown key" in capsys.readouterr().err
 
 
 class _Node:
