@@ -14,7 +14,7 @@ Each line of ``corpus.jsonl`` is one case::
 - ``argv``: the ``tocopt`` arguments; ``{dir}`` is the case's folder.
 - ``exit``: the exit code. With 2, ``says`` lists words of the one line
   ``tocopt: error: ...``. With ``status``, ``{dir}/out/result.json`` records that status.
-- ``slow`` (optional): a whole solve; the case is marked ``slow``.
+- ``slow`` (optional): a whole solve; the case gets the longer time limit.
 
 Run as a script to write every case's files into a folder (to rerun a case by hand)::
 

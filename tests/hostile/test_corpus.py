@@ -21,6 +21,11 @@ import pytest
 
 import make_corpus
 
+# Each case is the command in a child process (seconds of imports each): the command
+# line is `slow` by the suite's rule (pyproject.toml); tests/unit/test_hostile_*.py hold
+# the same defects in process, in the quick loop.
+pytestmark = pytest.mark.slow
+
 #: address space of a case [bytes]: the imports take about 1.5 GB of it; a case that
 #: tries to allocate without bound (10^8 start names, a 90 GiB frame array) fails here
 MEMORY_LIMIT = 4 << 30
@@ -33,12 +38,7 @@ def _limits():
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
 
 
-def _param(case):
-    marks = [pytest.mark.slow] if case.get("slow") else []
-    return pytest.param(case, id=case["id"], marks=marks)
-
-
-@pytest.mark.parametrize("case", [_param(c) for c in make_corpus.cases()])
+@pytest.mark.parametrize("case", [pytest.param(c, id=c["id"]) for c in make_corpus.cases()])
 def test_case(case, tmp_path):
     folder = tmp_path / "case"
     argv = make_corpus.build(case, folder)
