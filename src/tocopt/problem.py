@@ -53,6 +53,22 @@ def _available_memory() -> int | None:
         return None
 
 
+# The interval widths accepted [s]: the torque scale divides by dt_min^2, which under-
+# and overflows beyond these (--dt-bounds 1.3e154 1.3e154 raised OverflowError); a motor's
+# control period is a millisecond or more, and an interval of 11 days is no motion.
+_DT_RANGE = (1e-9, 1e6)
+
+
+def qp_bytes(N: int, m: int, n: int) -> int:
+    """Bytes of the Gauss-Newton step's QP: proxsuite's dense QP over the N m + 1
+    variables and n equality multipliers keeps about four (d, d) float64 matrices, d =
+    N m + 1 + n (measured at d = 1000, 2000, 4000: 3.7 to 4.0 times 8 d^2 bytes after its
+    set-up). Its inequality rows (the working set of the path constraints near their
+    bounds, a few per interval) are not counted."""
+    d = N * m + 1 + n
+    return 32 * d * d
+
+
 def _stiffest_joint(robot, q0, qf) -> tuple[int, float]:
     """(joint index, time constant [s]) of the fastest friction mode ``M(q)^-1 K`` over
     the straight line from q0 to qf: the joint that mode moves most."""
@@ -283,6 +299,11 @@ class TimeOptimalProblem:
             raise InputError(
                 f"dt_bounds must satisfy 0 < dt_min <= dt_max, got ({lo:g}, {hi:g}) s"
             )
+        if not (_DT_RANGE[0] <= lo and hi <= _DT_RANGE[1]):
+            raise InputError(
+                f"dt_bounds ({lo:g}, {hi:g}) s are outside [{_DT_RANGE[0]:g}, {_DT_RANGE[1]:g}] s, "
+                "the interval widths tocopt's scales are computed for; give the bounds in seconds"
+            )
         set_("dt_bounds", (lo, hi))
         set_("jacobians", JacobianMethod.parse(self.jacobians, "jacobians").value)
         if not isinstance(self.integrator, Integrator):
@@ -345,6 +366,7 @@ class TimeOptimalProblem:
             self._check_scales(system, x0[:m], xf[:m], ul, uu, v0, vf)
         if self.state_limits:
             self._check_state_limits(system, x0[:m], xf[:m], v0, vf)
+            self._check_speed_reach(system, x0[:m], xf[:m])
         set_("_clearance", self._clearance_kind(system, is_robot, x0[:m], xf[:m]))
 
         # Stiffness: the fastest friction time constant over the start, the goal and the
@@ -392,9 +414,21 @@ class TimeOptimalProblem:
                 f"this problem needs about {estimate / 2**30:.1f} GiB for its Jacobians ({what}); "
                 f"{available / 2**30:.1f} GiB is available: lower N or dt_max, or lock joints"
             )
+        qp = qp_bytes(self.N, m, n)
+        qp_what = (f"{qp / 2**30:.1f} GiB for the Gauss-Newton QP (proxsuite's dense QP of "
+                   f"N m + 1 + n = {self.num_variables + n} variables)")
+        if available is not None and estimate + qp > available:
+            raise InputError(
+                f"this problem needs about {(estimate + qp) / 2**30:.1f} GiB: "
+                f"{estimate / 2**30:.1f} GiB for its Jacobians ({what}) and {qp_what}; "
+                f"{available / 2**30:.1f} GiB is available: lower N, or lock joints"
+            )
         if estimate > 2**30:
             warnings.warn(f"this problem needs about {estimate / 2**30:.1f} GiB for its Jacobians "
                           f"({what})", RuntimeWarning, stacklevel=3)
+        elif estimate + qp > 2**30:
+            warnings.warn(f"this problem needs about {(estimate + qp) / 2**30:.1f} GiB, "
+                          f"{qp_what}", RuntimeWarning, stacklevel=3)
 
     def _stiff_message(self, needed: int, names, warn: bool = False) -> str:
         dt_max = self.dt_bounds[1]
@@ -490,9 +524,35 @@ class TimeOptimalProblem:
         if srdf is None and self.self_collision:
             srdf = example_srdf(robot)
         kind = Clearance(robot, scene, c, self.self_collision, srdf)
+        if kind.rows == 0:
+            # no pair to keep apart: the solve would run, then its clearance report fail
+            raise InputError(
+                "the scene and self-collision give no pair of bodies to keep apart (an "
+                f"empty scene, or every pair excluded: {kind.excluded}); leave them out"
+            )
         kind.check_state(q0, "start q0")
         kind.check_state(qf, "goal qf")
         return kind
+
+    # Below this many rad of travel within the whole horizon N dt_max, a speed limit is a
+    # locked joint: its rows, scaled by the limit, then overflow (1e-300 rad/s gave numpy
+    # overflow warnings and a `stalled` solve).
+    _SMALLEST_REACH = 1e-6
+
+    def _check_speed_reach(self, robot, q0, qf) -> None:
+        """Refuse, before the solve, a speed limit that lets a joint move less than
+        :attr:`_SMALLEST_REACH` rad within ``N dt_max``. (A limit that merely makes the
+        goal too far is the solve's to answer: status ``unreachable``, naming the joint.)"""
+        horizon = self.N * self.dt_bounds[1]
+        names, vmax = robot.joint_names, robot.velocity_limit
+        for i in range(len(names)):
+            reach = vmax[i] * horizon
+            if reach < self._SMALLEST_REACH:
+                raise InputError(
+                    f"joint '{names[i]}' has a speed limit of {vmax[i]:.4g} rad/s: it moves at "
+                    f"most {reach:.3g} rad within N dt_max = {horizon:g} s; give its real "
+                    "speed limit, or lock the joint (locked_joints=[...])"
+                )
 
     @staticmethod
     def _check_state_limits(robot, q0, qf, v0, vf) -> None:
