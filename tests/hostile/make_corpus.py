@@ -30,7 +30,7 @@ from typing import Any, Callable
 
 HERE = Path(__file__).resolve().parent
 CORPUS = HERE / "corpus.jsonl"
-ROBOTS = HERE.parents[1] / "src" / "tocopt" / "robots"
+ROBOTS = HERE.parents[1] / "robots"  # the shipped URDFs, at the top of the checkout
 TWO_LINK = ROBOTS / "two_link.urdf"
 
 #: two-link result files (N = 8) that the ``result`` generator edits, by iteration
