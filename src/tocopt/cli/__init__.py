@@ -11,7 +11,7 @@
     tocopt batch TASKS --robot R --out DIR [--scheduler ADDR] [--workers K]
     tocopt map ROBOT --joints 1 2 [--grid 15] [--out DIR]
 
-``batch`` and ``map`` are described in :mod:`tocopt.cli.batch`.
+``batch`` and ``map`` are described in :mod:`tocopt.cli.batch_commands`.
 
 ``ROBOT`` is a URDF file or the name of an example-robot-data arm (ur3, ur5, ur10, panda).
 ``solve`` writes ``result.json``, ``result.csv``, ``controls.png``, ``positions.png``,
@@ -226,7 +226,7 @@ def _build_parser() -> _Parser:
                    "authentication): to watch from another machine, forward the port with "
                    "ssh -L")
 
-    from .batch import add_parsers
+    from .batch_commands import add_parsers
 
     add_parsers(sub)
     return parser
@@ -603,7 +603,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "solve":
             return _solve(args)
         if args.command in ("batch", "map"):
-            from .batch import run
+            from .batch_commands import run
 
             return run(args, _UsageError, load_robot=_load_robot, numbers=_numbers)
         return _replay(args)

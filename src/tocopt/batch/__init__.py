@@ -54,7 +54,7 @@ from typing import Any, Iterable, Iterator, Sequence
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 
 __all__ = [
     "Task",
@@ -154,13 +154,13 @@ class Task:
 
     def problem(self, robot):
         """The :class:`tocopt.TimeOptimalProblem` (raises InputError if it is refused)."""
-        from .problem import TimeOptimalProblem
+        from ..problem import TimeOptimalProblem
 
         return TimeOptimalProblem(robot, np.array(self.q0), np.array(self.qf), N=self.N,
                                   dt_bounds=self.dt_bounds, control_bounds=self.control_bounds)
 
     def settings(self):
-        from .settings import SolverSettings
+        from ..settings import SolverSettings
 
         settings = SolverSettings.preset(self.preset)
         if self.max_iterations is not None:
@@ -421,7 +421,7 @@ def map_tasks(robot, joints: tuple[int, int], grid: int, q0: Sequence[float],
 
 def write_tasks(tasks: Sequence[Task], path: str | os.PathLike) -> Path:
     """The tasks as a JSONL table (:func:`read_tasks` reads it back), written atomically."""
-    from .atomic import atomic_write
+    from ..atomic import atomic_write
 
     def write(f) -> None:
         for t in tasks:
@@ -488,7 +488,7 @@ def _worker_name() -> str:
 def _solve_task(robot_key: str, robot_blob: bytes, task: Task, guess, guess_from) -> dict:
     """Run one task where it lands (a Dask worker, or this process). Never raises for a
     refused problem: the row says ``failed`` with the message."""
-    from .solver import solve
+    from ..solver import solve
 
     start = time.perf_counter()
     robot = _ROBOTS.get(robot_key)
@@ -515,7 +515,7 @@ def _solve_task(robot_key: str, robot_blob: bytes, task: Task, guess, guess_from
 
 def _solve_problem(problem, settings, guess):
     """solve_many's task: the solution, the problem left behind (the caller has it)."""
-    from .solver import solve
+    from ..solver import solve
 
     return solve(problem, settings, initial_guess=guess)
 
@@ -668,8 +668,8 @@ def _task_dir(out: Path, task_id: str) -> Path:
 
 def _write_task(out: Path, task: Task, row: dict, solution) -> None:
     """result.json first, then row.json: a row on disk means its result is complete."""
-    from .atomic import atomic_write
-    from .io import save
+    from ..atomic import atomic_write
+    from ..io import save
 
     folder = _task_dir(out, task.id)
     if solution is not None:
@@ -706,7 +706,7 @@ def write_table(rows: Sequence[dict], path: str | os.PathLike) -> Path:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from .atomic import atomic_write
+    from ..atomic import atomic_write
 
     schema = pa.schema([
         ("id", pa.string()), ("row", pa.int64()), ("status", pa.string()),
@@ -935,8 +935,8 @@ def solve_many(problems: Sequence, settings=None, client=None, *, workers: int |
         What a solve raised on a worker (re-raised here); on Ctrl-C the tasks in flight
         are cancelled and KeyboardInterrupt propagates.
     """
-    from .problem import TimeOptimalProblem
-    from .settings import SolverSettings
+    from ..problem import TimeOptimalProblem
+    from ..settings import SolverSettings
 
     problems = list(problems)
     for i, p in enumerate(problems):
