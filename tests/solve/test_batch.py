@@ -1,5 +1,5 @@
 """Batch runs on an embedded Dask cluster of 2 worker processes: the task table, the
-per-task files and the Parquet table, a worker killed mid-task, an interrupted run
+result files and the Parquet table, a worker killed mid-task, an interrupted run
 resumed, bad tables refused before anything starts, and solve_many.
 
 Every task is a two-link move with N = 10 (a few tenths of a second each). The values in
@@ -26,6 +26,7 @@ import pytest
 
 import tocopt
 from tocopt import batch
+from tocopt.batch.cluster import EmbeddedWorker, HeartbeatAtClose
 from tocopt.examples import example_robot
 from tocopt.viz.maps import map_grid
 
@@ -78,11 +79,9 @@ def client():
 def test_six_tasks(client, tmp_path):
     tasks = _tasks(tmp_path)
     out = tmp_path / "run"
-    bar = io.StringIO()  # not a terminal: a line at the start, every 5 s and at the end
+    bar = io.StringIO()  # not a terminal: the progress line stays quiet
     report = batch.run_batch(tasks, ROBOT, out, client=client, stream=bar)
-    last = bar.getvalue().splitlines()[-1]
-    assert last.startswith("tocopt batch [####") and "6/6 done, 1 failed" in last
-    assert "tasks/s" in last and "left" in last
+    assert bar.getvalue() == ""
     rows = _table(out)
     assert [r["id"] for r in rows] == [t.id for t in tasks]
     assert report.ran == 6 and report.skipped == 0 and not report.interrupted
@@ -105,7 +104,9 @@ def test_six_tasks(client, tmp_path):
         assert row["qf"] == list(task.qf)
         saved = tocopt.load(out / row["result"])
         np.testing.assert_array_equal(saved.controls, reference.controls)
-        assert (out / "tasks" / task.id / "row.json").is_file()
+    # The log holds the same rows as the table.
+    log = batch.read_log(out)
+    assert [{c: log[r["id"]][c] for c in batch.ROW_COLUMNS} for r in rows] == rows
     # Nothing half-written: no temporary file anywhere in the output.
     assert not [p for p in out.rglob("*.tmp")]
 
@@ -148,17 +149,25 @@ def test_worker_killed_mid_task(client, tmp_path):
 def test_rerun_skips_finished_tasks(client, tmp_path):
     tasks = _tasks(tmp_path)
     out = tmp_path / "run"
-    batch.run_batch(tasks[:3], ROBOT, out, client=client, progress=False)
-    before = {t.id: (out / "tasks" / t.id / "row.json").stat().st_mtime_ns for t in tasks[:3]}
+    first = batch.run_batch(tasks[:3], ROBOT, out, client=client, progress=False).rows
+    parts = {p.name: p.stat().st_mtime_ns for p in (out / "parts").iterdir()}
     report = batch.run_batch(tasks, ROBOT, out, client=client, progress=False)
     assert report.skipped == 3 and report.ran == 3
     rows = _table(out)
     assert [r["id"] for r in rows] == [t.id for t in tasks]  # one row each, table order
-    assert all((out / "tasks" / i / "row.json").stat().st_mtime_ns == m for i, m in before.items())
+    assert rows[:3] == first  # the finished rows, untouched
+    # the earlier parts are as they were: the log is only appended to
+    assert {n: (out / "parts" / n).stat().st_mtime_ns for n in parts} == parts
+    assert len(list((out / "parts").iterdir())) > len(parts)
     # The same id with another move is refused rather than mixed in.
     changed = [replace(tasks[0], qf=(0.1, 0.1))] + tasks[1:]
     with pytest.raises(tocopt.InputError, match="differ from the table's task of the same id.*'a'"):
         batch.run_batch(changed, ROBOT, out, client=client, progress=False)
+
+
+def _logged(out: Path) -> int:
+    """Rows in the parts log so far."""
+    return sum(pq.read_metadata(p).num_rows for p in out.glob("parts/part-*.parquet"))
 
 
 def _default_sigint() -> None:
@@ -174,13 +183,13 @@ def test_embedded_workers_drop_only_the_heartbeat_record_of_a_closing_scheduler(
     import distributed.worker
 
     # the record is the one this distributed logs, so the filter cannot go stale unseen
-    assert batch._HeartbeatAtClose.MESSAGE in inspect.getsource(distributed.worker.Worker.heartbeat)
+    assert HeartbeatAtClose.MESSAGE in inspect.getsource(distributed.worker.Worker.heartbeat)
     log = logging.getLogger("distributed.worker")
     filters, handler = list(log.filters), signal.getsignal(signal.SIGINT)
     try:
-        batch._EmbeddedWorker().setup(None)
-        batch._EmbeddedWorker().setup(None)  # a worker the nanny restarts: still one
-        assert sum(isinstance(f, batch._HeartbeatAtClose) for f in log.filters) == 1
+        EmbeddedWorker().setup(None)
+        EmbeddedWorker().setup(None)  # a worker the nanny restarts: still one
+        assert sum(isinstance(f, HeartbeatAtClose) for f in log.filters) == 1
         assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
 
         def record(msg):
@@ -213,7 +222,7 @@ def test_interrupted_run_resumes_without_duplicates(tmp_path):
                             text=True, start_new_session=True, preexec_fn=_default_sigint)
     try:
         deadline = time.monotonic() + 120
-        while len(list(out.glob("tasks/*/row.json"))) < 3 and time.monotonic() < deadline:
+        while _logged(out) < 3 and time.monotonic() < deadline:
             time.sleep(0.1)
             assert proc.poll() is None, proc.communicate()
         children = psutil.Process(proc.pid).children(recursive=True)
@@ -229,7 +238,7 @@ def test_interrupted_run_resumes_without_duplicates(tmp_path):
     gone, alive = psutil.wait_procs(children, timeout=30)
     assert not alive
     first = _table(out)
-    done = {p.parent.name for p in out.glob("tasks/*/row.json")}
+    done = set(batch.read_log(out))
     assert 3 <= len(first) < 12 and {r["id"] for r in first} == done
     for r in first:  # every finished task's result is complete on disk
         tocopt.load(out / r["result"])
@@ -399,23 +408,21 @@ def test_map_command(tmp_path):
         assert np.isnan(T[2, 2])
 
 
-def test_a_task_that_fails_on_its_worker_is_a_row_with_the_error(tmp_path, monkeypatch):
+def test_a_task_that_fails_on_its_worker_is_a_row_with_the_error(tmp_path):
     """A task whose worker call raises (what a KilledWorker or lost data look like to
     the runner) is recorded as an ``error`` row naming the exception; the others solve."""
     from distributed import Client
 
-    real = batch._solve_task
-
     def solve_task(robot_key, robot_blob, task, guess, guess_from):
         if task.id == "bad":
             raise RuntimeError("worker lost")
-        return real(robot_key, robot_blob, task, guess, guess_from)
+        return batch.solve_task(robot_key, robot_blob, task, guess, guess_from)
 
-    monkeypatch.setattr(batch, "_solve_task", solve_task)
     tasks = _tasks(tmp_path, "id,q0,qf,N\nok1,0 0,0.5 -0.3,8\nbad,0 0,0.6 -0.2,8\nok2,0 0,0.4 0.3,8\n")
     out = tmp_path / "run"
     with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None) as c:
-        report = batch.run_batch(tasks, ROBOT, out, client=c, progress=False)
+        report = batch.run_batch(tasks, ROBOT, out, client=c, progress=False,
+                                 task_function=solve_task)
     rows = {r["id"]: r for r in _table(out)}
     assert rows["bad"]["status"] == "error" and rows["bad"]["error"] == "RuntimeError: worker lost"
     for i in ("ok1", "ok2"):

@@ -3,19 +3,22 @@
 ::
 
     tocopt batch TASKS --robot R --out DIR [--scheduler ADDR] [--workers K] [--deg]
-                 [--warm-start] [--friction K]
+                 [--warm-start] [--friction K] [--keep-results all|failed|none]
+                 [--no-history] [--no-progress]
     tocopt map ROBOT --joints 1 2 [--grid 15] [--out DIR] [--q0 ...] [--qf ...] [--deg]
                  [--span S] [-N 20] [--dt-bounds MIN MAX] [--scheduler ADDR] [--workers K]
-                 [--warm-start] [--friction K]
+                 [--warm-start] [--friction K] [--keep-results ...] [--no-history]
 
 Exit codes as for ``tocopt solve``: 0 every task converged; 1 some did not (or failed;
-their rows say why); 2 bad arguments or a bad task table (nothing started); 130 Ctrl-C
-(every finished task is on disk and in the table; run the same command again to resume).
+their rows say why); 2 bad arguments or a bad task table (nothing started); 130 / 143 /
+129 interrupted by SIGINT (Ctrl-C) / SIGTERM / SIGHUP (every finished task is on disk
+and in the table; run the same command again to resume).
 """
 
 from __future__ import annotations
 
 import math
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +37,8 @@ def add_parsers(sub) -> None:
     b.add_argument("--robot", required=True, metavar="R",
                    help="a URDF file, mk2, two_link, or an example-robot-data arm (ur3, ur5, ur10, panda)")
     b.add_argument("--out", required=True, metavar="DIR",
-                   help="output folder: results.parquet and tasks/ID/result.json; rerun to resume")
+                   help="output folder: results.parquet, parts/ (the log) and tasks/ID/result.json; "
+                   "rerun to resume")
     _common(b)
 
     m = sub.add_parser("map", help="t_f over a grid of goals for two joints, as a heat map (PNG)")
@@ -54,7 +58,7 @@ def add_parsers(sub) -> None:
                    help="bounds on dt [s] (default 0.005 0.25)")
     m.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default results/map-ROBOT): map.png, tasks.jsonl, "
-                   "results.parquet, tasks/")
+                   "results.parquet, parts/, tasks/")
     _common(m)
 
 
@@ -69,26 +73,68 @@ def _common(p) -> None:
                    help="start each task from the nearest finished task's solution")
     p.add_argument("--friction", nargs="+", metavar="K", default=None,
                    help="viscous friction [N m s/rad], one value or one per joint")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
+    p.add_argument("--keep-results", choices=("all", "failed", "none"), default=None,
+                   help="which tasks keep a tasks/ID/result.json: all, those that did not "
+                   "converge, or none (default: all below 1000 tasks, failed from 1000 on)")
+    p.add_argument("--no-history", action="store_true",
+                   help="leave the iteration history out of the result files (about half "
+                   "of their size)")
 
 
-def _exit_code(report) -> int:
-    from ..exit_codes import EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK
+class _Stop:
+    """SIGTERM and SIGHUP end a batch as Ctrl-C does (a KeyboardInterrupt, once: a
+    later signal is only recorded, so that the table is still written), and give the
+    exit code 128 + the first signal."""
 
-    if report.interrupted:
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+    def __init__(self) -> None:
+        self.first: int | None = None
+        self.previous: dict = {}
+
+    def handler(self, signum, frame) -> None:
+        if self.first is None:
+            self.first = signum
+            raise KeyboardInterrupt
+
+    def __enter__(self) -> "_Stop":
+        for sig in self.SIGNALS:
+            if sig == signal.SIGINT and signal.getsignal(sig) == signal.SIG_IGN:
+                continue  # a background job: SIGINT stays ignored, as the shell meant
+            self.previous[sig] = signal.signal(sig, self.handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for sig, old in self.previous.items():
+            signal.signal(sig, old)
+
+    def exit_code(self) -> int:
+        return 128 + int(self.first if self.first is not None else signal.SIGINT)
+
+
+def _exit_code(report, stop: _Stop) -> int:
+    from ..exit_codes import EXIT_NOT_CONVERGED, EXIT_OK
+
+    if report.interrupted or stop.first is not None:
         say("tocopt: interrupted; every finished task is on disk and in the table; run the "
             "same command again to resume")
-        return EXIT_INTERRUPTED
+        return stop.exit_code()
     if all(r["status"] == "converged" for r in report.rows):
         return EXIT_OK
     return EXIT_NOT_CONVERGED
 
 
 def _settings(args, usage_error):
+    from ..batch.cluster import check_scheduler, check_workers
+
     if args.workers is not None and args.workers < 0:
         raise usage_error(f"--workers must be >= 0, got {args.workers}")
     if args.workers is not None and args.scheduler is not None:
         raise usage_error("give either --workers (embedded cluster) or --scheduler, not both")
+    check_workers(args.workers)
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
 
 
 def run(args, usage_error, *, load_robot, numbers) -> int:
@@ -106,14 +152,16 @@ def run(args, usage_error, *, load_robot, numbers) -> int:
         friction = friction[0]
     robot = load_robot(args.robot, friction)
     common = dict(scheduler=args.scheduler, workers=args.workers, warm_start=args.warm_start,
-                  progress=not args.no_progress)
+                  progress=not args.no_progress, keep_results=args.keep_results,
+                  history=not args.no_history)
 
     if args.command == "batch":
         tasks = batch.read_tasks(args.tasks, robot.nq, degrees=args.deg)
         say(f"tocopt: {len(tasks)} tasks for {robot.name} ({robot.nq} joints) into {args.out}")
-        report = batch.run_batch(tasks, robot, args.out, **common)
+        with _Stop() as stop:
+            report = batch.run_batch(tasks, robot, args.out, **common)
         print(report.summary())
-        return _exit_code(report)
+        return _exit_code(report, stop)
 
     # map
     scale = math.pi / 180.0 if args.deg else 1.0
@@ -142,11 +190,12 @@ def run(args, usage_error, *, load_robot, numbers) -> int:
     batch.write_tasks(tasks, out / "tasks.jsonl")
     say(f"tocopt: {len(tasks)} goals for joints {args.joints[0]} and {args.joints[1]} of "
         f"{robot.name} into {out}")
-    report = batch.run_batch(tasks, robot, out, **common)
+    with _Stop() as stop:
+        report = batch.run_batch(tasks, robot, out, label="tocopt map", **common)
     from ..viz.maps import save_map
 
     png = save_map(report.rows, joints, q0, out / "map.png", joint_names=robot.joint_names,
                    robot_name=robot.name)
     print(report.summary())
     print(f"map: {png}")
-    return _exit_code(report)
+    return _exit_code(report, stop)
