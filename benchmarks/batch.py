@@ -1,18 +1,26 @@
-"""Batch runs at scale: tasks per second for a serial loop and for the embedded Dask
-cluster with 1 and 2 workers, Dask's own cost per task, the cost of the files written per
-task, and whether warm starts save iterations on a cycle-time map.
+"""Batch runs at scale: what the runner itself costs per task, measured with tasks that
+do no solving, and short real MK2 moves.
 
-Run: ``python benchmarks/batch.py`` (about 5 minutes on 2 shared cores; ``--moves``,
-``-N``, ``--map-grid``, ``--map-robot`` to change the size, ``--skip-map`` to leave out
-the warm-start comparison).
+Run: ``python benchmarks/batch.py`` (10,000 no-op tasks and 10,000 MK2 moves at N = 6
+on an embedded cluster of 2 workers; ``--tasks``, ``--mk2-moves``, ``--resume-tasks`` to
+change the sizes, ``--external`` to add a ``dask scheduler`` + ``dask worker`` on
+127.0.0.1 started and stopped here).
 
-The moves: MK2 rest-to-rest from q = 0 to the paper's goal (90, -90, 90, 0, 0) deg with
-joints 1-3 moved by up to +-15 deg (uniform, seed 0): moves like the paper's, each
-converging in about 22 iterations; N = 20, dt in [0.005, 0.25] s, default settings. Every
-rate is measured in this one run, on the same tasks; compare the ratios (the machine is
-shared). The warm-start comparison solves a cycle-time map (joints 1 and 2, goals within
-+-90 deg of q = 0) twice in this process, cold and warm: by default the two-link arm at
-N = 10 (cheap); ``--map-robot mk2`` for the MK2 (minutes).
+Printed, per configuration:
+
+- tasks/s: finished tasks per second of ``run_batch`` (the cluster already started);
+- Dask per task: ``client.map`` of the same number of no-op tasks, gathered (the
+  scheduler's and workers' share, no tocopt in it);
+- client write per task: ``ResultLog.add`` of that many rows, flushes included (the
+  client's share for the folder);
+- resume: a second ``run_batch`` into the finished folder (reads the log, skips every
+  task, writes ``results.parquet``), and the same for a log of ``--resume-tasks`` rows;
+- disk per task: the output folder's bytes over the tasks.
+
+No-op task: the row of a converged task with made-up values, at once. MK2 moves: from
+q = 0 to the paper's goal (90, -90, 90, 0, 0) deg with joints 1-3 moved by up to +-15 deg
+(uniform, seed 0), N = 6, default settings. The machine is shared: compare figures of one
+run.
 """
 
 from __future__ import annotations
@@ -20,12 +28,12 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import json
-import statistics
+import shutil
 import subprocess
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 from _machine import cpu_model  # benchmarks/ is sys.path[0] when run as a script
@@ -35,181 +43,157 @@ import numpy as np
 import distributed
 import tocopt
 from tocopt import batch
-from tocopt.examples import robot_file
+from tocopt.batch.store import ResultLog, blank_row
+from tocopt.examples import example_robot, robot_file
 
 
-def moves(robot, count: int, N: int) -> list[batch.Task]:
+def noop_task(robot_key, robot_blob, task, guess, guess_from):
+    """A task that does nothing: the row of a converged task, at once."""
+    row = blank_row(task)
+    row.update(status="converged", t_f=1.0, dt=0.1, iterations=1, wall_time=0.0,
+               worker="bench", worker_pid=os.getpid(), final_state_error=0.0,
+               position_error=0.0, velocity_error=0.0)
+    return {"row": row, "solution": None}
+
+
+def nothing(x):
+    return x
+
+
+def noop_tasks(count: int) -> list[batch.Task]:
+    return [batch.Task(f"t{i:06d}", (0.0, 0.0), (0.5, 0.1 + i * 1e-6), 6, row=i + 1)
+            for i in range(count)]
+
+
+def mk2_moves(robot, count: int, N: int) -> list[batch.Task]:
     rng = np.random.default_rng(0)
     paper = np.radians([90.0, -90.0, 90.0, 0.0, 0.0])
     span = np.radians([15.0, 15.0, 15.0, 0.0, 0.0])
-    tasks = []
-    for i in range(count):
-        qf = paper + rng.uniform(-1, 1, robot.nq) * span
-        tasks.append(batch.Task(f"m{i:03d}", tuple(np.zeros(robot.nq)), tuple(qf), N,
-                                (0.005, 0.25), row=i + 1))
-    return tasks
+    return [batch.Task(f"m{i:06d}", tuple(np.zeros(robot.nq)),
+                       tuple(float(x) for x in paper + rng.uniform(-1, 1, robot.nq) * span), N,
+                       row=i + 1) for i in range(count)]
 
 
-def serial(tasks, robot) -> tuple[float, list]:
+def disk(folder: Path) -> int:
+    return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
+
+
+def dask_per_task(client, count: int) -> float:
+    client.gather(client.map(nothing, range(50), pure=False))  # warm the path
     t = time.perf_counter()
-    out = []
-    for task in tasks:
-        try:
-            out.append(tocopt.solve(task.problem(robot), task.settings()))
-        except tocopt.InputError:
-            out.append(None)
-    return time.perf_counter() - t, out
+    client.gather(client.map(nothing, range(count), pure=False))
+    return (time.perf_counter() - t) / count
 
 
-def serial_one_blas_thread(count: int, N: int) -> float:
-    """The serial loop in a child process with one BLAS thread, as Dask's workers run
-    (its nanny sets OMP_NUM_THREADS=1 and the like): separates what the cluster gains
-    from the BLAS setting from what it gains from processes."""
-    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
-    out = subprocess.run([sys.executable, __file__, "--serial-only", "--moves", str(count),
-                          "-N", str(N)], env=env, check=True, capture_output=True, text=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])["wall"]
-
-
-def on_cluster(tasks, robot, workers: int, folder: Path) -> dict:
-    t0 = time.perf_counter()
-    with batch.embedded_cluster(workers) as client:
-        client.wait_for_workers(workers, timeout=120)
-        startup = time.perf_counter() - t0
-        t = time.perf_counter()
-        report = batch.run_batch(tasks, robot, folder, client=client, progress=False)
-        wall = time.perf_counter() - t
-        overhead = noop_overhead(client) if workers == 2 else None
-    return {"startup": startup, "wall": wall, "report": report, "noop": overhead}
-
-
-def noop_overhead(client, count: int = 1000, latency_rounds: int = 50) -> dict:
-    """Dask's cost of a task that does nothing: throughput of ``count`` no-op tasks
-    submitted at once, and the round trip of one task at a time."""
-    client.gather(client.map(batch._noop, range(20), pure=False))  # warm the path
+def write_per_task(tasks, folder: Path) -> float:
+    rows = [noop_task(None, None, t, None, None)["row"] for t in tasks]
     t = time.perf_counter()
-    futures = client.map(batch._noop, range(count), pure=False)
-    client.gather(futures)
-    throughput = (time.perf_counter() - t) / count
-    del futures
-    trips = []
-    for i in range(latency_rounds):
-        t = time.perf_counter()
-        client.submit(batch._noop, i, pure=False).result()
-        trips.append(time.perf_counter() - t)
-    return {"per_task": throughput, "round_trip": statistics.median(trips)}
+    with ResultLog(folder, keep="none") as log:
+        for task, row in zip(tasks, rows):
+            log.add(task, row, None)
+    return (time.perf_counter() - t) / len(tasks)
 
 
-def file_costs(robot, solutions, tasks, folder: Path) -> dict:
-    """Writing result.json + row.json per task (what the client does as results arrive),
-    and rebuilding results.parquet from the row files at the end."""
-    done = [(t, s) for t, s in zip(tasks, solutions) if s is not None]
+def run(tasks, robot, out: Path, client, task_function=None) -> dict:
     t = time.perf_counter()
-    for task, solution in done:
-        row = {c: None for c in batch.ROW_COLUMNS}
-        row.update(id=task.id, status=solution.status.value, t_f=solution.t_final,
-                   q0=list(task.q0), qf=list(task.qf))
-        batch._write_task(folder, task, row, solution)
-    write = (time.perf_counter() - t) / len(done)
+    report = batch.run_batch(tasks, robot, out, client=client, progress=False,
+                             task_function=task_function)
+    wall = time.perf_counter() - t
     t = time.perf_counter()
-    rows = batch.read_rows(folder, tasks)
-    batch.write_table(rows, folder / batch.TABLE_NAME)
-    table = (time.perf_counter() - t) / len(rows)
-    return {"write": write, "table": table}
+    again = batch.run_batch(tasks, robot, out, client=client, progress=False,
+                            task_function=task_function)
+    resume = time.perf_counter() - t
+    assert again.ran == 0 and again.skipped == len(tasks)
+    return {"rate": report.ran / wall, "wall": wall, "resume": resume,
+            "disk": disk(out) / len(tasks), "report": report}
 
 
-def warm_start_map(name: str, grid: int, N: int, folder: Path) -> None:
-    """The map of joints 1 and 2 (goals within +-90 deg, q0 = 0), solved in this process
-    (deterministic: each task's nearest finished neighbour is the previous cell of the
-    serpentine), cold and warm."""
-    robot = tocopt.Robot.from_urdf(robot_file(name))
-    tasks = batch.map_tasks(robot, (0, 1), grid, np.zeros(robot.nq), N=N)
-    results = {}
-    for mode in ("cold", "warm"):
-        t = time.perf_counter()
-        report = batch.run_batch(tasks, robot, folder / mode, workers=0,
-                                 warm_start=mode == "warm", progress=False)
-        results[mode] = (time.perf_counter() - t, {r["id"]: r for r in report.rows})
-    print(f"\nwarm starts on the {name} map, joints 1 and 2, {grid} x {grid} goals within +-90 deg, "
-          f"N = {N}, in-process:")
-    print(f"{'':6s} {'converged':>9s} {'iterations (median, mean, total)':>34s} {'wall [s]':>9s}")
-    for mode, (wall, rows) in results.items():
-        conv = [r for r in rows.values() if r["status"] == "converged"]
-        its = [r["iterations"] for r in rows.values() if r["iterations"] is not None]
-        print(f"{mode:6s} {len(conv):9d} {statistics.median(its):14.0f} {statistics.mean(its):9.1f} "
-              f"{sum(its):9d} {wall:9.1f}")
-    cold, warm = results["cold"][1], results["warm"][1]
-    both = [k for k in cold if cold[k]["status"] == warm[k]["status"] == "converged"]
-    diff = np.array([warm[k]["t_f"] - cold[k]["t_f"] for k in both])
-    rel = diff / np.array([cold[k]["t_f"] for k in both])
-    print(f"both converged: {len(both)}; warm t_f - cold t_f: {np.sum(rel < -1e-6)} shorter, "
-          f"{np.sum(rel > 1e-6)} longer, {np.sum(np.abs(rel) <= 1e-6)} the same (1e-6 relative); "
-          f"largest relative differences {rel.min():+.2e} / {rel.max():+.2e}")
-    its_c = sum(cold[k]["iterations"] for k in both)
-    its_w = sum(warm[k]["iterations"] for k in both)
-    print(f"iterations on those: cold {its_c}, warm {its_w} (ratio {its_w / its_c:.2f})")
+@contextmanager
+def external_cluster(workers: int):
+    """``dask scheduler`` and ``dask worker`` processes on 127.0.0.1, stopped at the end."""
+    port = 40000 + os.getpid() % 20000
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler",
+                                  "--host", "127.0.0.1", "--port", str(port),
+                                  "--dashboard-address", "127.0.0.1:0", "--no-show"],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker",
+                               f"tcp://127.0.0.1:{port}", "--host", "127.0.0.1", "--nworkers",
+                               str(workers), "--nthreads", "1", "--no-dashboard"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    try:
+        with distributed.Client(f"tcp://127.0.0.1:{port}", timeout="60s") as client:
+            client.wait_for_workers(workers, timeout=120)
+            yield client
+    finally:
+        for proc in (worker, scheduler):
+            proc.terminate()
+        for proc in (worker, scheduler):
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+def resume_of(count: int, folder: Path) -> tuple[float, float]:
+    """Seconds to write a log of ``count`` finished rows, and to resume from it (nothing
+    to run: read the log, write results.parquet)."""
+    tasks = noop_tasks(count)
+    write = write_per_task(tasks, folder) * count
+    robot = example_robot("2dof")
+    t = time.perf_counter()
+    report = batch.run_batch(tasks, robot, folder, workers=0, progress=False)
+    assert report.skipped == count and report.ran == 0
+    return write, time.perf_counter() - t
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--moves", type=int, default=40, help="MK2 moves (default 40)")
-    ap.add_argument("-N", type=int, default=20, help="control intervals (default 20)")
-    ap.add_argument("--map-grid", type=int, default=7, help="warm-start map grid (default 7)")
-    ap.add_argument("--map-robot", choices=("two_link", "mk2"), default="two_link",
-                    help="the warm-start map's robot (default two_link)")
-    ap.add_argument("--map-N", type=int, default=10, help="the warm-start map's N (default 10)")
-    ap.add_argument("--skip-map", action="store_true", help="leave out the warm-start map")
-    ap.add_argument("--serial-only", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--tasks", type=int, default=10_000, help="no-op tasks (default 10000)")
+    ap.add_argument("--mk2-moves", type=int, default=10_000, help="MK2 moves (default 10000)")
+    ap.add_argument("-N", type=int, default=6, help="MK2 control intervals (default 6)")
+    ap.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    ap.add_argument("--resume-tasks", type=int, default=100_000,
+                    help="rows of the log a resume reads (default 100000)")
+    ap.add_argument("--external", action="store_true",
+                    help="also on an external dask scheduler + dask worker on 127.0.0.1")
     args = ap.parse_args()
-    if args.serial_only:  # the child of serial_one_blas_thread
-        robot = tocopt.Robot.from_urdf(robot_file("mk2"))
-        wall, _ = serial(moves(robot, args.moves, args.N), robot)
-        print(json.dumps({"wall": wall}))
-        return 0
     print(f"{cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
           f"tocopt {tocopt.__version__}, distributed {distributed.__version__}")
-    robot = tocopt.Robot.from_urdf(robot_file("mk2"))
-    tasks = moves(robot, args.moves, args.N)
-    print(f"{len(tasks)} MK2 moves, N = {args.N}")
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        wall_serial, solutions = serial(tasks, robot)
-        statuses = {}
-        for s in solutions:
-            key = "refused" if s is None else s.status.value
-            statuses[key] = statuses.get(key, 0) + 1
-        print(f"outcomes: {statuses}")
-        runs = {"serial loop (this process, no files)": {"wall": wall_serial, "startup": 0.0},
-                "serial loop, 1 BLAS thread (child)": {
-                    "wall": serial_one_blas_thread(args.moves, args.N), "startup": 0.0}}
-        for k in (1, 2):
-            runs[f"embedded cluster, {k} worker{'s' if k > 1 else ''}"] = on_cluster(
-                tasks, robot, k, tmp / f"c{k}")
-        print(f"\n{'':40s} {'tasks/s':>8s} {'vs serial':>9s} {'wall [s]':>9s} {'cluster start [s]':>18s}")
-        base = len(tasks) / wall_serial
-        for name, r in runs.items():
-            rate = len(tasks) / r["wall"]
-            print(f"{name:40s} {rate:8.2f} {rate / base:9.2f} {r['wall']:9.1f} {r['startup']:18.1f}")
-        # the cluster results are those of the serial loop
-        rows = runs["embedded cluster, 2 workers"]["report"].rows
-        pairs = [(r["t_f"], s.t_final) for r, s in zip(rows, solutions) if s is not None]
-        same = sum(a == b for a, b in pairs)
-        worst = max(abs(a - b) / b for a, b in pairs)
-        # Workers run with one BLAS thread (Dask sets OMP_NUM_THREADS=1), this process
-        # with several: sums in another order can steer a solve to another iterate.
-        print(f"2-worker t_f bit-equal to the serial loop's: {same} of {len(pairs)}; largest "
-              f"relative difference {worst:.1e}")
-        noop = runs["embedded cluster, 2 workers"]["noop"]
-        files = file_costs(robot, solutions, tasks, tmp / "files")
-        per_task = wall_serial / len(tasks)
-        print(f"\nDask, per no-op task (2 workers): {noop['per_task'] * 1e3:.2f} ms when 1000 are "
-              f"submitted at once, {noop['round_trip'] * 1e3:.2f} ms round trip one at a time")
-        print(f"files per task (client): result.json + row.json {files['write'] * 1e3:.2f} ms; "
-              f"results.parquet rebuild {files['table'] * 1e3:.3f} ms per row")
-        print(f"mean solve {per_task:.3f} s: Dask's cost is {noop['per_task'] / per_task:.2%} of a "
-              f"task, the files {files['write'] / per_task:.2%}")
-        if not args.skip_map:
-            warm_start_map(args.map_robot, args.map_grid, args.map_N, tmp / "map")
+    tmp = Path(tempfile.mkdtemp(prefix="tocopt-batch-bench-"))
+    try:
+        robot2 = example_robot("2dof")
+        tasks = noop_tasks(args.tasks)
+        configs = [("embedded", lambda: batch.embedded_cluster(args.workers))]
+        if args.external:
+            configs.append(("external", lambda: external_cluster(args.workers)))
+        print(f"\n{'':32s} {'tasks/s':>8s} {'wall [s]':>9s} {'resume [s]':>10s} "
+              f"{'disk/task [B]':>13s} {'Dask/task [ms]':>14s}")
+        for name, cluster in configs:
+            with cluster() as client:
+                client.wait_for_workers(args.workers, timeout=120)
+                dask = dask_per_task(client, args.tasks)
+                r = run(tasks, robot2, tmp / f"noop-{name}", client, noop_task)
+                print(f"{f'{args.tasks} no-op, {name} {args.workers} workers':32s} "
+                      f"{r['rate']:8.1f} {r['wall']:9.1f} {r['resume']:10.2f} {r['disk']:13.0f} "
+                      f"{dask * 1e3:14.3f}")
+                if name == "embedded" and args.mk2_moves:
+                    mk2 = tocopt.Robot.from_urdf(robot_file("mk2"))
+                    m = run(mk2_moves(mk2, args.mk2_moves, args.N), mk2, tmp / "mk2", client)
+                    counts = m["report"].counts()
+                    print(f"{f'{args.mk2_moves} MK2 N={args.N}, {name} {args.workers} workers':32s} "
+                          f"{m['rate']:8.1f} {m['wall']:9.1f} {m['resume']:10.2f} "
+                          f"{m['disk']:13.0f}   {counts}")
+        write = write_per_task(tasks, tmp / "write")
+        print(f"\nclient write per task (ResultLog.add, {args.tasks} rows, flushes included): "
+              f"{write * 1e3:.3f} ms")
+        if args.resume_tasks:
+            wrote, resumed = resume_of(args.resume_tasks, tmp / "resume")
+            print(f"resume of a {args.resume_tasks}-task folder: {resumed:.2f} s "
+                  f"(writing its log took {wrote:.1f} s; disk "
+                  f"{disk(tmp / 'resume') / args.resume_tasks:.0f} B per task)")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     return 0
 
 

@@ -105,8 +105,9 @@ def test_six_tasks(client, tmp_path):
         saved = tocopt.load(out / row["result"])
         np.testing.assert_array_equal(saved.controls, reference.controls)
     # The log holds the same rows as the table.
-    log = batch.read_log(out)
-    assert [{c: log[r["id"]][c] for c in batch.ROW_COLUMNS} for r in rows] == rows
+    log, latest = batch.read_log(out)
+    logged = log.select(list(batch.ROW_COLUMNS)).to_pylist()
+    assert [logged[latest[r["id"]]] for r in rows] == rows and len(logged) == len(rows)
     # Nothing half-written: no temporary file anywhere in the output.
     assert not [p for p in out.rglob("*.tmp")]
 
@@ -238,7 +239,7 @@ def test_interrupted_run_resumes_without_duplicates(tmp_path):
     gone, alive = psutil.wait_procs(children, timeout=30)
     assert not alive
     first = _table(out)
-    done = set(batch.read_log(out))
+    done = set(batch.read_log(out)[1])
     assert 3 <= len(first) < 12 and {r["id"] for r in first} == done
     for r in first:  # every finished task's result is complete on disk
         tocopt.load(out / r["result"])

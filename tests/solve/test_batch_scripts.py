@@ -112,7 +112,7 @@ def test_sigterm_and_sighup_write_the_table(tmp_path, sig, code):
     assert "run the same command again to resume" in stderr
     assert "Traceback" not in stderr and "resource_tracker" not in stderr, stderr[-3000:]
     rows = pq.read_table(out / batch.TABLE_NAME).to_pylist()
-    assert len(rows) >= 2 and {r["id"] for r in rows} == set(batch.read_log(out))
+    assert len(rows) >= 2 and {r["id"] for r in rows} == set(batch.read_log(out)[1])
     gone, alive = psutil.wait_procs(children, timeout=30)
     assert not alive
 

@@ -1,6 +1,6 @@
 """The output folder of a batch as a log of Parquet parts: a client killed with SIGKILL
 mid-run and resumed (no duplicate, no finished task lost, the table equal to a clean
-run's), a row edited on disk solved again, --keep-results, and a folder of the older
+run's), a part of the log edited on disk solved again, --keep-results, and a folder of the older
 format refused. Tasks here do no solving (a function of the task's goal), so that the
 runner itself is what is tested."""
 
@@ -107,7 +107,7 @@ def test_sigkill_of_the_client_then_resume(tmp_path):
     assert sorted(log_ids) == ids
 
 
-def test_a_row_edited_in_the_log_is_solved_again(tmp_path):
+def test_a_part_edited_in_the_log_is_solved_again(tmp_path):
     script = tmp_path / "run.py"
     script.write_text(SCRIPT)
     out = tmp_path / "run"
@@ -122,8 +122,9 @@ def test_a_row_edited_in_the_log_is_solved_again(tmp_path):
     proc = subprocess.run([sys.executable, "-W", "always", str(script), str(out), "20"],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert "do not match their checksum" in proc.stderr and "'t00007'" in proc.stderr
-    assert proc.stdout.split() == ["1", "19"]  # only the edited task solved again
+    assert "do not match their checksum" in proc.stderr and part.name in proc.stderr
+    # the tasks of the edited part are solved again, the others are kept
+    assert proc.stdout.split() == [str(len(table)), str(20 - len(table))]
     row = next(r for r in pq.read_table(out / batch.TABLE_NAME).to_pylist() if r["id"] == "t00007")
     assert row["t_f"] == honest == 1.0 + (7 / 20) ** 2 + (-7 / 20) ** 2
 

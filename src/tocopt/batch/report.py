@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 __all__ = ["BatchReport"]
 
@@ -17,8 +18,8 @@ class BatchReport:
     out : Path
     table : Path
         ``results.parquet``.
-    rows : list of dict
-        Every task's row on disk, in table order.
+    data : pyarrow.Table
+        Every task's row on disk, in table order (what ``results.parquet`` holds).
     ran, skipped : int
         Tasks solved in this run, and tasks already done before it.
     interrupted : bool
@@ -28,17 +29,25 @@ class BatchReport:
 
     out: Path
     table: Path
-    rows: list
+    data: Any
     ran: int
     skipped: int
     interrupted: bool = False
     wall_time: float = 0.0
+    _rows: list | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def rows(self) -> list[dict]:
+        """The rows as dicts, in table order (made on first use: at 100,000 tasks that
+        takes seconds, which the command line does not spend)."""
+        if self._rows is None:
+            self._rows = self.data.to_pylist()
+        return self._rows
 
     def counts(self) -> dict[str, int]:
-        c: dict[str, int] = {}
-        for r in self.rows:
-            c[r["status"]] = c.get(r["status"], 0) + 1
-        return c
+        """Tasks on disk by status."""
+        statuses = self.data.column("status").value_counts().to_pylist()
+        return {entry["values"]: entry["counts"] for entry in statuses}
 
     def summary(self) -> str:
         counts = ", ".join(f"{v} {k}" for k, v in sorted(self.counts().items()))

@@ -13,7 +13,8 @@ flushed and ``results.parquet`` written: every finished task is in it, once.
 from __future__ import annotations
 
 import hashlib
-import itertools
+import json
+import math
 import os
 import pickle
 import sys
@@ -28,30 +29,31 @@ from .cluster import check_scheduler, check_workers, embedded_cluster, nworkers
 from .progress import Progress
 from .report import BatchReport
 from .script_guard import check_script_guard
-from .store import (RETRIED, TABLE_NAME, ResultLog, blank_row, default_keep, read_log,
-                    write_table, ROW_COLUMNS)
+from .store import (RETRIED, ROW_COLUMNS, TABLE_NAME, ResultLog, blank_row, default_keep,
+                    read_log, rows_table, write_table)
 from .warm import Neighbours
-from .worker import solve_problem, solve_task
+from .worker import run_chunk, solve_problem, solve_task
 
 __all__ = ["run_batch", "solve_many"]
 
 
-def _finished(tasks, out: Path) -> tuple[dict[str, dict], list]:
-    """The finished rows on disk of ``tasks`` (by id), and the tasks still to run.
+def _finished(tasks, out: Path):
+    """The folder's log, the finished tasks among ``tasks`` (id -> index of the row in the
+    log) and the tasks still to run.
 
     Raises InputError if a finished row on disk holds another task under the same id."""
-    import json
-
-    log = read_log(out)
+    log, latest = read_log(out)
+    statuses = log.column("status").to_pylist()
+    specs = log.column("task").to_pylist()
     done, pending, mismatched = {}, [], []
     for task in tasks:
-        entry = log.get(task.id)
-        if entry is None or entry.get("status") in RETRIED:
+        i = latest.get(task.id)
+        if i is None or statuses[i] in RETRIED:
             pending.append(task)
-        elif json.loads(entry["task"]) != task.spec():
+        elif json.loads(specs[i]) != task.spec():  # json.loads is C, dumps mostly not
             mismatched.append(task.id)
         else:
-            done[task.id] = {c: entry.get(c) for c in ROW_COLUMNS}
+            done[task.id] = i
     if mismatched:
         listing = ", ".join(map(repr, mismatched[:10])) + (" ..." if len(mismatched) > 10 else "")
         raise InputError(
@@ -59,7 +61,23 @@ def _finished(tasks, out: Path) -> tuple[dict[str, dict], list]:
             f"folder differ from the table's task of the same id ({listing}); use another --out "
             "folder, or delete the folder to solve them again"
         )
-    return done, pending
+    return log, done, pending
+
+
+def _final_table(tasks, log, done: dict, new: dict):
+    """The rows of ``tasks`` in table order: the finished ones from the log (``done``: id
+    -> row index) and this run's (``new``: id -> row), this run's winning."""
+    import numpy as np
+    import pyarrow as pa
+
+    old = [i for task_id, i in done.items() if task_id not in new]
+    parts = [log.take(pa.array(old, type=pa.int64())).select(list(ROW_COLUMNS)),
+             rows_table(list(new.values()))]
+    table = pa.concat_tables([p.cast(parts[1].schema) for p in parts])
+    position = {t.id: k for k, t in enumerate(tasks)}
+    order = np.argsort(np.array([position[i] for i in table.column("id").to_pylist()],
+                                dtype=np.int64), kind="stable")
+    return table.take(pa.array(order, type=pa.int64()))
 
 
 def run_batch(tasks: Sequence, robot, out: str | os.PathLike, *, client=None,
@@ -130,8 +148,9 @@ def run_batch(tasks: Sequence, robot, out: str | os.PathLike, *, client=None,
             check_script_guard("run_batch")
     keep = default_keep(len(tasks)) if keep_results is None else keep_results
     run_task = solve_task if task_function is None else task_function
-    done, pending = _finished(tasks, out)
+    log_rows, done, pending = _finished(tasks, out)
     skipped = len(done)
+    new: dict[str, dict] = {}
     log = ResultLog(out, keep=keep, history=history, flush_seconds=flush_seconds)
     blob = pickle.dumps(robot)
     key = hashlib.sha1(blob).hexdigest()
@@ -143,7 +162,7 @@ def run_batch(tasks: Sequence, robot, out: str | os.PathLike, *, client=None,
     def record(task, result: dict) -> None:
         row, solution = result["row"], result["solution"]
         log.add(task, row, solution)
-        done[task.id] = row
+        new[task.id] = row
         if warm_start and solution is not None and solution.converged:
             neighbours.add(task, solution.controls, solution.dt)
         bar.update(row["status"])
@@ -170,48 +189,73 @@ def run_batch(tasks: Sequence, robot, out: str | os.PathLike, *, client=None,
         interrupted = True
     finally:
         bar.close()
-        rows = [done[t.id] for t in tasks if t.id in done]
-        table = write_table(rows, out / TABLE_NAME)
-    return BatchReport(out, table, rows, bar.done, skipped, interrupted,
+        final = _final_table(tasks, log_rows, done, new)
+        table = write_table(final, out / TABLE_NAME)
+    return BatchReport(out, table, final, bar.done, skipped, interrupted,
                        time.perf_counter() - t_start)
 
 
+def chunk_size(mean_task_seconds: float | None, remaining: int, workers: int,
+               target: float = 0.25, largest: int = 256) -> int:
+    """Tasks per Dask task: enough that a chunk keeps its worker busy about ``target``
+    seconds (Dask costs milliseconds per task of its own), never more than a fair share
+    of what is left (so that the last chunks still spread over every worker), between 1
+    and ``largest``. Before any task has finished (``mean_task_seconds`` None): 1."""
+    if mean_task_seconds is None or math.isnan(mean_task_seconds):
+        return 1
+    by_time = largest if mean_task_seconds <= 0 else int(target / mean_task_seconds)
+    fair = remaining // (2 * max(1, workers))
+    return max(1, min(largest, by_time, fair))
+
+
 def _run_on(client, pending: list, run_task, submit_args, record, warm_start: bool) -> None:
-    """Keep a window of tasks in flight and record each as it finishes. With warm starts
-    the window is small (two per worker), so that each task can start from the latest
-    finished neighbours; without, it is wide enough that the scheduler never waits for
-    the client, and still holds a window, not the whole table."""
+    """Keep a window of chunks in flight and record each task as its chunk finishes. With
+    warm starts every chunk is one task and the window small (two per worker), so that
+    each task can start from the latest finished neighbours; without, chunks grow to
+    :func:`chunk_size` from the measured task times."""
     from distributed import as_completed
 
     n = nworkers(client)
-    window = max(4, 2 * n) if warm_start else max(64, 32 * n)
+    window = max(4, 2 * n) if warm_start else max(8, 4 * n)
     token = uuid.uuid4().hex[:8]
-    todo = iter(pending)
-    futures: dict[Any, Any] = {}
+    todo = list(reversed(pending))  # popped from the end: table order
+    futures: dict[Any, list] = {}
+    spent = [0.0, 0]  # worker seconds, tasks: the mean task time
 
-    def submit(task):
-        fut = client.submit(run_task, *submit_args(task), key=f"tocopt-{task.id}-{token}",
-                            pure=False)
-        futures[fut] = task
+    def submit():
+        mean = spent[0] / spent[1] if spent[1] else None
+        size = 1 if warm_start else chunk_size(mean, len(todo), n)
+        chunk = [todo.pop() for _ in range(min(size, len(todo)))]
+        items = []
+        for task in chunk:
+            key, blob, _, guess, source = submit_args(task)
+            items.append((task, guess, source))
+        fut = client.submit(run_chunk, run_task, key, blob, items,
+                            key=f"tocopt-{chunk[0].id}-{token}", pure=False)
+        futures[fut] = chunk
         return fut
 
     # The results come with as_completed's own tracking: Future.result() would wait in
     # distributed's sync(), where a Ctrl-C that lands before its coroutine has started
     # makes distributed log a NameError traceback from its cancel callback.
-    ac = as_completed([submit(t) for t in itertools.islice(todo, window)], with_results=True,
+    ac = as_completed([submit() for _ in range(min(window, len(todo)))], with_results=True,
                       raise_errors=False)
     try:
-        for fut, result in ac:
-            task = futures.pop(fut)
+        for fut, results in ac:
+            chunk = futures.pop(fut)
             if fut.status != "finished":  # KilledWorker after allowed-failures, lost data, ...
-                exc = result[1] if isinstance(result, tuple) else result
-                row = blank_row(task)
-                row.update(status=RETRIED[0], error=f"{type(exc).__name__}: {exc}")
-                result = {"row": row, "solution": None}
-            record(task, result)
-            nxt = next(todo, None)
-            if nxt is not None:
-                ac.add(submit(nxt))
+                exc = results[1] if isinstance(results, tuple) else results
+                results = []
+                for task in chunk:
+                    row = blank_row(task)
+                    row.update(status=RETRIED[0], error=f"{type(exc).__name__}: {exc}")
+                    results.append({"row": row, "solution": None})
+            for task, result in zip(chunk, results):
+                record(task, result)
+                spent[0] += result["row"].get("wall_time") or 0.0
+                spent[1] += 1
+            if todo:
+                ac.add(submit())
     finally:
         for fut in list(futures):
             fut.cancel()

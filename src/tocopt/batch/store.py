@@ -14,8 +14,9 @@ enters the log, and the rows are flushed as one part every ``flush_rows`` rows o
 and a client killed outright (``kill -9``) loses at most the rows of its last second. A
 resume reads the parts (a few hundred files for 100,000 tasks), not a file per task.
 
-Each row of the log carries its task (as JSON) and a SHA-256 checksum of both: a row
-edited on disk no longer matches and is solved again rather than trusted.
+Each row of the log carries its task (as JSON), and each part's name the SHA-256 digest
+of its content: a part edited on disk no longer matches, and its tasks are solved again
+rather than trusted.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from typing import Sequence
 from ..errors import InputError
 
 __all__ = ["TABLE_NAME", "PARTS", "ROW_COLUMNS", "RETRIED", "KEEP", "blank_row",
-           "row_checksum", "default_keep", "ResultLog", "read_log", "write_table"]
+           "task_json", "default_keep", "ResultLog", "read_log", "rows_table", "write_table"]
 
 TABLE_NAME = "results.parquet"
 PARTS = "parts"
@@ -61,7 +62,7 @@ RETRIED = ("error", "interrupted")
 #: Which result files are kept: every task's, those of tasks that did not converge, none.
 KEEP = ("all", "failed", "none")
 
-_PART = re.compile(r"^part-(\d{6,})\.parquet$")
+_PART = re.compile(r"^part-(\d{6,})-([0-9a-f]{16})\.parquet$")
 
 
 def _schema(log: bool):
@@ -77,7 +78,7 @@ def _schema(log: bool):
         ("q0", pa.list_(pa.float64())), ("qf", pa.list_(pa.float64())),
     ]
     if log:
-        fields += [("task", pa.string()), ("checksum", pa.string())]
+        fields.append(("task", pa.string()))
     return pa.schema(fields)
 
 
@@ -88,12 +89,14 @@ def blank_row(task) -> dict:
     return row
 
 
-def row_checksum(row: dict, task_json: str) -> str:
-    """SHA-256 (hex) of a row's values and its task's JSON: what the log stores beside
-    the row, and what a resume recomputes to find rows edited on disk."""
-    values = [row.get(c) for c in ROW_COLUMNS]
-    text = json.dumps([values, task_json], allow_nan=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()
+def task_json(task) -> str:
+    """A task's spec as the compact JSON text stored beside its row (and compared on
+    reruns)."""
+    return json.dumps(task.spec(), allow_nan=True, separators=(",", ":"))
+
+
+def _digest(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()[:16]
 
 
 def default_keep(count: int) -> str:
@@ -161,9 +164,7 @@ class ResultLog:
             kept = solution if self.history else replace(solution, history=())
             save(kept, self.out / "tasks" / task.id / "result.json")
             row["result"] = f"tasks/{task.id}/result.json"
-        task_json = json.dumps(task.spec(), allow_nan=True, separators=(",", ":"))
-        entry = {**{c: row.get(c) for c in ROW_COLUMNS}, "task": task_json,
-                 "checksum": row_checksum(row, task_json)}
+        entry = {**{c: row.get(c) for c in ROW_COLUMNS}, "task": task_json(task)}
         with self.lock:
             self.waiting.append(entry)
             if self.since is None:
@@ -183,8 +184,11 @@ class ResultLog:
             if not self.waiting:
                 return
             table = pa.Table.from_pylist(self.waiting, schema=_schema(log=True))
-            atomic_write(self.folder / f"part-{self.next:06d}.parquet",
-                         lambda f: pq.write_table(table, f), binary=True)
+            sink = pa.BufferOutputStream()
+            pq.write_table(table, sink)
+            data = sink.getvalue().to_pybytes()
+            atomic_write(self.folder / f"part-{self.next:06d}-{_digest(data)}.parquet",
+                         lambda f: f.write(data), binary=True)
             self.next += 1
             self.parts_written += 1
             self.waiting.clear()
@@ -209,22 +213,26 @@ def _old_format(out: Path) -> bool:
     return not (out / PARTS).is_dir() and any((out / "tasks").glob("*/row.json"))
 
 
-def read_log(out: str | os.PathLike) -> dict[str, dict]:
-    """The rows of the parts log, the latest per task id (a rerun's row replaces an
-    earlier ``error`` or ``interrupted`` one).
+def read_log(out: str | os.PathLike):
+    """The parts log of a folder: its rows, and the latest row of each task id (a rerun's
+    row replaces an earlier ``error`` or ``interrupted`` one).
 
     Returns
     -------
-    dict
-        id -> row (:data:`ROW_COLUMNS` plus ``task``, its task's spec as JSON text).
-        Rows whose checksum does not match their values (edited on disk) are left out,
-        with a warning naming them: their tasks are solved again.
+    table : pyarrow.Table
+        Every row of the intact parts, in log order (:data:`ROW_COLUMNS` plus ``task``,
+        the task's spec as JSON text). A part whose content no longer matches the
+        SHA-256 digest in its name (edited on disk) is left out, with a warning naming
+        it: its tasks are solved again.
+    latest : dict
+        Task id -> index of its latest row in ``table``.
 
     Raises
     ------
     InputError
         ``out`` holds a batch of an older tocopt (row.json files per task).
     """
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     out = Path(out)
@@ -234,32 +242,41 @@ def read_log(out: str | os.PathLike) -> dict[str, dict]:
             "this version keeps its rows in parts/*.parquet. Its results.parquet and "
             "result.json files stay readable as they are: give another --out folder to run "
             "the table with this version")
-    parts = sorted((int(m.group(1)), m.group(0)) for m in map(_PART.match, _names(out / PARTS)) if m)
-    rows: dict[str, dict] = {}
-    edited: list[str] = []
-    for _, name in parts:
-        for entry in pq.read_table(out / PARTS / name).to_pylist():
-            checksum = entry.pop("checksum", None)
-            if checksum != row_checksum(entry, entry.get("task")):
-                edited.append(str(entry.get("id")))
-                rows.pop(entry.get("id"), None)
-                continue
-            rows[entry["id"]] = entry
+    found = sorted((int(m.group(1)), m.group(2), m.group(0))
+                   for m in map(_PART.match, _names(out / PARTS)) if m)
+    tables, edited = [], []
+    for _, digest, name in found:
+        data = (out / PARTS / name).read_bytes()
+        if _digest(data) != digest:
+            edited.append(name)
+            continue
+        tables.append(pq.read_table(pa.BufferReader(data)))
     if edited:
-        shown = ", ".join(map(repr, edited[:10])) + (" ..." if len(edited) > 10 else "")
-        warnings.warn(f"{out}: {len(edited)} row{'s' if len(edited) > 1 else ''} of the parts "
-                      f"log do not match their checksum (edited on disk?): {shown}; those "
-                      "tasks are solved again", stacklevel=2)
-    return rows
+        shown = ", ".join(edited[:5]) + (" ..." if len(edited) > 5 else "")
+        warnings.warn(f"{out}: {len(edited)} part{'s' if len(edited) > 1 else ''} of the log "
+                      f"do not match their checksum (edited on disk?): {shown}; their tasks "
+                      "are solved again", stacklevel=2)
+    table = pa.concat_tables(tables) if tables else _schema(log=True).empty_table()
+    latest = {task_id: i for i, task_id in enumerate(table.column("id").to_pylist())}
+    return table, latest
 
 
-def write_table(rows: Sequence[dict], path: str | os.PathLike) -> Path:
-    """``rows`` (dicts with :data:`ROW_COLUMNS`) as a Parquet table, written atomically."""
+def rows_table(rows: Sequence[dict]):
+    """``rows`` (dicts with :data:`ROW_COLUMNS`) as a pyarrow Table of the table's schema."""
+    import pyarrow as pa
+
+    return pa.Table.from_pylist([{c: r.get(c) for c in ROW_COLUMNS} for r in rows],
+                                schema=_schema(log=False))
+
+
+def write_table(rows, path: str | os.PathLike) -> Path:
+    """``rows`` (dicts with :data:`ROW_COLUMNS`, or a pyarrow Table with those columns)
+    as a Parquet table, written atomically."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     from ..atomic import atomic_write
 
-    table = pa.Table.from_pylist([{c: r.get(c) for c in ROW_COLUMNS} for r in rows],
-                                 schema=_schema(log=False))
+    table = rows if isinstance(rows, pa.Table) else rows_table(rows)
+    table = table.select(list(ROW_COLUMNS)).cast(_schema(log=False))
     return atomic_write(path, lambda f: pq.write_table(table, f), binary=True)

@@ -11,7 +11,7 @@ from typing import Any
 from ..errors import InputError
 from .store import RETRIED, blank_row
 
-__all__ = ["solve_task", "solve_problem", "worker_name"]
+__all__ = ["solve_task", "run_chunk", "solve_problem", "worker_name"]
 
 _ROBOTS: dict[str, Any] = {}  # per worker process: unpickled robots by digest
 
@@ -70,6 +70,34 @@ def solve_task(robot_key: str, robot_blob: bytes, task, guess, guess_from) -> di
                    iterations=int(solution.iterations))
     row["wall_time"] = time.perf_counter() - start
     return {"row": row, "solution": solution}
+
+
+def run_chunk(run_task, robot_key: str, robot_blob: bytes, items: list) -> list[dict]:
+    """Several tasks in one Dask task, one after the other: Dask's own cost per task
+    (milliseconds) then counts once per chunk, not once per move.
+
+    Parameters
+    ----------
+    run_task : callable
+        :func:`solve_task` or a function of its signature.
+    items : list of (Task, guess, guess_from)
+
+    Returns
+    -------
+    list of dict
+        One result per item, as :func:`solve_task` returns it; an exception of one task
+        becomes its ``error`` row, and the others still run.
+    """
+    results = []
+    for task, guess, guess_from in items:
+        try:
+            results.append(run_task(robot_key, robot_blob, task, guess, guess_from))
+        except Exception as exc:  # noqa: BLE001 - recorded, and retried on a rerun
+            row = blank_row(task)
+            row.update(status=RETRIED[0], error=f"{type(exc).__name__}: {exc}",
+                       worker=worker_name(), worker_pid=os.getpid())
+            results.append({"row": row, "solution": None})
+    return results
 
 
 def solve_problem(problem, settings, guess):

@@ -120,7 +120,7 @@ def _exit_code(report, stop: _Stop) -> int:
         say("tocopt: interrupted; every finished task is on disk and in the table; run the "
             "same command again to resume")
         return stop.exit_code()
-    if all(r["status"] == "converged" for r in report.rows):
+    if set(report.counts()) <= {"converged"}:
         return EXIT_OK
     return EXIT_NOT_CONVERGED
 
