@@ -92,22 +92,30 @@ def _logged(out: Path) -> int:
     return sum(pq.read_metadata(p).num_rows for p in out.glob("parts/part-*.parquet"))
 
 
+def _stop_after_two_rows(proc, out: Path, send) -> tuple[str, str, list]:
+    """Wait until two rows are in the log, call ``send()``, and collect the output and
+    the process's children at that moment."""
+    try:
+        deadline = time.monotonic() + 180
+        while _logged(out) < 2 and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.05)
+        children = psutil.Process(proc.pid).children(recursive=True)
+        send()
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return stdout, stderr, children
+
+
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
 def test_sigterm_and_sighup_write_the_table(tmp_path, sig, code):
     table = _moves(tmp_path, 40)
     out = tmp_path / "run"
     proc = _start(tmp_path, table, out, "--workers", "2")
-    try:
-        deadline = time.monotonic() + 180
-        while _logged(out) < 2 and time.monotonic() < deadline:
-            assert proc.poll() is None, proc.communicate()
-            time.sleep(0.1)
-        children = psutil.Process(proc.pid).children(recursive=True)
-        proc.send_signal(sig)  # the command alone, as `kill` or a job scheduler does
-        stdout, stderr = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    # the command alone, as `kill` or a job scheduler does
+    stdout, stderr, children = _stop_after_two_rows(proc, out, lambda: proc.send_signal(sig))
     assert proc.returncode == code, stderr[-3000:]
     assert "run the same command again to resume" in stderr
     assert "Traceback" not in stderr and "resource_tracker" not in stderr, stderr[-3000:]
@@ -121,16 +129,7 @@ def test_ctrl_c_in_process_stops_and_the_interrupted_task_is_solved_again(tmp_pa
     table = _moves(tmp_path, 40)
     out = tmp_path / "run"
     proc = _start(tmp_path, table, out, "--workers", "0")
-    try:
-        deadline = time.monotonic() + 180
-        while _logged(out) < 2 and time.monotonic() < deadline:
-            assert proc.poll() is None, proc.communicate()
-            time.sleep(0.05)
-        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C
-        stdout, stderr = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    stdout, stderr, _ = _stop_after_two_rows(proc, out, lambda: os.killpg(proc.pid, signal.SIGINT))
     assert proc.returncode == 130, stderr[-3000:]
     rows = pq.read_table(out / batch.TABLE_NAME).to_pylist()
     assert 2 <= len(rows) < 40  # it stopped: the other tasks did not run
@@ -162,3 +161,12 @@ def test_bad_scheduler_and_too_many_workers(tmp_path, args, words):
     assert proc.stderr.startswith("tocopt: error: ") and len(proc.stderr.splitlines()) == 1
     assert words in proc.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_a_map_grid_beyond_the_cap_is_refused_at_once(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "tocopt.cli", "map", "two_link", "--joints",
+                           "1", "2", "--grid", "100000", "--out", "m"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and len(proc.stderr.splitlines()) == 1
+    assert "10,000,000,000 tasks; at most 100,000" in proc.stderr
+    assert not (tmp_path / "m").exists()

@@ -161,7 +161,7 @@ def run_batch(tasks: Sequence, robot, out: str | os.PathLike, *, client=None,
 
     def record(task, result: dict) -> None:
         row, solution = result["row"], result["solution"]
-        log.add(task, row, solution)
+        log.add(task, row, solution, result.get("task_json"))
         new[task.id] = row
         if warm_start and solution is not None and solution.converged:
             neighbours.add(task, solution.controls, solution.dt)

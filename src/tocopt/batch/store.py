@@ -154,8 +154,9 @@ class ResultLog:
         self.timer.join()
         self.flush()
 
-    def add(self, task, row: dict, solution) -> None:
-        """Record a finished task: its result file first (if kept), then its row."""
+    def add(self, task, row: dict, solution, spec: str | None = None) -> None:
+        """Record a finished task: its result file first (if kept), then its row.
+        ``spec``: the task's :func:`task_json`, if already made (by the worker)."""
         if solution is not None and _keeps(self.keep, row):
             from dataclasses import replace
 
@@ -164,7 +165,8 @@ class ResultLog:
             kept = solution if self.history else replace(solution, history=())
             save(kept, self.out / "tasks" / task.id / "result.json")
             row["result"] = f"tasks/{task.id}/result.json"
-        entry = {**{c: row.get(c) for c in ROW_COLUMNS}, "task": task_json(task)}
+        entry = dict(row)  # from_pylist takes the schema's columns from it
+        entry["task"] = task_json(task) if spec is None else spec
         with self.lock:
             self.waiting.append(entry)
             if self.since is None:

@@ -9,7 +9,7 @@ import time
 from typing import Any
 
 from ..errors import InputError
-from .store import RETRIED, blank_row
+from .store import RETRIED, blank_row, task_json
 
 __all__ = ["solve_task", "run_chunk", "solve_problem", "worker_name"]
 
@@ -85,18 +85,21 @@ def run_chunk(run_task, robot_key: str, robot_blob: bytes, items: list) -> list[
     Returns
     -------
     list of dict
-        One result per item, as :func:`solve_task` returns it; an exception of one task
-        becomes its ``error`` row, and the others still run.
+        One result per item, as :func:`solve_task` returns it, plus ``task_json`` (the
+        task's spec for the log, made here rather than on the busy client); an exception
+        of one task becomes its ``error`` row, and the others still run.
     """
     results = []
     for task, guess, guess_from in items:
         try:
-            results.append(run_task(robot_key, robot_blob, task, guess, guess_from))
+            result = dict(run_task(robot_key, robot_blob, task, guess, guess_from))
         except Exception as exc:  # noqa: BLE001 - recorded, and retried on a rerun
             row = blank_row(task)
             row.update(status=RETRIED[0], error=f"{type(exc).__name__}: {exc}",
                        worker=worker_name(), worker_pid=os.getpid())
-            results.append({"row": row, "solution": None})
+            result = {"row": row, "solution": None}
+        result["task_json"] = task_json(task)
+        results.append(result)
     return results
 
 
