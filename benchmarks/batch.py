@@ -9,7 +9,7 @@ change the sizes, ``--external`` to add a ``dask scheduler`` + ``dask worker`` o
 Printed, per configuration:
 
 - tasks/s: finished tasks per second of ``run_batch`` (the cluster already started);
-- Dask per task: ``client.map`` of the same number of no-op tasks, gathered (the
+- Dask per task: ``client.map`` of ``--dask-tasks`` no-op tasks, gathered (the
   scheduler's and workers' share, no tocopt in it);
 - client write per task: ``ResultLog.add`` of that many rows, flushes included (the
   client's share for the folder);
@@ -155,6 +155,8 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     ap.add_argument("--resume-tasks", type=int, default=100_000,
                     help="rows of the log a resume reads (default 100000)")
+    ap.add_argument("--dask-tasks", type=int, default=2000,
+                    help="no-op tasks of the plain Dask measurement (default 2000)")
     ap.add_argument("--external", action="store_true",
                     help="also on an external dask scheduler + dask worker on 127.0.0.1")
     args = ap.parse_args()
@@ -172,7 +174,7 @@ def main() -> int:
         for name, cluster in configs:
             with cluster() as client:
                 client.wait_for_workers(args.workers, timeout=120)
-                dask = dask_per_task(client, args.tasks)
+                dask = dask_per_task(client, args.dask_tasks)
                 r = run(tasks, robot2, tmp / f"noop-{name}", client, noop_task)
                 print(f"{f'{args.tasks} no-op, {name} {args.workers} workers':32s} "
                       f"{r['rate']:8.1f} {r['wall']:9.1f} {r['resume']:10.2f} {r['disk']:13.0f} "
