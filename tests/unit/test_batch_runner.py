@@ -12,8 +12,9 @@ from tocopt.batch.runner import chunk_size
 def test_chunk_size():
     assert chunk_size(None, 10_000, 2) == 1  # nothing measured yet: one task at a time
     assert chunk_size(0.0, 10_000, 2) == 256  # tasks that take no time: the largest chunk
-    assert chunk_size(0.001, 10_000, 2) == 250  # 0.25 s of work per chunk
-    assert chunk_size(0.1, 10_000, 2) == 2
+    assert chunk_size(0.001, 10_000, 2) == 256  # at most 256
+    assert chunk_size(0.1, 10_000, 2) == 10  # 1 s of work per chunk
+    assert chunk_size(0.41, 10_000, 2) == 2
     assert chunk_size(2.0, 10_000, 2) == 1  # a solve of seconds: alone
     assert chunk_size(0.0, 40, 2) == 10  # the last tasks spread over both workers
     assert chunk_size(0.0, 3, 2) == 1

@@ -196,11 +196,12 @@ def run_batch(tasks: Sequence, robot, out: str | os.PathLike, *, client=None,
 
 
 def chunk_size(mean_task_seconds: float | None, remaining: int, workers: int,
-               target: float = 0.25, largest: int = 256) -> int:
+               target: float = 1.0, largest: int = 256) -> int:
     """Tasks per Dask task: enough that a chunk keeps its worker busy about ``target``
-    seconds (Dask costs milliseconds per task of its own), never more than a fair share
-    of what is left (so that the last chunks still spread over every worker), between 1
-    and ``largest``. Before any task has finished (``mean_task_seconds`` None): 1."""
+    seconds (Dask costs milliseconds per task of its own: at 100 workers on moves of
+    0.4 s, one Dask task per move would ask 250 tasks/s of the scheduler), never more
+    than a fair share of what is left (so that the last chunks still spread over every
+    worker), between 1 and ``largest``. Before any task has finished (``mean_task_seconds`` None): 1."""
     if mean_task_seconds is None or math.isnan(mean_task_seconds):
         return 1
     by_time = largest if mean_task_seconds <= 0 else int(target / mean_task_seconds)
