@@ -108,6 +108,7 @@ def test_six_tasks(client, tmp_path):
     log, latest = batch.read_log(out)
     logged = log.select(list(batch.ROW_COLUMNS)).to_pylist()
     assert [logged[latest[r["id"]]] for r in rows] == rows and len(logged) == len(rows)
+    assert batch.read_rows(out, tasks[::-1]) == rows[::-1]
     # Nothing half-written: no temporary file anywhere in the output.
     assert not [p for p in out.rglob("*.tmp")]
 

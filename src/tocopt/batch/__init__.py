@@ -35,7 +35,7 @@ from __future__ import annotations
 from .cluster import embedded_cluster
 from .report import BatchReport
 from .runner import run_batch, solve_many
-from .store import KEEP, ROW_COLUMNS, TABLE_NAME, read_log, write_table
+from .store import KEEP, ROW_COLUMNS, TABLE_NAME, read_log, read_rows, write_table
 from .tasks import Task, map_tasks, read_tasks, tasks_from_records, write_tasks
 from .warm import resample_guess
 from .worker import solve_task
@@ -53,6 +53,7 @@ __all__ = [
     "solve_task",
     "embedded_cluster",
     "read_log",
+    "read_rows",
     "write_table",
     "resample_guess",
     "map_tasks",

@@ -34,7 +34,8 @@ from typing import Sequence
 from ..errors import InputError
 
 __all__ = ["TABLE_NAME", "PARTS", "ROW_COLUMNS", "RETRIED", "KEEP", "blank_row",
-           "task_json", "default_keep", "ResultLog", "read_log", "rows_table", "write_table"]
+           "task_json", "default_keep", "ResultLog", "read_log", "read_rows", "rows_table",
+           "write_table"]
 
 TABLE_NAME = "results.parquet"
 PARTS = "parts"
@@ -261,6 +262,16 @@ def read_log(out: str | os.PathLike):
     table = pa.concat_tables(tables) if tables else _schema(log=True).empty_table()
     latest = {task_id: i for i, task_id in enumerate(table.column("id").to_pylist())}
     return table, latest
+
+
+def read_rows(out: str | os.PathLike, tasks: Sequence) -> list[dict]:
+    """The latest rows in the log of the given tasks, in their order (tasks not yet run
+    left out), as dicts of :data:`ROW_COLUMNS`."""
+    import pyarrow as pa
+
+    table, latest = read_log(out)
+    wanted = [latest[t.id] for t in tasks if t.id in latest]
+    return table.take(pa.array(wanted, type=pa.int64())).select(list(ROW_COLUMNS)).to_pylist()
 
 
 def rows_table(rows: Sequence[dict]):
