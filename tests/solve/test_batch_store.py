@@ -7,7 +7,6 @@ runner itself is what is tested."""
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys

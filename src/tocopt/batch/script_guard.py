@@ -10,6 +10,7 @@ start``. :func:`check_script_guard` finds that case before any worker starts.
 from __future__ import annotations
 
 import ast
+import inspect
 import sys
 from pathlib import Path
 from types import FrameType
@@ -61,7 +62,7 @@ def guarded(source: str, line: int) -> bool:
 def _main_module_frame() -> FrameType | None:
     """The frame of the main script's module-level code on this thread's stack."""
     main = sys.modules.get("__main__")
-    frame = sys._getframe(1)
+    frame = inspect.currentframe()
     while frame is not None:
         if frame.f_code.co_name == "<module>" and main is not None and frame.f_globals is vars(main):
             return frame
