@@ -13,7 +13,7 @@
     tocopt export RESULT --rate HZ --format csv|parquet|ros [--with-gains] [--force] --out PATH
     tocopt robustness RESULT [--samples 100] [--mass-error 0.05] [--friction-error 0.2] [--out DIR]
 
-``batch`` and ``map`` are described in :mod:`tocopt.cli.batch`.
+``batch`` and ``map`` are described in :mod:`tocopt.cli.batch_commands`.
 
 ``ROBOT`` is the name of a robot shipped with tocopt (mk2, two_link) or of an
 example-robot-data arm (ur3, ur5, ur10, panda), or the path of a URDF file: an argument
@@ -249,7 +249,7 @@ def _build_parser() -> _Parser:
                    "authentication): to watch from another machine, forward the port with "
                    "ssh -L")
 
-    from .batch import add_parsers
+    from .batch_commands import add_parsers
     from . import export, robustness
 
     add_parsers(sub)
@@ -641,7 +641,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "solve":
             return _solve(args)
         if args.command in ("batch", "map"):
-            from .batch import run
+            from .batch_commands import run
 
             return run(args, _UsageError, load_robot=_load_robot, numbers=_numbers)
         if args.command in ("export", "robustness"):
