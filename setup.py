@@ -1,6 +1,6 @@
 """The build step that pyproject.toml cannot declare: the robots' URDFs live in the
 top-level ``robots/`` folder (their source) and ship inside the package as
-``tocopt/robots/`` (where :func:`tocopt.examples.robot_file` finds them in a wheel)."""
+``tocopt/robots/`` (where :func:`tocopt.problem.paper_cases.robot_file` finds them in a wheel)."""
 
 import shutil
 from pathlib import Path

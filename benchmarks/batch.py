@@ -44,7 +44,7 @@ import distributed
 import tocopt
 from tocopt import batch
 from tocopt.batch.store import ResultLog, blank_row
-from tocopt.examples import example_robot, robot_file
+from tocopt.problem.paper_cases import example_robot, robot_file
 
 
 def noop_task(robot_key, robot_blob, task, guess, guess_from):

@@ -21,7 +21,7 @@ import numpy as np
 from threadpoolctl import threadpool_info, threadpool_limits
 
 import tocopt
-from tocopt.examples import robot_file
+from tocopt.problem.paper_cases import robot_file
 
 
 def cases():

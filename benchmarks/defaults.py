@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 import tocopt
-from tocopt.examples import example_problem
+from tocopt.problem.paper_cases import example_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -60,8 +60,8 @@ import scipy
 from scipy.integrate import solve_ivp
 
 import tocopt
-from tocopt.examples import robot_file
-from tocopt.examples import example_problem
+from tocopt.problem.paper_cases import robot_file
+from tocopt.problem.paper_cases import example_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 MK2 = robot_file("mk2")  # shipped inside the package
@@ -718,8 +718,8 @@ def limits_cases() -> dict:
 def write_json(path: Path, data) -> None:
     import json
 
-    from tocopt.io import atomic_write
-    from tocopt.json_values import plain
+    from tocopt.io.atomic import atomic_write
+    from tocopt.io.json_values import plain
 
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write(path, lambda fh: fh.write(json.dumps(plain(data, nonfinite_as_none=True), indent=1) + "\n"))

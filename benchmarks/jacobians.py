@@ -51,8 +51,8 @@ import pinocchio as pin
 import scipy
 
 import tocopt
-from tocopt.examples import robot_file
-from tocopt.integration import Integrator
+from tocopt.problem.paper_cases import robot_file
+from tocopt.model.integration import Integrator
 
 N = 20
 REPEATS = 7

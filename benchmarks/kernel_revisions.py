@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 import tocopt
-from tocopt.examples import robot_file
+from tocopt.problem.paper_cases import robot_file
 
 from limits import cases  # benchmarks/ is sys.path[0] when run as a script
 

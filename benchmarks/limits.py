@@ -31,8 +31,8 @@ from _machine import cpu_model  # benchmarks/ is sys.path[0] when run as a scrip
 import numpy as np
 
 import tocopt
-from tocopt.constraints import solution_limits
-from tocopt.examples import example_problem
+from tocopt.problem.constraints import solution_limits
+from tocopt.problem.paper_cases import example_problem
 
 UR5_Q0 = np.array([0.0, -1.2, 1.2, 0.0, 0.0, 0.0])
 UR5_QF = UR5_Q0 + np.array([1.0, -0.8, 0.8, 0.0, 0.0, 0.0])

@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 import tocopt
-from tocopt.examples import example_problem
+from tocopt.problem.paper_cases import example_problem
 
 # (label, file suffix, function name) of the parts reported from the profile
 PARTS = [

@@ -28,8 +28,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _machine import cpu_model  # noqa: E402
 
 import tocopt  # noqa: E402
-from tocopt.constraints import Clearance  # noqa: E402
-from tocopt.scene import Obstacle, Scene  # noqa: E402
+from tocopt.problem.constraints import Clearance  # noqa: E402
+from tocopt.problem.scene import Obstacle, Scene  # noqa: E402
 
 Q0 = np.array([0.0, -1.2, 1.2, 0.0, 0.0, 0.0])
 QF = Q0 + np.array([1.0, -0.8, 0.8, 0.0, 0.0, 0.0])

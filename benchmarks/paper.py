@@ -23,7 +23,7 @@ import sys
 import time
 
 import tocopt
-from tocopt.examples import EXAMPLES, example_problem
+from tocopt.problem.paper_cases import EXAMPLES, example_problem
 
 CASES = ("2dof", "2dof-narrow", "mk2", "mk2-narrow")
 

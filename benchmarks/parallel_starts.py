@@ -2,12 +2,12 @@
 
 Each torque-bounded problem of the benchmark suite (``benchmarks/suite/problems.json``)
 is solved with ``SolverSettings(starts=K)`` twice: ``workers=1`` (inline) and
-``workers=K`` (one forked process per start, :mod:`tocopt.start_pool`), in alternating
+``workers=K`` (one forked process per start, :mod:`tocopt.multistart.pool`), in alternating
 order so that a drift in the machine's load falls on both. Printed per problem and in
 all: the wall-time ratio parallel / inline, the CPU ratio (this process and its
 children), and whether the two answers agree (the kept t_f, and every start's record).
 The runs are the same; the Gauss-Newton QP's proxsuite fallback is repeatable only to
-~1e-9 from one process to another (``tocopt.methods.gauss_newton._aligned``), so a long
+~1e-9 from one process to another (``tocopt.solver.steps.gauss_newton._aligned``), so a long
 run may end a little apart.
 
     python benchmarks/parallel_starts.py [--starts 2] [--only ID ...] [--holdout | --set DIR]

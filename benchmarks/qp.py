@@ -5,7 +5,7 @@ poses (S, residual, weights, box). Each recorded sequence is then replayed with
 
 - ``proxsuite``: one dense proxsuite QP object, warm-started from the previous QP, as
   ``GaussNewtonSettings(qp_solver="proxsuite")`` does;
-- ``interior-point``: :func:`tocopt.methods.interior_point.solve_box_qp` alone;
+- ``interior-point``: :func:`tocopt.solver.steps.interior_point.solve_box_qp` alone;
 
 and the table gives the time per QP (median and range), iterations, how many QPs the
 interior point certified, and the largest difference of the two values relative to
@@ -26,10 +26,10 @@ from _machine import cpu_model  # benchmarks/ is sys.path[0] when run as a scrip
 import numpy as np
 
 import tocopt
-from tocopt.examples import robot_file
-from tocopt.methods import gauss_newton
-from tocopt.methods.interior_point import solve_box_qp
-from tocopt.settings import GaussNewtonSettings
+from tocopt.problem.paper_cases import robot_file
+from tocopt.solver.steps import gauss_newton
+from tocopt.solver.steps.interior_point import solve_box_qp
+from tocopt.solver.settings import GaussNewtonSettings
 
 ROOT = Path(__file__).resolve().parents[1]
 MK2 = robot_file("mk2")  # shipped inside the package

@@ -1,6 +1,6 @@
 """What the safety checks cost, and what they save.
 
-- URDF pre-parse (tocopt's own streaming pass over the XML, ``tocopt.robot._check_urdf``):
+- URDF pre-parse (tocopt's own streaming pass over the XML, ``tocopt.model.urdf_checks.check_urdf``):
   seconds per size of a generated serial chain, the joint cap lifted so that the whole
   file is read; linear means the time per MB stays flat.
 - replay.html: seconds to write the MK2 page and its size, now (no server) and, with
@@ -40,22 +40,22 @@ def chain_urdf(path: Path, joints: int) -> Path:
 
 
 def preparse(sizes=(4000, 16000, 64000), comments=(2, 8, 32)) -> None:
-    import tocopt.robot as robot
+    import tocopt.model.urdf_checks as urdf_checks
 
-    robot.MAX_JOINTS = 10**9  # read the whole file
+    urdf_checks.MAX_JOINTS = 10**9  # read the whole file
     print("URDF pre-parse (best of 2):")
     with tempfile.TemporaryDirectory() as tmp:
         for joints in sizes:
             path = chain_urdf(Path(tmp) / f"c{joints}.urdf", joints)
             mb = path.stat().st_size / 1e6
-            best = min(_timed(robot._check_urdf, path) for _ in range(2))
+            best = min(_timed(urdf_checks.check_urdf, path) for _ in range(2))
             print(f"  {joints:6d} joints, {mb:6.1f} MB: {best:6.3f} s, {best / mb * 1e3:6.1f} ms/MB")
         # one huge token (a comment): fed in small fixed chunks, expat's rescans were quadratic
         arm = (ROOT / "src" / "tocopt" / "robots" / "two_link.urdf").read_text()
         for mb in comments:
             path = Path(tmp) / f"comment{mb}.urdf"
             path.write_text(arm.replace('<robot name="two_link">', '<robot name="two_link"><!--' + "x" * (mb * 10**6) + "-->"))
-            best = min(_timed(robot._check_urdf, path) for _ in range(2))
+            best = min(_timed(urdf_checks.check_urdf, path) for _ in range(2))
             print(f"  a {mb:3d} MB comment: {best:6.3f} s, {best / mb * 1e3:6.1f} ms/MB")
 
 

@@ -26,8 +26,8 @@ import proxsuite
 import scipy
 
 import tocopt
-from tocopt.examples import robot_file
-from tocopt import integration
+from tocopt.problem.paper_cases import robot_file
+from tocopt.model import integration
 
 ROOT = Path(__file__).resolve().parents[1]
 MK2 = robot_file("mk2")  # shipped inside the package
@@ -209,7 +209,7 @@ def scaling(repeat: int, Ns: list[int]) -> None:
     cases = []
     if TWO_LINK.exists():
         try:
-            from tocopt.examples import example_problem
+            from tocopt.problem.paper_cases import example_problem
 
             cases.append(("2-DOF two_link", example_problem("2dof", N=40)))
         except Exception as exc:  # noqa: BLE001 - the example module may differ
@@ -235,7 +235,7 @@ def scaling(repeat: int, Ns: list[int]) -> None:
 
 def _solve_counting_qp(problem, acc):
     """tocopt.solve, adding the time spent in the Gauss-Newton QP into acc = [s, calls]."""
-    from tocopt.methods import gauss_newton
+    from tocopt.solver.steps import gauss_newton
 
     original = gauss_newton.GaussNewtonQP.step
 

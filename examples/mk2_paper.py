@@ -12,7 +12,7 @@ import tempfile
 from pathlib import Path
 
 import tocopt
-from tocopt.examples import example_problem
+from tocopt.problem.paper_cases import example_problem
 from tocopt.viz import write_outputs
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="tocopt-mk2-"))

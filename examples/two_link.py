@@ -10,7 +10,7 @@ import tempfile
 from pathlib import Path
 
 import tocopt
-from tocopt.examples import EXAMPLES, ROBOTS_DIR, example_problem
+from tocopt.problem.paper_cases import EXAMPLES, ROBOTS_DIR, example_problem
 from tocopt.viz import write_outputs
 
 urdf = ROBOTS_DIR / EXAMPLES["2dof"]["urdf"]

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 import tocopt
-from tocopt.io import atomic_write
+from tocopt.io.atomic import atomic_write
 from tocopt.viz import write_outputs
 from tocopt.viz.obstacles import clearance_profile, plot_clearance
 

@@ -46,7 +46,7 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.examples import robot_file
+from tocopt.problem.paper_cases import robot_file
 
 ROOT = Path(__file__).resolve().parents[1]
 MK2_URDF = robot_file("mk2")  # shipped inside the package

@@ -31,8 +31,8 @@ sys.path.insert(0, str(HERE))
 from suite import build, load_problems  # noqa: E402
 
 import tocopt  # noqa: E402
-from tocopt.solver_loop import SolverRun  # noqa: E402
-from tocopt.settings import GaussNewtonSettings  # noqa: E402
+from tocopt.solver.loop import SolverRun  # noqa: E402
+from tocopt.solver.settings import GaussNewtonSettings  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -69,7 +69,7 @@ sys.path.insert(0, str(HERE))
 
 import tocopt  # noqa: E402
 from suite import make_robot, write_json  # noqa: E402
-from tocopt.chain_urdf import LIMIT, chain_urdf  # noqa: E402
+from tocopt.model.chain_urdf import LIMIT, chain_urdf  # noqa: E402
 
 MK2 = "robots/mk2.urdf"
 MK2_Q0_DEG = [0.0, 0.0, 0.0, 0.0, 0.0]

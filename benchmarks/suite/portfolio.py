@@ -1,4 +1,4 @@
-"""What each start of :mod:`tocopt.starts` finds on a problem set, and what a portfolio of
+"""What each start of :mod:`tocopt.multistart.starts` finds on a problem set, and what a portfolio of
 them would buy and cost.
 
 Every problem of the set with a best-known t_f (and no knot bounds, as in ``run.py``) is
@@ -75,7 +75,7 @@ def _warm_up() -> None:
     """Worker initialiser: the one-time costs of the imports and of a first solve stay out
     of the first problem's CPU (a short solve of the 2-DOF example)."""
     import tocopt
-    from tocopt.examples import example_problem
+    from tocopt.problem.paper_cases import example_problem
 
     tocopt.solve(example_problem("2dof"), tocopt.SolverSettings(max_iterations=3))
 
@@ -125,7 +125,7 @@ def main(argv=None) -> int:
                                                 "the set's results/)")
     ap.add_argument("--resume", action="store_true", help="keep the rows already in --out")
     args = ap.parse_args(argv)
-    from tocopt import starts as gen
+    from tocopt.multistart import starts as gen
 
     gen.check_spec(tuple(args.starts))
     problems_path, reference_path = problem_set(args.holdout, args.set)

@@ -152,7 +152,7 @@ def profile_png(path: Path, costs: dict, labels: list) -> None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="lower right")
     fig.tight_layout()
-    from tocopt.io import atomic_write
+    from tocopt.io.atomic import atomic_write
 
     atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=110), binary=True)
     plt.close(fig)

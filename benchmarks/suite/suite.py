@@ -94,8 +94,8 @@ def build(spec: dict):
 
 def write_json(path: Path, data) -> None:
     """Write ``data`` as JSON atomically (tocopt's writer: nothing half-written)."""
-    from tocopt.io import atomic_write
-    from tocopt.json_values import plain
+    from tocopt.io.atomic import atomic_write
+    from tocopt.io.json_values import plain
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,6 @@
 """Griffe extension: Sphinx roles in the docstrings shown as code in the API reference.
 
-The docstrings name other objects the Sphinx way (``:func:`tocopt.methods.newton.x```,
+The docstrings name other objects the Sphinx way (``:func:`tocopt.solver.steps.newton.x```,
 ``:class:`~tocopt.Robot```), which mkdocstrings would print literally. Here each becomes
 inline code of the name it points to (the last component where Sphinx's ``~`` asks for
 it); the docstrings themselves are left as they are.

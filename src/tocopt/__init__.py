@@ -9,6 +9,8 @@ linearised final-state map.
 The public names::
 
     tocopt.Robot                 a URDF or example-robot-data arm
+    tocopt.robot_file            the path of a URDF tocopt ships (mk2, two_link)
+    tocopt.example_problem       the paper's cases (mk2, 2dof) as problems
     tocopt.TimeOptimalProblem    start, goal, grid, bounds; final-state map and Jacobian
     tocopt.solve                 the optimiser
     tocopt.solve_many            many problems at once on Dask (tocopt.batch)
@@ -18,18 +20,20 @@ The public names::
     tocopt.InputError            raised for bad input, before any work
 """
 
-from . import startup as _startup
+from tocopt import startup as _startup
 
 _startup.guard()  # the command only: a Ctrl-C while importing ends it with one line
 
-from .choices import JacobianMethod, LineSearchKind, QPSolver, SolverMethod
-from .errors import InfeasibleProblemError, InputError
-from .io import load
-from .integration import Integrator
-from .problem import Linearization, ODESystem, TimeOptimalProblem
-from .robot import Robot
-from .scene import Obstacle, Scene
-from .settings import (
+from tocopt.options import JacobianMethod, LineSearchKind, QPSolver, SolverMethod
+from tocopt.errors import InfeasibleProblemError, InputError
+from tocopt.io.reading import load
+from tocopt.model.integration import Integrator
+from tocopt.problem.time_optimal import Linearization, ODESystem, TimeOptimalProblem
+from tocopt.model.catalog import robot_file
+from tocopt.model.robot import Robot
+from tocopt.problem.paper_cases import example_problem
+from tocopt.problem.scene import Obstacle, Scene
+from tocopt.solver.settings import (
     GaussNewtonSettings,
     LineSearchSettings,
     PenaltySettings,
@@ -38,15 +42,17 @@ from .settings import (
     SwitchingSettings,
     TrustRegionSettings,
 )
-from .solution import FinalStateError, IterationRecord, Solution, StartRecord, Status
-from .solver import solve
-from .batch import solve_many  # Dask is imported only when it is called
-from .execution.feedback import Gains
-from .execution.robustness import RobustnessReport, robustness
-from .execution.sampling import Samples
+from tocopt.solver.solution import FinalStateError, IterationRecord, Solution, StartRecord, Status
+from tocopt.solver.entry import solve
+from tocopt.batch import solve_many  # Dask is imported only when it is called
+from tocopt.execution.feedback import Gains
+from tocopt.execution.robustness import RobustnessReport, robustness
+from tocopt.execution.sampling import Samples
 
 __all__ = [
     "Robot",
+    "robot_file",
+    "example_problem",
     "TimeOptimalProblem",
     "Scene",
     "Obstacle",
@@ -80,4 +86,4 @@ __all__ = [
     "Gains",
 ]
 
-from ._version import __version__  # noqa: E402
+from tocopt._version import __version__  # noqa: E402

@@ -98,7 +98,7 @@ def spheres(folder: Path, count: int) -> str:
 def _base_result(max_iterations: int | None) -> dict:
     if max_iterations not in BASE_RESULTS:
         import tocopt
-        from tocopt.io import solution_to_dict
+        from tocopt.io.writing import solution_to_dict
 
         robot = tocopt.Robot.from_urdf(TWO_LINK)
         settings = tocopt.SolverSettings(max_iterations=max_iterations or 500)

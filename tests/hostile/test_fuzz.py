@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 import tocopt
 from tocopt.cli import main
-from tocopt.scene import MAX_MAGNITUDE, SHAPES, Scene
+from tocopt.problem.scene import MAX_MAGNITUDE, SHAPES, Scene
 
 import make_corpus
 

@@ -27,7 +27,7 @@ import pytest
 import tocopt
 from tocopt import batch
 from tocopt.batch.cluster import EmbeddedWorker, HeartbeatAtClose
-from tocopt.examples import example_robot
+from tocopt.problem.paper_cases import example_robot
 from tocopt.viz.maps import map_grid
 
 ROBOT = example_robot("2dof")

@@ -20,7 +20,7 @@ import pytest
 
 import tocopt
 from tocopt import batch
-from tocopt.examples import example_robot
+from tocopt.problem.paper_cases import example_robot
 
 pytestmark = pytest.mark.slow
 
@@ -29,7 +29,7 @@ ROBOT = example_robot("2dof")
 BODY = """
 import numpy as np
 import tocopt
-from tocopt.examples import example_robot
+from tocopt.problem.paper_cases import example_robot
 
 robot = example_robot("2dof")
 problems = [tocopt.TimeOptimalProblem(robot, np.zeros(2), qf, N=8) for qf in ([0.6, 0.2], [-0.4, 0.5])]

@@ -20,7 +20,7 @@ import pytest
 
 import tocopt
 from tocopt import batch
-from tocopt.examples import example_robot
+from tocopt.problem.paper_cases import example_robot
 
 pytestmark = pytest.mark.slow
 
@@ -32,7 +32,7 @@ ROBOT = example_robot("2dof")
 SCRIPT = textwrap.dedent('''
     import os, sys, time
     from tocopt import batch
-    from tocopt.examples import example_robot
+    from tocopt.problem.paper_cases import example_robot
 
     def fake_task(robot_key, robot_blob, task, guess, guess_from):
         time.sleep(0.004)

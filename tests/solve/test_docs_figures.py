@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 import tocopt
-from tocopt.examples import example_problem
+from tocopt.problem.paper_cases import example_problem
 
 pytestmark = pytest.mark.slow
 

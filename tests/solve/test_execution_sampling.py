@@ -5,7 +5,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import tocopt
-from tocopt.dynamics import inverse_dynamics_acceleration
+from tocopt.model.dynamics import inverse_dynamics_acceleration
 
 
 @pytest.fixture(scope="module")

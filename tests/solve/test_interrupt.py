@@ -103,7 +103,7 @@ def test_interrupt_keeps_the_progress_of_the_current_stage(problem, after):
 def test_interrupt_during_the_wrap_up_keeps_the_iterate(problem, monkeypatch):
     """Ctrl-C that lands after the last iteration, in the final rollout and DOP853 check,
     returns the same iterate as the uninterrupted solve, with status INTERRUPTED."""
-    from tocopt import solver_loop as solver_module
+    from tocopt.solver import loop as solver_module
 
     plain = tocopt.solve(problem)
     real = solver_module.SolverRun._solution

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.constraints import solution_limits
-from tocopt.examples import example_problem, example_robot
+from tocopt.problem.constraints import solution_limits
+from tocopt.problem.paper_cases import example_problem, example_robot
 from _reference import single_joint_urdf
 
 # whole solves (see tests/conftest.py: `pytest -m 'not slow'` is the quick loop)

@@ -1,4 +1,4 @@
-"""The Newton step on the Lagrangian in whole solves (tocopt.methods.newton).
+"""The Newton step on the Lagrangian in whole solves (tocopt.solver.steps.newton).
 
 - A random MK2 move of the benchmark suite (``mk2-random-03``) on which Gauss-Newton
   steps are cut to alpha ~ 0.005 for hundreds of iterations: its best-known t_f comes
@@ -30,7 +30,7 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.settings import GaussNewtonSettings
+from tocopt.solver.settings import GaussNewtonSettings
 
 from fixtures import ROOT, resimulated_error
 
@@ -160,7 +160,7 @@ def _first_order_conditions(problem, sol) -> tuple[float, np.ndarray]:
     """At the answer, from the problem's own S: the largest Lagrangian gradient on the
     free variables (in units of N) and the bound variables whose multiplier has the
     wrong sign by more than 1e-4 N."""
-    from tocopt.methods.newton import free_variables, released_variables, terminal_multipliers
+    from tocopt.solver.steps.newton import free_variables, released_variables, terminal_multipliers
 
     p = np.concatenate((sol.controls.ravel(), [sol.dt]))
     lo = np.concatenate((np.tile(problem.u_lower, problem.N), [problem.dt_bounds[0]]))

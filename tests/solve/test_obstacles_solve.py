@@ -14,7 +14,7 @@ import pinocchio as pin
 import pytest
 
 import tocopt
-from tocopt.scene import Obstacle, Scene
+from tocopt.problem.scene import Obstacle, Scene
 
 Q0 = np.array([0.0, -1.2, 1.2, 0.0, 0.0, 0.0])
 QF = Q0 + np.array([1.0, -0.8, 0.8, 0.0, 0.0, 0.0])

@@ -12,7 +12,7 @@ import tocopt.viz
 
 from fixtures import CHROMIUM, ROOT, needs_chromium
 from tocopt.cli import _build_parser, _setup, main
-from tocopt.scene import Obstacle, Scene
+from tocopt.problem.scene import Obstacle, Scene
 from tocopt.viz.obstacles import draw_obstacles
 
 EXAMPLES = ROOT / "examples"
@@ -79,7 +79,7 @@ class _FakeSolution:
 
 def test_replay_draws_translucent_obstacles_and_the_closest_approach():
     import meshcat.geometry as mg
-    from tocopt.constraints import ClearanceReport
+    from tocopt.problem.constraints import ClearanceReport
 
     scene = Scene([Obstacle.cylinder("pillar", 0.04, 1.2, xyz=(0.42, 0.33, 0.6)),
                    Obstacle.box("box", (0.2, 0.3, 0.4), xyz=(-0.4, 0, 0.2), rpy=(0, 0, 0.5)),

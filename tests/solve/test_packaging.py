@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 import tocopt
-from tocopt.examples import EXAMPLES, ROBOTS, ROBOTS_DIR, example_robot, robot_file
+from tocopt.problem.paper_cases import EXAMPLES, ROBOTS, ROBOTS_DIR, example_robot, robot_file
 
 # The clone's root: the first folder above this file with a pyproject.toml (whatever
 # sub-folder of tests/ this file sits in).
@@ -63,7 +63,7 @@ def test_installed_wheel_runs_outside_the_clone(tmp_path):
     elsewhere.mkdir()
     script = (
         "import sys, tocopt\n"
-        "from tocopt.examples import robot_file\n"
+        "from tocopt.problem.paper_cases import robot_file\n"
         "from tocopt.cli import main\n"
         "print(tocopt.__file__)\n"
         "print(robot_file('two_link'))\n"

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt import starts
-from tocopt.examples import ROBOTS_DIR
+from tocopt.multistart import starts
+from tocopt.problem.paper_cases import ROBOTS_DIR
 
 from _reference import direct_min_time
 from fixtures import ROOT

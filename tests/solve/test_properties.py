@@ -27,7 +27,7 @@ from hypothesis import strategies as st
 
 import tocopt
 from _status_check import assert_status_consistent
-from tocopt.chain_urdf import LIMIT, chain_urdf, unit_vector
+from tocopt.model.chain_urdf import LIMIT, chain_urdf, unit_vector
 
 MAX_ITERATIONS = 150
 floats = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)  # noqa: E731

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.integration import Integrator
+from tocopt.model.integration import Integrator
 from _status_check import assert_status_consistent, resimulated_error
 
 COARSE = Integrator(step_rate=1.5, max_substep=0.01)

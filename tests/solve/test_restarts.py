@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.examples import ROBOTS_DIR
+from tocopt.problem.paper_cases import ROBOTS_DIR
 
 from _reference import direct_min_time
 from _status_check import dop853_final_state
@@ -157,7 +157,7 @@ def test_an_abandoned_start_well_under_the_converged_t_f_is_resumed(two_optima):
     # random:1 was abandoned at t_f 0.20 s, under the paper start's converged 0.4522 s
     assert [(r.name, r.converged, r.abandoned) for r in sol.starts] == [
         ("paper", True, False), ("random:1", True, False)]
-    independent = direct_min_time(two_optima, *tocopt.starts.interpolated_start(two_optima))
+    independent = direct_min_time(two_optima, *tocopt.multistart.starts.interpolated_start(two_optima))
     assert independent.constraint_violation < 1e-8
     assert sol.t_final == pytest.approx(independent.t_final, rel=1e-4)
     paper = next(r for r in sol.starts if r.name == "paper")
@@ -184,7 +184,7 @@ def test_from_the_projected_start_restored_newton_steps_reach_the_optimum(pid):
     problem, best = _suite_problem(pid)
     sol = tocopt.solve(problem, starts=("projected",))
     assert sol.converged and sol.iterations <= 150
-    U0, dt0 = tocopt.starts.make_start(problem, "projected")
+    U0, dt0 = tocopt.multistart.starts.make_start(problem, "projected")
     np.testing.assert_array_equal(sol.initial_guess["controls"], U0)
     assert sol.initial_guess["dt"] == dt0
     assert best * (1 - 1e-2) <= sol.t_final <= best * (1 + 1e-3)

@@ -91,7 +91,7 @@ def test_replay_command_refuses_a_host_beyond_loopback(mk2_result, tmp_path):
 
 
 def test_the_server_module_itself_refuses_a_host_beyond_loopback():
-    proc = subprocess.run([sys.executable, "-m", "tocopt.viz._meshcat_server", "--host", "0.0.0.0"],
+    proc = subprocess.run([sys.executable, "-m", "tocopt.viz.meshcat_server", "--host", "0.0.0.0"],
                           stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "loopback" in proc.stderr and proc.stdout == ""
 

@@ -78,7 +78,7 @@ def test_unwritable_out_is_refused_before_the_solve(tmp_path):
 
 
 def test_a_second_solve_into_a_locked_folder_is_refused(tmp_path):
-    from tocopt.folder_lock import lock_folder
+    from tocopt.io.folder_lock import lock_folder
 
     out = tmp_path / "busy"
     with lock_folder(out, wait=False):

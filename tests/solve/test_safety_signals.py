@@ -97,7 +97,7 @@ def test_result_json_is_written_before_the_plotting_stack_is_imported(tmp_path):
 
     script = textwrap.dedent(f"""
         import json, sys
-        import tocopt.io as io
+        import tocopt.io.writing as io
         import tocopt.cli as cli
         original = io.save
         seen = []

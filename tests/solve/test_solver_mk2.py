@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.examples import example_problem
+from tocopt.problem.paper_cases import example_problem
 
 from _reference import direct_min_time, resimulated_final_state
 

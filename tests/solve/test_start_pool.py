@@ -24,8 +24,9 @@ import psutil
 import pytest
 
 import tocopt
-from tocopt import start_pool, starts
-from tocopt.examples import ROBOTS_DIR
+from tocopt.multistart import pool as start_pool
+from tocopt.multistart import starts
+from tocopt.problem.paper_cases import ROBOTS_DIR
 
 from _reference import direct_min_time
 
@@ -97,7 +98,7 @@ def test_the_pool_is_inline_where_processes_cannot_help_or_may_not_be_made(monke
 
 _LONG_SOLVE = textwrap.dedent("""
     import sys, numpy as np, tocopt
-    from tocopt.examples import robot_file
+    from tocopt.problem.paper_cases import robot_file
     # the MK2 without friction, two starts: tens of seconds each
     arm = tocopt.Robot.from_urdf(robot_file("mk2"), friction=0.0)
     problem = tocopt.TimeOptimalProblem(arm, np.zeros(5), np.radians([90, -90, 90, 0, 0]),

@@ -56,7 +56,7 @@ def test_a_csv_cell_over_the_limit(tmp_path):
 
 
 def test_map_grid_capped_before_anything_is_built():
-    robot = tocopt.examples.example_robot("2dof")
+    robot = tocopt.problem.paper_cases.example_robot("2dof")
     side = math.isqrt(MAX_MAP_CELLS)
     with pytest.raises(tocopt.InputError, match=r"100000 x 100000 goals is 10,000,000,000 tasks"):
         map_tasks(robot, (0, 1), 100_000, [0.0, 0.0])

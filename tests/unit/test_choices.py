@@ -1,4 +1,4 @@
-"""The named choices (tocopt.choices): one definition, accepted as members or strings."""
+"""The named choices (tocopt.options): one definition, accepted as members or strings."""
 
 import json
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.choices import JacobianMethod, LineSearchKind, QPSolver, SolverMethod
+from tocopt.options import JacobianMethod, LineSearchKind, QPSolver, SolverMethod
 
 
 def test_names_are_the_documented_strings():
@@ -14,7 +14,7 @@ def test_names_are_the_documented_strings():
     assert LineSearchKind.names() == ("grid", "backtracking", "model")
     assert QPSolver.names() == ("interior-point", "proxsuite")
     assert JacobianMethod.names() == ("analytic", "perturbation", "perturbation-central")
-    assert tocopt.problem.JACOBIAN_METHODS == JacobianMethod.names()
+    assert tocopt.problem.time_optimal.JACOBIAN_METHODS == JacobianMethod.names()
 
 
 def test_members_and_strings_are_interchangeable(mk2):

@@ -1,4 +1,4 @@
-"""``tocopt.dynamics.RobotDynamics``: the right-hand side ``f(x, u)`` and its Jacobians.
+"""``tocopt.model.dynamics.RobotDynamics``: the right-hand side ``f(x, u)`` and its Jacobians.
 
 References used
 ---------------
@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from tocopt.dynamics import RobotDynamics, inverse_dynamics_acceleration
+from tocopt.model.dynamics import RobotDynamics, inverse_dynamics_acceleration
 
 ROBOTS = ["mk2", "ur5", "panda", "random_chain"]
 

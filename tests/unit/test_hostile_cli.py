@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 import tocopt
-import tocopt.problem as tp
+import tocopt.problem.time_optimal as tp
 from tocopt.cli import main
-from tocopt.starts import MAX_STARTS, check_spec
+from tocopt.multistart.starts import MAX_STARTS, check_spec
 from tocopt.startup import started_as_command
 from fixtures import TWO_LINK_URDF
 
@@ -56,7 +56,7 @@ def test_a_qp_beyond_the_memory_is_refused_up_front(monkeypatch):
     # -N 100000 on the two-link arm passed the Jacobians' estimate, then proxsuite's
     # allocation failed with MemoryError: std::bad_alloc after the set-up
     robot = tocopt.Robot.from_urdf(TWO_LINK_URDF)
-    monkeypatch.setattr(tp, "_available_memory", lambda: 64 * 2**30)
+    monkeypatch.setattr(tp, "available_memory", lambda: 64 * 2**30)
     with pytest.raises(tocopt.InputError) as info:
         tocopt.TimeOptimalProblem(robot, [0, 0], [1, 0], N=100_000)
     message = str(info.value)

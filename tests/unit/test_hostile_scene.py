@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.scene import MAX_MAGNITUDE, MAX_OBSTACLES, Obstacle, Scene
+from tocopt.problem.scene import MAX_MAGNITUDE, MAX_OBSTACLES, Obstacle, Scene
 from fixtures import MK2_QF
 
 
@@ -49,7 +49,7 @@ def test_an_empty_scene_file_is_refused(tmp_path, text):
 
 
 def test_an_empty_scene_in_a_problem_is_refused_before_the_solve(mk2):
-    from tocopt.constraints.clearance import Clearance
+    from tocopt.problem.constraints.clearance import Clearance
 
     assert Clearance(mk2, Scene([])).rows == 0  # nothing for the solve to keep apart
     with pytest.raises(tocopt.InputError, match="no pair of bodies to keep apart"):
@@ -82,7 +82,7 @@ def _spheres(count: int) -> list[dict]:
 def test_more_obstacles_than_the_cap_are_refused_before_any_is_built(tmp_path):
     # 19,847 spheres in under 1 MB: set-up was still running after 120 s
     text = json.dumps({"obstacles": _spheres(19_847)}, separators=(",", ":"))
-    assert len(text) < tocopt.scene.MAX_FILE_BYTES
+    assert len(text) < tocopt.problem.scene.MAX_FILE_BYTES
     _refused(tmp_path, text, "many.json", "19847 obstacles", f"cap of {MAX_OBSTACLES}")
 
 

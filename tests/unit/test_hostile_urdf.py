@@ -11,7 +11,7 @@ import sys
 import pytest
 
 import tocopt
-from tocopt.robot import MAX_LINKS, MAX_MAGNITUDE
+from tocopt.model.robot import MAX_LINKS, MAX_MAGNITUDE
 from fixtures import TWO_LINK_URDF
 
 TWO_LINK = TWO_LINK_URDF.read_text()
@@ -93,7 +93,7 @@ def test_links_up_to_the_cap_load(tmp_path):
 
 
 def test_a_result_whose_urdf_is_too_long_is_refused_by_load(tmp_path, mk2_result):
-    from tocopt.io import save
+    from tocopt.io.writing import save
 
     saved = save(mk2_result, tmp_path / "mk2.json")
     data = json.loads(saved.read_text())

@@ -21,8 +21,8 @@ import pytest
 import scipy.linalg
 
 import tocopt
-from tocopt.dynamics import RobotDynamics
-from tocopt.integration import Integrator, resimulate, rollout
+from tocopt.model.dynamics import RobotDynamics
+from tocopt.model.integration import Integrator, resimulate, rollout
 
 MK2_Q0 = np.zeros(5)
 MK2_QF = np.deg2rad([90.0, -90.0, 90.0, 0.0, 0.0])
@@ -160,9 +160,9 @@ def test_stiffness_is_fastest_friction_rate(mk2):
 def test_relinearized_final_state_jacobian_is_the_whole_linearisation(mk2):
     """S at a point that differs from a linearised one in u_k only (or in dt), from the
     intervals k .. N-1 relinearised, equals S from the whole horizon linearised again."""
-    from tocopt.integration import (final_state_jacobian, linearize,
+    from tocopt.model.integration import (final_state_jacobian, linearize,
                                     relinearized_final_state_jacobian)
-    from tocopt.problem import Linearization
+    from tocopt.problem.time_optimal import Linearization
 
     problem = tocopt.TimeOptimalProblem(mk2, MK2_Q0, MK2_QF, N=8)
     dyn = problem.workspace().dynamics

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt import integration
-from tocopt.dynamics import Dynamics, RobotDynamics
-from tocopt.integration import Integrator
+from tocopt.model import integration
+from tocopt.model.dynamics import Dynamics, RobotDynamics
+from tocopt.model.integration import Integrator
 
 SUBSTEPS = 12
 H_U, H_DT, H_X = 1e-4, 1e-7, 1e-6

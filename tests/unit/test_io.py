@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import tocopt
-import tocopt.io as tio
+import tocopt.io.writing as tio
 from fixtures import MK2_QF, MK2_URDF, mk2_result, temp_files  # noqa: F401 - fixture
 
 

@@ -12,7 +12,7 @@ import pinocchio as pin
 import pytest
 
 import tocopt
-from tocopt.examples import example_problem
+from tocopt.problem.paper_cases import example_problem
 
 
 def _callback(record) -> None:  # module level: picklable

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.integration import Integrator
-from tocopt.problem import _SKIP
+from tocopt.model.integration import Integrator
+from tocopt.problem.time_optimal import _SKIP
 
 GOAL = np.radians([90, -90, 90, 0, 0])
 

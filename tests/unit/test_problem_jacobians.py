@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.integration import costate_gradient, rollout
+from tocopt.model.integration import costate_gradient, rollout
 
 H_U = 1e-4  # [N m]: central-difference truncation ~1e-9 relative, round-off ~1e-11
 H_DT = 1e-7  # [s]: far from any change of the substep count near the dt used below

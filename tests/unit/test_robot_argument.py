@@ -12,7 +12,7 @@ import pytest
 
 from tocopt.cli import main
 from tocopt.cli.robot_argument import looks_like_path
-from tocopt.examples import robot_file
+from tocopt.problem.paper_cases import robot_file
 
 
 @pytest.mark.parametrize("spec, is_path", [

@@ -11,7 +11,7 @@ import pinocchio as pin
 import pytest
 
 import tocopt
-from tocopt.integration import HARD_MAX_SUBSTEPS, MAX_SUBSTEPS
+from tocopt.model.integration import HARD_MAX_SUBSTEPS, MAX_SUBSTEPS
 from fixtures import MK2_URDF, TWO_LINK_URDF
 
 TWO_LINK = TWO_LINK_URDF
@@ -101,10 +101,10 @@ def test_a_tiny_max_substep_is_refused_before_it_hangs(no_work):
 
 
 def test_memory_beyond_the_machine_is_refused(no_work, monkeypatch):
-    import tocopt.problem as tp
+    import tocopt.problem.time_optimal as tp
 
     robot = tocopt.Robot.from_urdf(MK2_URDF)
-    monkeypatch.setattr(tp, "_available_memory", lambda: 2 * 2**30)  # a 2 GiB machine
+    monkeypatch.setattr(tp, "available_memory", lambda: 2 * 2**30)  # a 2 GiB machine
     N = 2000
     S = robot and tocopt.TimeOptimalProblem(robot, np.zeros(5), np.radians([90, -90, 90, 0, 0]),
                                             N=20, dt_bounds=(0.005, 0.25)).substeps(0.25)
@@ -115,10 +115,10 @@ def test_memory_beyond_the_machine_is_refused(no_work, monkeypatch):
 
 
 def test_a_large_problem_warns_of_its_memory(monkeypatch):
-    import tocopt.problem as tp
+    import tocopt.problem.time_optimal as tp
 
     robot = tocopt.Robot.from_urdf(MK2_URDF)
-    monkeypatch.setattr(tp, "_available_memory", lambda: 64 * 2**30)
+    monkeypatch.setattr(tp, "available_memory", lambda: 64 * 2**30)
     with pytest.warns(RuntimeWarning, match="GiB for its Jacobians"):
         tocopt.TimeOptimalProblem(robot, np.zeros(5), np.radians([90, -90, 90, 0, 0]), N=2000,
                                   dt_bounds=(0.005, 0.25))

@@ -17,22 +17,23 @@ SRC = ROOT / "src" / "tocopt"
 
 CORE = [
     "tocopt",
-    "tocopt.atomic",
+    "tocopt.io.atomic",
     "tocopt.errors",
-    "tocopt.robot",
-    "tocopt.dynamics",
-    "tocopt.integration",
-    "tocopt.problem",
-    "tocopt.methods",
-    "tocopt.settings",
-    "tocopt.solver",
-    "tocopt.solution",
-    "tocopt.io",
+    "tocopt.model.robot",
+    "tocopt.model.dynamics",
+    "tocopt.model.integration",
+    "tocopt.problem.time_optimal",
+    "tocopt.solver.steps",
+    "tocopt.solver.settings",
+    "tocopt.solver.entry",
+    "tocopt.solver.solution",
+    "tocopt.io.reading",
+    "tocopt.io.writing",
     "tocopt.batch",
-    "tocopt.starts",
-    "tocopt.scene",
-    "tocopt.constraints",
-    "tocopt.examples",
+    "tocopt.multistart.starts",
+    "tocopt.problem.scene",
+    "tocopt.problem.constraints",
+    "tocopt.problem.paper_cases",
 ]
 
 FORBIDDEN = ("tocopt.viz", "matplotlib", "tocopt.cli", "meshcat")
@@ -40,9 +41,6 @@ FORBIDDEN = ("tocopt.viz", "matplotlib", "tocopt.cli", "meshcat")
 # the two layers above the core: everything else under src/tocopt is core
 UPPER = ("tocopt.viz", "tocopt.cli")
 
-# Solution.save hands over to the file format (tocopt.io, which imports tocopt.solution)
-# when called: the one function-level edge within the core allowed to close a cycle.
-_HANDOVERS = {("Solution", "save")}
 
 
 @pytest.mark.parametrize("module", CORE)
@@ -109,8 +107,6 @@ def _imports(path: Path, known: set[str], *, outside: bool = False) -> set[str]:
                 visit(child, child.name, func)
                 continue
             if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                if (cls, child.name) in _HANDOVERS and func is None and not outside:
-                    continue
                 visit(child, cls, child.name)
                 continue
             if (isinstance(child, ast.If) and isinstance(child.test, ast.Name)
@@ -136,7 +132,7 @@ def test_no_core_module_imports_the_viewer_or_cli_even_inside_a_function():
     files = sorted(SRC.rglob("*.py"))
     known = {_module_name(p) for p in files}
     core = [p for p in files if not _is_upper(_module_name(p))]
-    assert len(core) > 20 and SRC / "solution.py" in core and SRC / "io.py" in core
+    assert len(core) > 20 and SRC / "solver" / "solution.py" in core and SRC / "io" / "reading.py" in core
     bad = {_module_name(p): sorted(e for e in _imports(p, known, outside=True)
                                    if any(e == f or e.startswith(f + ".") for f in FORBIDDEN))
            for p in core}
@@ -171,11 +167,11 @@ def test_no_import_cycles_even_through_function_level_imports():
 
 def test_atomic_writing_is_a_leaf_and_io_keeps_its_names():
     known = {_module_name(p) for p in SRC.rglob("*.py")}
-    assert _imports(SRC / "atomic.py", known) == set()
-    import tocopt.io
+    assert _imports(SRC / "io" / "atomic.py", known) == set()
+    import tocopt.io.writing
     import tocopt.viz
-    from tocopt.atomic import atomic_write
+    from tocopt.io.atomic import atomic_write
     from tocopt.viz.outputs import write_outputs
 
-    assert tocopt.io.atomic_write is atomic_write
+    assert tocopt.io.writing.atomic_write is atomic_write
     assert tocopt.viz.write_outputs is write_outputs

@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 
 import tocopt
-from tocopt.robot import MAX_JOINTS
+from tocopt.model.robot import MAX_JOINTS
 from fixtures import TWO_LINK_URDF
 
 TWO_LINK = TWO_LINK_URDF.read_text()

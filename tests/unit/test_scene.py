@@ -14,7 +14,7 @@ import pytest
 import tocopt
 
 from fixtures import ROOT
-from tocopt.scene import MAX_FILE_BYTES, Obstacle, Scene
+from tocopt.problem.scene import MAX_FILE_BYTES, Obstacle, Scene
 
 EXAMPLES = ROOT / "examples"
 

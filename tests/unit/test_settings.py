@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt import solver_loop as solver_module
-from tocopt.methods import gauss_newton
-from tocopt.settings import GaussNewtonSettings, StoppingSettings, SwitchingSettings
+from tocopt.solver import loop as solver_module
+from tocopt.solver.steps import gauss_newton
+from tocopt.solver.settings import GaussNewtonSettings, StoppingSettings, SwitchingSettings
 
 
 @pytest.fixture(scope="module")
@@ -219,7 +219,7 @@ def test_restart_settings_are_validated_and_recorded(small):
 def test_the_newton_correction_and_the_cg_repeat_skip_are_switches(small):
     """newton_correction and switching.skip_repeats are True or False, refused otherwise
     before any work; the paper preset counts every CG iteration as the paper does."""
-    from tocopt.settings import SwitchingSettings
+    from tocopt.solver.settings import SwitchingSettings
 
     assert GaussNewtonSettings().newton_correction is True
     assert SwitchingSettings().skip_repeats is True

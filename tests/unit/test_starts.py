@@ -1,4 +1,4 @@
-"""The initial-guess generators of tocopt.starts: within the bounds, deterministic, and
+"""The initial-guess generators of tocopt.multistart.starts: within the bounds, deterministic, and
 each what its docstring says (checked by forward dynamics and closed forms)."""
 
 from __future__ import annotations
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt import starts
-from tocopt.examples import ROBOTS_DIR, example_problem
+from tocopt.multistart import starts
+from tocopt.problem.paper_cases import ROBOTS_DIR, example_problem
 
 
 @pytest.fixture(scope="module")

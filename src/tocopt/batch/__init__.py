@@ -32,13 +32,13 @@ plot) imports Dask and pyarrow, and only when a run starts; the core does not.
 
 from __future__ import annotations
 
-from .cluster import embedded_cluster
-from .report import BatchReport
-from .runner import run_batch, solve_many
-from .store import KEEP, ROW_COLUMNS, TABLE_NAME, read_log, read_rows, write_table
-from .tasks import Task, map_tasks, read_tasks, tasks_from_records, write_tasks
-from .warm import resample_guess
-from .worker import solve_task
+from tocopt.batch.cluster import embedded_cluster
+from tocopt.batch.report import BatchReport
+from tocopt.batch.runner import run_batch, solve_many
+from tocopt.batch.store import KEEP, ROW_COLUMNS, TABLE_NAME, read_log, read_rows, write_table
+from tocopt.batch.tasks import Task, map_tasks, read_tasks, tasks_from_records, write_tasks
+from tocopt.batch.warm import resample_guess
+from tocopt.batch.worker import solve_task
 
 __all__ = [
     "Task",

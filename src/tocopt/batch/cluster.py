@@ -11,7 +11,8 @@ import contextlib
 import logging
 import os
 
-from ..errors import InputError
+from tocopt.errors import InputError
+from tocopt.machine_memory import available_memory
 
 __all__ = ["embedded_cluster", "EmbeddedWorker", "HeartbeatAtClose", "nworkers",
            "worker_cap", "check_workers", "check_scheduler", "WORKERS_PER_CORE",
@@ -35,15 +36,6 @@ def worker_cap(cores: int, available: int | None) -> int:
     return max(1, int(cap))
 
 
-def _available_memory() -> int | None:
-    try:
-        import psutil
-
-        return int(psutil.virtual_memory().available)
-    except Exception:  # noqa: BLE001 - no figure: the core cap alone
-        return None
-
-
 def check_workers(workers: int | None) -> None:
     """Refuse a worker count below 0 or above :func:`worker_cap` for this machine
     (:class:`tocopt.InputError`, before anything starts)."""
@@ -52,7 +44,7 @@ def check_workers(workers: int | None) -> None:
     if isinstance(workers, bool) or int(workers) != workers or workers < 0:
         raise InputError(f"workers must be a whole number >= 0, got {workers!r}")
     cores = os.cpu_count() or 1
-    available = _available_memory()
+    available = available_memory()
     cap = worker_cap(cores, available)
     if workers > cap:
         memory = "" if available is None else f" and {available / 2**30:.1f} GiB available"

@@ -24,15 +24,15 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from ..errors import InputError
-from .cluster import check_scheduler, check_workers, embedded_cluster, nworkers
-from .progress import Progress
-from .report import BatchReport
-from .script_guard import check_script_guard
-from .store import (RETRIED, ROW_COLUMNS, TABLE_NAME, ResultLog, blank_row, default_keep,
+from tocopt.errors import InputError
+from tocopt.batch.cluster import check_scheduler, check_workers, embedded_cluster, nworkers
+from tocopt.batch.progress import Progress
+from tocopt.batch.report import BatchReport
+from tocopt.batch.script_guard import check_script_guard
+from tocopt.batch.store import (RETRIED, ROW_COLUMNS, TABLE_NAME, ResultLog, blank_row, default_keep,
                     read_log, rows_table, write_table)
-from .warm import Neighbours
-from .worker import run_chunk, solve_problem, solve_task
+from tocopt.batch.warm import Neighbours
+from tocopt.batch.worker import run_chunk, solve_problem, solve_task
 
 __all__ = ["run_batch", "solve_many"]
 
@@ -299,8 +299,8 @@ def solve_many(problems: Sequence, settings=None, client=None, *, workers: int |
         What a solve raised on a worker (re-raised here); on Ctrl-C the tasks in flight
         are cancelled and KeyboardInterrupt propagates.
     """
-    from ..problem import TimeOptimalProblem
-    from ..settings import SolverSettings
+    from tocopt.problem.time_optimal import TimeOptimalProblem
+    from tocopt.solver.settings import SolverSettings
 
     problems = list(problems)
     for i, p in enumerate(problems):

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from types import FrameType
 
-from ..errors import InputError
+from tocopt.errors import InputError
 
 __all__ = ["check_script_guard", "guarded"]
 

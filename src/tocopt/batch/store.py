@@ -8,7 +8,7 @@ file of each task, and the table users read::
                                        table order
 
 The client writes every file (workers need no shared file system), each atomically
-(:func:`tocopt.atomic.atomic_write`). A task's result file is written before its row
+(:func:`tocopt.io.atomic.atomic_write`). A task's result file is written before its row
 enters the log, and the rows are flushed as one part every ``flush_rows`` rows or every
 ``flush_seconds`` (whichever comes first): so a row in a part means its task is complete,
 and a client killed outright (``kill -9``) loses at most the rows of its last second. A
@@ -31,7 +31,7 @@ import warnings
 from pathlib import Path
 from typing import Sequence
 
-from ..errors import InputError
+from tocopt.errors import InputError
 
 __all__ = ["TABLE_NAME", "PARTS", "ROW_COLUMNS", "RETRIED", "KEEP", "blank_row",
            "task_json", "default_keep", "ResultLog", "read_log", "read_rows", "rows_table",
@@ -161,7 +161,7 @@ class ResultLog:
         if solution is not None and _keeps(self.keep, row):
             from dataclasses import replace
 
-            from ..io import save
+            from tocopt.io.writing import save
 
             kept = solution if self.history else replace(solution, history=())
             save(kept, self.out / "tasks" / task.id / "result.json")
@@ -181,7 +181,7 @@ class ResultLog:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        from ..atomic import atomic_write
+        from tocopt.io.atomic import atomic_write
 
         with self.lock:
             if not self.waiting:
@@ -288,7 +288,7 @@ def write_table(rows, path: str | os.PathLike) -> Path:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from ..atomic import atomic_write
+    from tocopt.io.atomic import atomic_write
 
     table = rows if isinstance(rows, pa.Table) else rows_table(rows)
     table = table.select(list(ROW_COLUMNS)).cast(_schema(log=False))

@@ -20,7 +20,7 @@ from typing import Any, Iterable, Iterator, Sequence
 
 import numpy as np
 
-from ..errors import InputError
+from tocopt.errors import InputError
 
 __all__ = ["Task", "COLUMNS", "MAX_MAP_CELLS", "MAX_CELL_CHARS", "read_tasks",
            "tasks_from_records", "map_tasks", "write_tasks"]
@@ -95,13 +95,13 @@ class Task:
 
     def problem(self, robot):
         """The :class:`tocopt.TimeOptimalProblem` (raises InputError if it is refused)."""
-        from ..problem import TimeOptimalProblem
+        from tocopt.problem.time_optimal import TimeOptimalProblem
 
         return TimeOptimalProblem(robot, np.array(self.q0), np.array(self.qf), N=self.N,
                                   dt_bounds=self.dt_bounds, control_bounds=self.control_bounds)
 
     def settings(self):
-        from ..settings import SolverSettings
+        from tocopt.solver.settings import SolverSettings
 
         settings = SolverSettings.preset(self.preset)
         if self.max_iterations is not None:
@@ -391,7 +391,7 @@ def map_tasks(robot, joints: tuple[int, int], grid: int, q0: Sequence[float],
 
 def write_tasks(tasks: Sequence[Task], path: str | os.PathLike) -> Path:
     """The tasks as a JSONL table (:func:`read_tasks` reads it back), written atomically."""
-    from ..atomic import atomic_write
+    from tocopt.io.atomic import atomic_write
 
     def write(f) -> None:
         for t in tasks:

@@ -8,8 +8,8 @@ import pickle
 import time
 from typing import Any
 
-from ..errors import InputError
-from .store import RETRIED, blank_row, task_json
+from tocopt.errors import InputError
+from tocopt.batch.store import RETRIED, blank_row, task_json
 
 __all__ = ["solve_task", "run_chunk", "solve_problem", "worker_name"]
 
@@ -48,7 +48,7 @@ def solve_task(robot_key: str, robot_blob: bytes, task, guess, guess_from) -> di
         :class:`tocopt.Solution`, None when the problem was refused). Never raises for a
         refused problem: the row says ``failed`` with the message.
     """
-    from ..solver import solve
+    from tocopt.solver.entry import solve
 
     start = time.perf_counter()
     robot = _ROBOTS.get(robot_key)
@@ -105,6 +105,6 @@ def run_chunk(run_task, robot_key: str, robot_blob: bytes, items: list) -> list[
 
 def solve_problem(problem, settings, guess):
     """solve_many's task: the solution, the problem left behind (the caller has it)."""
-    from ..solver import solve
+    from tocopt.solver.entry import solve
 
     return solve(problem, settings, initial_guess=guess)

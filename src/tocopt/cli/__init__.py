@@ -46,9 +46,9 @@ from typing import Sequence
 
 import numpy as np
 
-from ..errors import InputError
-from .terminal import say
-from ..exit_codes import (EXIT_HANGUP, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK,
+from tocopt.errors import InputError
+from tocopt.cli.terminal import say
+from tocopt.cli.exit_codes import (EXIT_HANGUP, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK,
                          EXIT_TERMINATED, EXIT_USAGE)
 
 __all__ = ["main", "EXIT_OK", "EXIT_NOT_CONVERGED", "EXIT_USAGE", "EXIT_INTERRUPTED",
@@ -152,7 +152,7 @@ def _whole(text: str) -> int:
 
 
 def _build_parser() -> _Parser:
-    from .._version import __version__
+    from tocopt._version import __version__
 
     parser = _Parser(
         prog="tocopt",
@@ -249,8 +249,8 @@ def _build_parser() -> _Parser:
                    "authentication): to watch from another machine, forward the port with "
                    "ssh -L")
 
-    from .batch_commands import add_parsers
-    from . import export, robustness
+    from tocopt.cli.batch_commands import add_parsers
+    from tocopt.cli import export, robustness
 
     add_parsers(sub)
     export.add_parsers(sub)
@@ -292,9 +292,9 @@ def _load_robot(spec: str, friction, package_dirs=(), speeds=None):
     ur10, panda) or a URDF file; ``speeds``: --velocity-limits. The argument is a path
     only if it looks like one (:func:`looks_like_path`): a folder ``ur5`` in the working
     directory does not hide the arm."""
-    from ..examples import ROBOTS, robot_file
-    from ..robot import EXAMPLE_ROBOTS, Robot
-    from .robot_argument import looks_like_path, not_found_message
+    from tocopt.problem.paper_cases import ROBOTS, robot_file
+    from tocopt.model.robot import EXAMPLE_ROBOTS, Robot
+    from tocopt.cli.robot_argument import looks_like_path, not_found_message
 
     path, as_path = Path(spec), looks_like_path(spec)
     if as_path and path.is_file():
@@ -359,7 +359,7 @@ def _setup(args) -> tuple:
 
 def _setup_motion(args) -> tuple:
     """(problem without obstacles, output folder) from the solve arguments."""
-    from ..problem import TimeOptimalProblem
+    from tocopt.problem.time_optimal import TimeOptimalProblem
 
     friction = _numbers(args.friction, "--friction")
     if friction is not None and len(friction) == 1:
@@ -385,8 +385,8 @@ def _setup_motion(args) -> tuple:
     state_limits = not args.no_limits
 
     if args.example is not None:
-        from ..examples import EXAMPLES, ROBOTS_DIR, example_problem
-        from ..robot import Robot
+        from tocopt.problem.paper_cases import EXAMPLES, ROBOTS_DIR, example_problem
+        from tocopt.model.robot import Robot
 
         if args.robot is not None:
             raise _UsageError("give either ROBOT or --example, not both")
@@ -460,10 +460,10 @@ def _progress(rec) -> None:
 
 
 def _solve(args) -> int:
-    from .. import solve
-    from ..folder_lock import lock_folder
-    from ..settings import SolverSettings
-    from ..solution import Status
+    from tocopt import solve
+    from tocopt.io.folder_lock import lock_folder
+    from tocopt.solver.settings import SolverSettings
+    from tocopt.solver.solution import Status
 
     problem, out = _setup(args)
     settings = SolverSettings.preset(args.preset)
@@ -473,7 +473,7 @@ def _solve(args) -> int:
             raise _UsageError(f"--max-iterations must be >= 1, got {args.max_iterations}")
         changes["max_iterations"] = args.max_iterations
     if args.starts is not None:
-        from ..starts import MAX_STARTS, check_spec
+        from tocopt.multistart.starts import MAX_STARTS, check_spec
 
         spec = args.starts
         if len(spec) == 1 and spec[0].isascii() and spec[0].isdigit():
@@ -503,7 +503,7 @@ def _solve(args) -> int:
                               f"converged), got {args.resume_below}")
         changes["resume_below"] = args.resume_below
     if args.restarts is not None:
-        from ..starts import check_spec
+        from tocopt.multistart.starts import check_spec
 
         names = () if args.restarts == ["none"] else tuple(args.restarts)
         if names:
@@ -513,7 +513,7 @@ def _solve(args) -> int:
     robot = problem.robot
     if not args.no_replay:
         _check_replay_possible(robot)
-        from ..viz.meshcat_replay import external_meshes
+        from tocopt.viz.meshcat_replay import external_meshes
 
         for path in external_meshes(robot):
             say(f"tocopt: warning: replay.html embeds {path}, which is outside the URDF's "
@@ -529,7 +529,7 @@ def _solve(args) -> int:
 
 
 def _solve_locked(args, problem, settings, out, signals, solve, Status) -> int:
-    from ..viz.outputs import write_outputs
+    from tocopt.viz.outputs import write_outputs
 
     robot = problem.robot
     say(
@@ -586,8 +586,8 @@ def _headless() -> bool:
 
 
 def _replay(args) -> int:
-    from ..io import load
-    from ..viz.meshcat_replay import LOOPBACK, loopback_host, play, to_html
+    from tocopt.io.reading import load
+    from tocopt.viz.meshcat_replay import LOOPBACK, loopback_host, play, to_html
 
     if args.html and args.host is not None:
         raise _UsageError("--host is for the live viewer; --html writes a file and serves nothing")
@@ -627,7 +627,7 @@ def _replay(args) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``tocopt`` command; returns the exit code (see the module docstring)."""
-    from .. import startup
+    from tocopt import startup
 
     previous_showwarning = warnings.showwarning
     warnings.showwarning = _one_line_warning
@@ -641,7 +641,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "solve":
             return _solve(args)
         if args.command in ("batch", "map"):
-            from .batch_commands import run
+            from tocopt.cli.batch_commands import run
 
             return run(args, _UsageError, load_robot=_load_robot, numbers=_numbers)
         if args.command in ("export", "robustness"):

@@ -2,6 +2,6 @@
 
 import sys
 
-from . import main
+from tocopt.cli import main
 
 sys.exit(main())

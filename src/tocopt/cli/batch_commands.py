@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .terminal import say
+from tocopt.cli.terminal import say
 
 __all__ = ["add_parsers", "run"]
 
@@ -114,7 +114,7 @@ class _Stop:
 
 
 def _exit_code(report, stop: _Stop) -> int:
-    from ..exit_codes import EXIT_NOT_CONVERGED, EXIT_OK
+    from tocopt.cli.exit_codes import EXIT_NOT_CONVERGED, EXIT_OK
 
     if report.interrupted or stop.first is not None:
         say("tocopt: interrupted; every finished task is on disk and in the table; run the "
@@ -126,7 +126,7 @@ def _exit_code(report, stop: _Stop) -> int:
 
 
 def _settings(args, usage_error):
-    from ..batch.cluster import check_scheduler, check_workers
+    from tocopt.batch.cluster import check_scheduler, check_workers
 
     if args.workers is not None and args.workers < 0:
         raise usage_error(f"--workers must be >= 0, got {args.workers}")
@@ -144,7 +144,7 @@ def run(args, usage_error, *, load_robot, numbers) -> int:
     exception for a bad command line, ROBOT and angle-list parsing), handed in so that
     this module does not import the one that imports it.
     """
-    from .. import batch
+    from tocopt import batch
 
     _settings(args, usage_error)
     friction = numbers(args.friction, "--friction")
@@ -192,7 +192,7 @@ def run(args, usage_error, *, load_robot, numbers) -> int:
         f"{robot.name} into {out}")
     with _Stop() as stop:
         report = batch.run_batch(tasks, robot, out, label="tocopt map", **common)
-    from ..viz.maps import save_map
+    from tocopt.viz.maps import save_map
 
     png = save_map(report.rows, joints, q0, out / "map.png", joint_names=robot.joint_names,
                    robot_name=robot.name)

@@ -16,7 +16,7 @@ __all__ = ["add_parsers", "run"]
 
 def add_parsers(sub) -> None:
     """Add the ``export`` sub-command to the ``tocopt`` parser."""
-    from ..execution.export import FORMATS
+    from tocopt.execution.export import FORMATS
 
     e = sub.add_parser("export", help="write a result's motion at a controller's rate "
                        "(CSV, Parquet, or a ROS JointTrajectory)")
@@ -35,11 +35,11 @@ def add_parsers(sub) -> None:
 
 def run(args) -> int:
     """Run ``tocopt export``; every check is made before the first file is written."""
-    from ..errors import InputError
-    from ..execution.export import check_target, gains_path, write_gains, write_samples
-    from ..execution.sampling import check_rate
-    from ..exit_codes import EXIT_OK
-    from ..io import load
+    from tocopt.errors import InputError
+    from tocopt.execution.export import check_target, gains_path, write_gains, write_samples
+    from tocopt.execution.sampling import check_rate
+    from tocopt.cli.exit_codes import EXIT_OK
+    from tocopt.io.reading import load
 
     rate = check_rate(args.rate)
     check_target(args.out)
@@ -58,7 +58,7 @@ def run(args) -> int:
     if args.with_gains:
         gains = solution.gains
         if gains is None:
-            from ..execution.feedback import gains_for
+            from tocopt.execution.feedback import gains_for
 
             gains = gains_for(solution.problem, solution.controls, solution.dt)
         written.append(write_gains(gains, solution.dt, names, args.out, args.format))

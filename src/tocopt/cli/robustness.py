@@ -17,7 +17,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .terminal import say
+from tocopt.cli.terminal import say
 
 __all__ = ["add_parsers", "run", "progress_line"]
 
@@ -66,15 +66,15 @@ def run(args) -> int:
     """Run ``tocopt robustness``; the arguments and the output folder are checked first."""
     import json
 
-    from ..atomic import atomic_write
-    from ..errors import InputError
-    from ..execution.robustness import robustness
-    from ..exit_codes import EXIT_OK
-    from ..io import load
+    from tocopt.io.atomic import atomic_write
+    from tocopt.errors import InputError
+    from tocopt.execution.robustness import robustness
+    from tocopt.cli.exit_codes import EXIT_OK
+    from tocopt.io.reading import load
 
     out = None
     if args.out is not None:
-        from ..execution.export import check_target
+        from tocopt.execution.export import check_target
 
         out = Path(args.out)
         if out.exists() and not out.is_dir():
@@ -92,7 +92,7 @@ def run(args) -> int:
                         feedback_rate_hz=args.feedback_rate, progress=progress)
     print(report.summary())
     if out is not None:
-        from ..viz.robustness import save_robustness_plot
+        from tocopt.viz.robustness import save_robustness_plot
 
         data = report.to_dict()
         data["result"] = str(args.result)

@@ -14,7 +14,7 @@ Feedback gains go to a file of their own beside it (``<name>.gains.<ext>``): one
 entry) per feedback interval, its start and end [s] and the gain
 ``K[joint, state]`` (``u = u* + K (x - x*)``, x = [q, v]) [N m/rad, N m s/rad].
 
-Every file is written atomically (:func:`tocopt.atomic.atomic_write`); the checks of
+Every file is written atomically (:func:`tocopt.io.atomic.atomic_write`); the checks of
 :func:`check_target` come first, so a bad target leaves nothing on disk.
 """
 
@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import atomic_write
-from ..errors import InputError
+from tocopt.io.atomic import atomic_write
+from tocopt.errors import InputError
 
 __all__ = ["FORMATS", "joint_trajectory", "split_time", "sample_table", "gains_table",
            "gains_path", "check_target", "write_samples", "write_gains"]

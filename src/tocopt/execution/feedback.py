@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
+from tocopt.errors import InputError
 
 __all__ = ["Gains", "riccati_gains", "default_weights", "feedback_gains", "gains_for",
            "POSITION_SCALE", "VELOCITY_SCALE", "TORQUE_SHARE", "FINAL_WEIGHT"]

@@ -36,8 +36,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from ..errors import InputError
-from .sampling import check_rate, check_tolerances
+from tocopt.errors import InputError
+from tocopt.execution.sampling import check_rate, check_tolerances
 
 __all__ = ["LoopResult", "RobustnessReport", "robustness", "perturbed_robot", "PATH_POINTS"]
 
@@ -377,7 +377,7 @@ def robustness(solution, samples: int = 100, mass_error: float = 0.05,
     X_ref, _, _ = problem.resimulate(U, solution.dt, rtol=rtol, atol=atol)
     nominal_error = float(np.max(np.abs(X_ref[-1] - xf)))
     if substeps > 1:  # the feedback's references: the motion at its own switches
-        from .feedback import fine_grid
+        from tocopt.execution.feedback import fine_grid
 
         fine, Uf, h = fine_grid(problem, U, solution.dt, substeps)
         X_ref, _, _ = fine.resimulate(Uf, h, rtol=rtol, atol=atol)
@@ -405,7 +405,7 @@ def robustness(solution, samples: int = 100, mass_error: float = 0.05,
 
 def _gains(solution, gains, N, m, n, substeps) -> tuple[np.ndarray, int]:
     """(K (N s, m, n), s): the gains given, saved (at the asked rate) or computed."""
-    from .feedback import Gains, gains_for
+    from tocopt.execution.feedback import Gains, gains_for
 
     if gains is None:
         saved = getattr(solution, "gains", None)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..errors import InputError
+from tocopt.errors import InputError
 
 __all__ = ["Samples", "sample_times", "sample", "check_rate", "MAX_RATE_HZ", "SNAP"]
 

@@ -26,9 +26,9 @@ import importlib
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the names' homes, for type checkers and the API reference only
-    from .meshcat_replay import Replay, play, to_html
-    from .outputs import write_outputs
-    from .plots import plot_controls, plot_positions, plot_velocities, save_plots
+    from tocopt.viz.meshcat_replay import Replay, play, to_html
+    from tocopt.viz.outputs import write_outputs
+    from tocopt.viz.plots import plot_controls, plot_positions, plot_velocities, save_plots
 
 # Names resolved on first use (PEP 562), so that importing the replay module does not
 # import matplotlib (0.8 s) and the plots do not import meshcat: `tocopt solve` writes

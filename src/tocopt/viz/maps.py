@@ -15,7 +15,7 @@ from typing import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..atomic import atomic_write
+from tocopt.io.atomic import atomic_write
 
 __all__ = ["map_grid", "plot_map", "save_map"]
 

@@ -13,7 +13,7 @@ No server for the page: :func:`to_html` records meshcat's scene commands in this
 static page, so writing ``replay.html`` opens no socket and starts no process.
 
 The live viewer (:func:`play`) runs meshcat's bridge in a child process
-(:mod:`tocopt.viz._meshcat_server`) that listens on 127.0.0.1 only (meshcat 0.3.2's own
+(:mod:`tocopt.viz.meshcat_server`) that listens on 127.0.0.1 only (meshcat 0.3.2's own
 server listens on every interface), ZMQ on 127.0.0.1 always, and exits when this process
 goes (it watches a pipe from us). ``host=`` may name another loopback address (``::1``,
 ``localhost``) and nothing else: the viewer has no authentication, so it is never served to
@@ -42,9 +42,9 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
-from ..atomic import atomic_write
-from .obstacles import draw_obstacles
+from tocopt.errors import InputError
+from tocopt.io.atomic import atomic_write
+from tocopt.viz.obstacles import draw_obstacles
 
 __all__ = ["to_html", "play", "Replay", "frame_configurations", "MAX_FRAMES", "external_meshes", "LOOPBACK",
            "loopback_host"]
@@ -123,7 +123,7 @@ def frame_configurations(solution, *, fps: float = 30.0, speed: float = 0.25,
             f"above the cap of {MAX_FRAMES} (each frame is recorded and embedded in the "
             f"page): give a speed of at least {slowest:.3g}"
         )
-    from .plots import dense_motion
+    from tocopt.viz.plots import dense_motion
 
     dense = dense_motion(solution, 20)
     t_f = solution.t_final
@@ -263,7 +263,7 @@ def _recording_viewer():
 
 def _start_viewer(host: str = LOOPBACK):
     """A meshcat Visualizer connected to a server of ours that listens on ``host`` only
-    and dies with this process (see :mod:`tocopt.viz._meshcat_server`)."""
+    and dies with this process (see :mod:`tocopt.viz.meshcat_server`)."""
     meshcat = _import_meshcat()
     from meshcat.visualizer import ViewerWindow
 
@@ -273,7 +273,7 @@ def _start_viewer(host: str = LOOPBACK):
     here = str(Path(__file__).resolve().parents[2])
     env["PYTHONPATH"] = os.pathsep.join([here] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
     proc = subprocess.Popen(
-        [sys.executable, "-u", "-m", "tocopt.viz._meshcat_server", "--host", host],
+        [sys.executable, "-u", "-m", "tocopt.viz.meshcat_server", "--host", host],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env,
         start_new_session=True,  # a Ctrl-C in the terminal goes to us; we stop it
     )

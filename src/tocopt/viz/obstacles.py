@@ -96,7 +96,7 @@ def draw_obstacles(viewer, solution) -> int:
 
 def clearance_profile(solution, kind=None, dense_points: int = 20):
     """(t (k,), minimum distance over the pairs at each t (k,) [m]) of a DOP853
-    re-simulation; ``kind`` (a :class:`tocopt.constraints.Clearance`) defaults to the
+    re-simulation; ``kind`` (a :class:`tocopt.problem.constraints.Clearance`) defaults to the
     problem's own."""
     kind = kind if kind is not None else solution.problem.clearance_constraint
     _, t, X = solution.problem.resimulate(solution.controls, solution.dt,

@@ -1,16 +1,16 @@
 """Writing a results folder: result.json, result.csv, the three plots and replay.html.
 
 It belongs to the viewer's side (it draws the plots and the replay page) and sits above
-the file format (:mod:`tocopt.io`): the core never imports it. ``tocopt.viz.write_outputs``
+the file format (:mod:`tocopt.io.writing`): the core never imports it. ``tocopt.viz.write_outputs``
 is this function.
 
 Safety of the folder:
 
 - ``result.json`` is written first, before the plotting stack is even imported, so that an
   interruption while the plots are drawn still leaves the complete result on disk;
-- every file is written atomically (:func:`tocopt.atomic.atomic_write`);
+- every file is written atomically (:func:`tocopt.io.atomic.atomic_write`);
 - one writer at a time: the folder is locked while it is written
-  (:func:`tocopt.folder_lock.lock_folder`), so two solves into one folder never mix
+  (:func:`tocopt.io.folder_lock.lock_folder`), so two solves into one folder never mix
   their files.
 """
 
@@ -20,7 +20,7 @@ import os
 from pathlib import Path
 from typing import Callable
 
-from ..folder_lock import lock_folder
+from tocopt.io.folder_lock import lock_folder
 
 __all__ = ["write_outputs"]
 
@@ -57,16 +57,16 @@ def write_outputs(solution, out: str | os.PathLike, *, replay: bool = True,
     InputError
         ``out`` is a file or not writable.
     """
-    from ..io import save, save_csv
+    from tocopt.io.writing import save, save_csv
 
     step = checkpoint if checkpoint is not None else (lambda done: None)
     with lock_folder(out) as folder:
         written = [save(solution, folder / "result.json")]
         # late: the plotting (and replay) stack is only needed here, after result.json
-        from .plots import save_plots
+        from tocopt.viz.plots import save_plots
 
         if replay:
-            from .meshcat_replay import to_html
+            from tocopt.viz.meshcat_replay import to_html
         step(list(written))
         written.append(save_csv(solution, folder / "result.csv"))
         plots = save_plots(solution, folder,

@@ -17,8 +17,8 @@ from typing import Callable, NamedTuple
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..atomic import atomic_write
-from .limit_lines import draw_limits
+from tocopt.io.atomic import atomic_write
+from tocopt.viz.limit_lines import draw_limits
 
 __all__ = ["plot_controls", "plot_positions", "plot_velocities", "save_plots", "DenseMotion", "dense_motion"]
 

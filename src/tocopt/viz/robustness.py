@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..atomic import atomic_write
+from tocopt.io.atomic import atomic_write
 
 __all__ = ["plot_robustness", "save_robustness_plot"]
 

@@ -16,8 +16,8 @@ import pytest
 import tocopt
 
 from fixtures import ROOT
-from tocopt.constraints import Clearance, ConstraintSet
-from tocopt.scene import Obstacle, Scene
+from tocopt.problem.constraints import Clearance, ConstraintSet
+from tocopt.problem.scene import Obstacle, Scene
 
 EXAMPLES = ROOT / "examples"
 UR5_Q0 = np.array([0.0, -1.2, 1.2, 0.0, 0.0, 0.0])

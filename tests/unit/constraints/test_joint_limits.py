@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.constraints import ConstraintSet, JointRange, JointSpeed
+from tocopt.problem.constraints import ConstraintSet, JointRange, JointSpeed
 
 from fixtures import MK2_URDF, TWO_LINK_URDF
 
@@ -133,7 +133,7 @@ def test_constraint_jacobians_match_central_differences(ur5):
     def g_at(pp):
         Uq, t = pp[:-1].reshape(6, 6), pp[-1]
         # the same substep index: hold S fixed (the map is piecewise in S)
-        from tocopt.integration import rollout
+        from tocopt.model.integration import rollout
         X = rollout(problem.workspace().dynamics, np.array(problem.x0),
                     np.repeat(Uq, S, axis=0), t / S, 1)
         return cs.raw_values(X[cl.samples])[np.arange(cl.rows.size), cl.rows]
@@ -175,9 +175,9 @@ def test_kept_substep_jacobians_give_the_same_rows(ur5):
 
 
 def test_integration_linearize_keeps_the_substeps_for_a_robot(ur5):
-    """tocopt.integration.linearize with ``keep`` fills the same substep states as the
+    """tocopt.model.integration.linearize with ``keep`` fills the same substep states as the
     problem's linearisation, and returns the same interval Jacobians as without it."""
-    from tocopt import integration
+    from tocopt.model import integration
 
     problem = tocopt.TimeOptimalProblem(ur5, UR5_Q0, UR5_QF, N=3)
     U = np.random.default_rng(2).uniform(-0.5, 0.5, (3, 6)) * problem.u_upper

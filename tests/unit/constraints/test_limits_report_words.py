@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from tocopt.constraints.report import limits_report
+from tocopt.problem.constraints.report import limits_report
 
 ROBOT = SimpleNamespace(nq=1, joint_names=["elbow"], position_lower=np.array([-2.0]),
                         position_upper=np.array([1.5]), velocity_limit=np.array([100.0]))

@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.constraints import ConstraintSet
-from tocopt.dynamics import Dynamics
-from tocopt.examples import example_problem
-from tocopt.integration import rk4_rollout, substep_rollout
-from tocopt.methods.gauss_newton import GaussNewtonQP, QPRows
-from tocopt.methods.objective import Objective
-from tocopt.settings import GaussNewtonSettings
+from tocopt.problem.constraints import ConstraintSet
+from tocopt.model.dynamics import Dynamics
+from tocopt.problem.paper_cases import example_problem
+from tocopt.model.integration import rk4_rollout, substep_rollout
+from tocopt.solver.steps.gauss_newton import GaussNewtonQP, QPRows
+from tocopt.solver.steps.objective import Objective
+from tocopt.solver.settings import GaussNewtonSettings
 
 UR5_Q0 = np.array([0.0, -1.2, 1.2, 0.0, 0.0, 0.0])
 UR5_QF = UR5_Q0 + np.array([1.0, -0.8, 0.8, 0.0, 0.0, 0.0])

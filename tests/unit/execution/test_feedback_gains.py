@@ -6,8 +6,8 @@ from scipy.linalg import solve_discrete_are
 
 import tocopt
 from tocopt.execution.feedback import riccati_gains
-from tocopt.integration import rollout
-from tocopt.solution import FinalStateError, Solution, Status
+from tocopt.model.integration import rollout
+from tocopt.solver.solution import FinalStateError, Solution, Status
 
 
 def test_a_long_horizon_gives_the_infinite_horizon_gain_of_scipy():

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.io import solution_from_dict, solution_to_dict
+from tocopt.io.writing import solution_to_dict
+from tocopt.io.reading import solution_from_dict
 
 GOAL = np.radians([90, -90, 90, 0, 0])
 

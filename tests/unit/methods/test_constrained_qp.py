@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from tocopt.methods.gauss_newton import GaussNewtonQP, QPRows
-from tocopt.methods.interior_point import general_certificate, solve_box_qp, solve_qp
-from tocopt.settings import GaussNewtonSettings
+from tocopt.solver.steps.gauss_newton import GaussNewtonQP, QPRows
+from tocopt.solver.steps.interior_point import general_certificate, solve_box_qp, solve_qp
+from tocopt.solver.settings import GaussNewtonSettings
 
 
 def _value(S, r, W, N, eps, x):

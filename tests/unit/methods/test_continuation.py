@@ -1,10 +1,10 @@
-"""The penalty continuation (tocopt.methods.continuation) against hand-computed growth."""
+"""The penalty continuation (tocopt.solver.steps.continuation) against hand-computed growth."""
 
 import numpy as np
 import pytest
 
-from tocopt.methods.continuation import PenaltyContinuation, grown_weights
-from tocopt.settings import PenaltySettings
+from tocopt.solver.steps.continuation import PenaltyContinuation, grown_weights
+from tocopt.solver.settings import PenaltySettings
 
 
 def test_growth_per_state():

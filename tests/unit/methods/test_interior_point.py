@@ -25,10 +25,10 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.examples import example_problem
-from tocopt.methods import GaussNewtonQP
-from tocopt.methods.interior_point import certificate, solve_box_qp
-from tocopt.settings import GaussNewtonSettings
+from tocopt.problem.paper_cases import example_problem
+from tocopt.solver.steps import GaussNewtonQP
+from tocopt.solver.steps.interior_point import certificate, solve_box_qp
+from tocopt.solver.settings import GaussNewtonSettings
 
 from _reference import bvls_gauss_newton_qp
 from _reference import gauss_newton_qp_value as _value

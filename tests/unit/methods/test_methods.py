@@ -38,8 +38,8 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.examples import example_problem
-from tocopt.methods import (
+from tocopt.problem.paper_cases import example_problem
+from tocopt.solver.steps import (
     GaussNewtonQP,
     Objective,
     SwitchingRule,
@@ -49,8 +49,8 @@ from tocopt.methods import (
     projected_direction,
     trust_region_alpha,
 )
-from tocopt.methods.linesearch import model_alpha
-from tocopt.settings import GaussNewtonSettings, LineSearchSettings, SwitchingSettings
+from tocopt.solver.steps.linesearch import model_alpha
+from tocopt.solver.settings import GaussNewtonSettings, LineSearchSettings, SwitchingSettings
 
 from _reference import bvls_gauss_newton_qp, direct_min_time, gauss_newton_qp_value
 
@@ -377,7 +377,7 @@ def test_the_cg_iterations_skipped_after_a_failed_one_would_repeat_it():
     search from it tries the same points (so it fails the same way)."""
     problem = example_problem("2dof")
     obj = Objective(problem, np.full(problem.n, 1e4))
-    U, dt = tocopt.solver.initial_guess(problem)
+    U, dt = tocopt.solver.entry.initial_guess(problem)
     e = obj.linearize(obj.pack(U, dt))
     lo, hi = obj.lower, obj.upper
     # as the solver's CG iteration makes them, at the same point each time
@@ -409,7 +409,7 @@ def test_second_order_correction_pulls_the_final_state_back_to_the_model():
     """Along a Gauss-Newton direction x_N bends away from its prediction ``r + alpha S d``
     by O(alpha^2); the corrected point, re-simulated by its own rollout, is off it by an
     order of magnitude less (O(alpha^3)), with dt unchanged and the controls in bounds."""
-    from tocopt.methods.gauss_newton import GaussNewtonQP, second_order_correction
+    from tocopt.solver.steps.gauss_newton import GaussNewtonQP, second_order_correction
 
     problem = example_problem("2dof")
     early = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=8))

@@ -1,4 +1,4 @@
-"""The Newton step on the Lagrangian (tocopt.methods.newton).
+"""The Newton step on the Lagrangian (tocopt.solver.steps.newton).
 
 - the Hessian of lambda^T x_N (forward differences of the exact S) against second
   differences of the rollout alone, which never touch S;
@@ -15,7 +15,7 @@ import pytest
 from scipy.optimize import minimize
 
 import tocopt
-from tocopt.methods.newton import (free_variables, lagrangian_hessian, least_norm_correction,
+from tocopt.solver.steps.newton import (free_variables, lagrangian_hessian, least_norm_correction,
                                    newton_correction_residual, newton_cut, newton_due, newton_reach_now, newton_step,
                                    released_variables, terminal_multipliers)
 
@@ -224,7 +224,7 @@ def test_with_perturbation_jacobians_the_hessian_is_differenced_against_the_anal
     """The Hessian's forward differences use the analytic S at both ends: with
     ``jacobians="perturbation"`` the iterate's own S (forward differences of rollouts)
     is not the base they are taken from."""
-    from tocopt import solver_loop as solver_module
+    from tocopt.solver import loop as solver_module
 
     pert = problem.replace(jacobians="perturbation", state_limits=False)
     solver = solver_module.SolverRun(pert, tocopt.SolverSettings())

@@ -1,4 +1,4 @@
-"""The Newton step with path-constraint rows (tocopt.methods.newton, tocopt.constraints).
+"""The Newton step with path-constraint rows (tocopt.solver.steps.newton, tocopt.problem.constraints).
 
 - the chained substep sensitivities at the end of the motion against the problem's own
   final-state Jacobian;
@@ -17,9 +17,9 @@ import pytest
 from scipy.optimize import minimize
 
 import tocopt
-from tocopt.constraints import ConstraintSet
-from tocopt.integration import rollout
-from tocopt.methods.newton import (lagrange_multipliers, lagrangian_hessian, newton_step,
+from tocopt.problem.constraints import ConstraintSet
+from tocopt.model.integration import rollout
+from tocopt.solver.steps.newton import (lagrange_multipliers, lagrangian_hessian, newton_step,
                                    reweighted_hessian, terminal_multipliers)
 
 from fixtures import second_differences

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import tocopt
-from tocopt.examples import ROBOTS_DIR
-from tocopt.methods.stopping import stage_stalled
+from tocopt.problem.paper_cases import ROBOTS_DIR
+from tocopt.solver.stopping import stage_stalled
 
 from _reference import direct_min_time
 
@@ -56,7 +56,7 @@ def test_a_move_that_used_to_creep_to_the_iteration_limit_converges(mk2_half_mov
 
 
 def test_newton_landed():
-    from tocopt.methods.stopping import newton_landed
+    from tocopt.solver.stopping import newton_landed
 
     met, missed = np.full(4, 5e-5), np.array([5e-5, 5e-5, 2e-4, 0.0])
     assert newton_landed("NT", 1.0, met, TOL)

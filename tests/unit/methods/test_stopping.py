@@ -1,4 +1,4 @@
-"""The stopping rules (tocopt.methods.stopping) from a table of stage outcomes.
+"""The stopping rules (tocopt.solver.stopping) from a table of stage outcomes.
 
 Each row is the state a penalty stage can end in and the decision the paper's method
 calls for there: stop at the iteration limit (unreachable if dt is pinned at dt_max with
@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from tocopt import Status
-from tocopt.methods import stopping
-from tocopt.methods.stopping import Action, Decision, StageState, decide
-from tocopt.portfolio_policy import far_from_goal
+from tocopt.solver import stopping
+from tocopt.solver.stopping import Action, Decision, StageState, decide
+from tocopt.multistart.policy import far_from_goal
 
 TOL = np.full(4, 1e-4)
 INSIDE = np.array([5e-5, -5e-5, 1e-5, 0.0])      # within tolerance
@@ -143,7 +143,7 @@ def test_a_start_is_abandoned_only_far_from_the_goal_at_its_iteration():
 
 
 def test_a_second_opinion_follows_a_quick_converged_first_start():
-    from tocopt.portfolio_policy import second_opinion_budget, second_opinion_due
+    from tocopt.multistart.policy import second_opinion_budget, second_opinion_due
 
     assert second_opinion_due(Status.CONVERGED, 30, 30)
     assert not second_opinion_due(Status.CONVERGED, 31, 30)       # not quick
@@ -154,7 +154,7 @@ def test_a_second_opinion_follows_a_quick_converged_first_start():
 
 
 def test_which_abandoned_start_is_resumed():
-    from tocopt.portfolio_policy import resume_choice
+    from tocopt.multistart.policy import resume_choice
 
     # (abandoned, converged, t_final [s], J)
     assert resume_choice([(False, True, 0.40, 0.4)], 0.01) is None          # none abandoned

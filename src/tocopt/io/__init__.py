@@ -1,0 +1,1 @@
+"""Files: result files written and read back (results), and atomic writes (atomic)."""
