@@ -51,8 +51,8 @@ def add_parsers(sub) -> None:
     m.add_argument("--qf", nargs="+", metavar="ANGLE", default=None,
                    help="goal of the other joints [rad] (default: q0)")
     m.add_argument("--span", type=float, default=None, metavar="S",
-                   help="goals from q0 - S to q0 + S for both joints, within their ranges "
-                   "[rad, or deg with --deg] (default 90 deg)")
+                   help="goals from q0 - S to q0 + S for both joints, within their ranges; S in "
+                   "rad, or in deg with --deg (default pi/2 rad, i.e. 90 deg)")
     m.add_argument("-N", type=int, default=20, metavar="N", help="control intervals (default 20)")
     m.add_argument("--dt-bounds", nargs=2, metavar=("MIN", "MAX"), default=None,
                    help="bounds on dt [s] (default 0.005 0.25)")
