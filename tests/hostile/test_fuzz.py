@@ -28,7 +28,7 @@ import make_corpus
 
 settings.register_profile("fuzz", max_examples=40, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
-settings.register_profile("fuzz-ci", max_examples=400, deadline=None,
+settings.register_profile("fuzz-ci", max_examples=1000, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 _NAME = os.environ.get("HYPOTHESIS_PROFILE", "fuzz")
 FUZZ = settings.get_profile(_NAME if _NAME in ("fuzz", "fuzz-ci") else "fuzz")
