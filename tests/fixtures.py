@@ -56,6 +56,16 @@ MK2_QF = np.radians([90.0, -90.0, 90.0, 0.0, 0.0])
 _AXES = {"x": "1 0 0", "y": "0 1 0", "z": "0 0 1"}
 
 
+def edited_two_link_urdf(tmp_path: Path, old: str, new: str) -> Path:
+    """The shipped two-link URDF with the first ``old`` replaced by ``new``, written to
+    ``tmp_path / "arm.urdf"`` (the edit must find its text)."""
+    text = TWO_LINK_URDF.read_text()
+    assert text.count(old) >= 1, old
+    path = tmp_path / "arm.urdf"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
 def second_differences(phi, p: np.ndarray, idx: Sequence[int], steps: Sequence[float]) -> np.ndarray:
     """Central second differences of a scalar phi at p over the variables idx, with the
     step steps[a] for idx[a]: the (len(idx), len(idx)) Hessian estimate, O(h^2)."""

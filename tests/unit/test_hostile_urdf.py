@@ -11,17 +11,12 @@ import sys
 import pytest
 
 import tocopt
-from tocopt.model.robot import MAX_LINKS, MAX_MAGNITUDE
-from fixtures import TWO_LINK_URDF
+from tocopt.model.urdf_checks import MAX_LINKS, MAX_MAGNITUDE
+from fixtures import TWO_LINK_URDF, edited_two_link_urdf
 
 TWO_LINK = TWO_LINK_URDF.read_text()
 
 
-def _edited(tmp_path, old: str, new: str):
-    assert TWO_LINK.count(old) >= 1, old
-    path = tmp_path / "arm.urdf"
-    path.write_text(TWO_LINK.replace(old, new, 1))
-    return path
 
 
 def _message(path) -> str:
@@ -39,7 +34,7 @@ def _message(path) -> str:
      ["link 'link1' <inertial>", 'xyz="0.2 0 -1e300"']),
 ])
 def test_huge_magnitudes_are_refused_naming_link_and_attribute(tmp_path, old, new, words):
-    message = _message(_edited(tmp_path, old, new))
+    message = _message(edited_two_link_urdf(tmp_path, old, new))
     for word in words:
         assert word in message, (word, message)
     assert "float64" in message
@@ -47,7 +42,7 @@ def test_huge_magnitudes_are_refused_naming_link_and_attribute(tmp_path, old, ne
 
 def test_the_magnitude_cap_is_not_below_real_arms(tmp_path):
     # a 3 m reach, 2 t link: inside the caps, loads
-    path = _edited(tmp_path, '<mass value="1.0"/>', '<mass value="2000"/>')
+    path = edited_two_link_urdf(tmp_path, '<mass value="1.0"/>', '<mass value="2000"/>')
     assert tocopt.Robot.from_urdf(path).nq == 2
     assert MAX_MAGNITUDE["m"] >= 10 and MAX_MAGNITUDE["kg"] >= 1e4
 

@@ -7,17 +7,12 @@ from __future__ import annotations
 import pytest
 
 import tocopt
-from tocopt.model.robot import MAX_JOINTS
-from fixtures import TWO_LINK_URDF
+from tocopt.model.urdf_checks import MAX_JOINTS
+from fixtures import TWO_LINK_URDF, edited_two_link_urdf
 
 TWO_LINK = TWO_LINK_URDF.read_text()
 
 
-def _edited(tmp_path, old: str, new: str):
-    assert TWO_LINK.count(old) >= 1, old
-    path = tmp_path / "arm.urdf"
-    path.write_text(TWO_LINK.replace(old, new, 1))
-    return path
 
 
 def _refused(path, *words):
@@ -31,7 +26,7 @@ def _refused(path, *words):
 
 @pytest.mark.parametrize("value", ["nan", "heavy", "inf", "-inf", "1 2", ""])
 def test_bad_mass_is_refused_naming_the_link(tmp_path, value):
-    path = _edited(tmp_path, '<mass value="1.0"/>', f'<mass value="{value}"/>')
+    path = edited_two_link_urdf(tmp_path, '<mass value="1.0"/>', f'<mass value="{value}"/>')
     _refused(path, "link 'link1'", "<mass value=", "finite number", "[kg]")
 
 
@@ -41,17 +36,18 @@ def test_nan_inertia_is_refused_naming_the_attribute(tmp_path, attr):
     values = dict(ixx="0.0001", ixy="0", ixz="0", iyy="0.0133333333", iyz="0", izz="0.0133333333")
     values[attr] = "nan"
     new = " ".join(f'{k}="{v}"' for k, v in values.items())
-    path = _edited(tmp_path, old, new)
+    path = edited_two_link_urdf(tmp_path, old, new)
     _refused(path, "link 'link1'", f'{attr}="nan"', "kg m^2")
 
 
 def test_inertial_origin_is_checked(tmp_path):
-    path = _edited(tmp_path, '<origin xyz="0.2 0 0" rpy="0 0 0"/>\n      <mass', '<origin xyz="0.2 nan 0" rpy="0 0 0"/>\n      <mass')
+    path = edited_two_link_urdf(tmp_path, '<origin xyz="0.2 0 0" rpy="0 0 0"/>\n      <mass',
+                                '<origin xyz="0.2 nan 0" rpy="0 0 0"/>\n      <mass')
     _refused(path, "link 'link1' <inertial>", 'xyz="0.2 nan 0"', "3 finite numbers")
 
 
 def test_zero_axis_is_named(tmp_path):
-    path = _edited(tmp_path, '<axis xyz="0 0 1"/>', '<axis xyz="0 0 0"/>')
+    path = edited_two_link_urdf(tmp_path, '<axis xyz="0 0 1"/>', '<axis xyz="0 0 0"/>')
     _refused(path, "joint 'shoulder'", 'axis xyz="0 0 0"', "nonzero direction")
 
 
@@ -66,11 +62,11 @@ def test_zero_axis_is_named(tmp_path):
     ('<cylinder radius="0.02" length="0.4"/>', '<cylinder radius="nan" length="0.4"/>', ["link 'link1' <visual>", 'radius="nan"']),
 ])
 def test_joint_and_shape_values_are_checked(tmp_path, old, new, words):
-    _refused(_edited(tmp_path, old, new), *words)
+    _refused(edited_two_link_urdf(tmp_path, old, new), *words)
 
 
 def test_the_checked_file_still_loads_the_same_arm(tmp_path):
-    robot = tocopt.Robot.from_urdf(_edited(tmp_path, "<robot", "<robot"))
+    robot = tocopt.Robot.from_urdf(edited_two_link_urdf(tmp_path, "<robot", "<robot"))
     assert robot.nq == 2
     assert robot.model.inertias[1].mass == pytest.approx(1.0)
 
