@@ -48,12 +48,13 @@ from suite import (  # noqa: E402
 T_RTOL = 1e-6
 
 
-def _worker(ids: list[str], holdout: bool = False, where: str | None = None) -> int:
+def _worker(ids: list[str], holdout: bool = False, where: str | None = None,
+            changes: dict | None = None) -> int:
     """Solve the problems ``ids`` in this process, one JSON line each on stdout."""
     specs = {s["id"]: s for s in load_problems(problem_set(holdout, where)[0])}
     for pid in ids:
         try:
-            row = solve_one(specs[pid], "default", 0)
+            row = solve_one(specs[pid], "default", 0, changes)
         except Exception as exc:  # a crash is a result too: reported, not hidden
             row = dict(id=pid, status="crashed", t_final=float("nan"), iterations=0,
                        cpu=0.0, error=f"{type(exc).__name__}: {exc}")
@@ -87,12 +88,17 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="*", help="these problem ids")
     ap.add_argument("--out", type=Path, help="write both revisions' rows to this JSON file")
     add_set_options(ap)
+    ap.add_argument("--settings-a", type=json.loads, default=None, metavar="JSON",
+                    help='changes to the default settings for A, e.g. \'{"method": "gn"}\'')
+    ap.add_argument("--settings-b", type=json.loads, default=None, metavar="JSON",
+                    help="the same for B")
+    ap.add_argument("--settings", type=json.loads, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--worker", nargs="*", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.set is not None:
         args.set = str(Path(args.set).resolve())  # the workers run in the checkout
     if args.worker is not None:
-        return _worker(args.worker, args.holdout, args.set)
+        return _worker(args.worker, args.holdout, args.set, args.settings)
 
     problems_path, reference_path = problem_set(args.holdout, args.set)
     ref = load_reference(reference_path)
@@ -118,7 +124,10 @@ def main(argv=None) -> int:
             procs = {k: subprocess.Popen(
                 [sys.executable, str(Path(__file__).resolve()), ".", ".",
                  *(["--holdout"] if args.holdout else []),
-                 *(["--set", args.set] if args.set else []), "--worker", *ids],
+                 *(["--set", args.set] if args.set else []),
+                 *(["--settings", json.dumps(c)] if (c := (args.settings_a, args.settings_b)[k])
+                   else []),
+                 "--worker", *ids],
                 env=dict(os.environ, PYTHONPATH=str(tree / "src")), cwd=str(ROOT),
                 stdout=subprocess.PIPE, text=True) for k, tree in trees.items()}
             outs = {k: p.communicate()[0] for k, p in procs.items()}

@@ -47,6 +47,7 @@ constrained solves with them.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -66,12 +67,28 @@ WITHIN = 1e-3  # 0.1 %
 IPOPT_START = "interpolated"
 
 
-def solve_one(spec: dict, solver: str, paper_cap: int) -> dict:
-    """Solve one problem with one tocopt configuration, in this process."""
+def settings_with(base, changes: dict | None):
+    """``base`` (a SolverSettings) with ``changes``: field -> value, a dict for a nested field."""
+    if not changes:
+        return base
+    fields = {}
+    for key, value in changes.items():
+        old = getattr(base, key)
+        fields[key] = (dataclasses.replace(old, **value) if isinstance(value, dict)
+                       and dataclasses.is_dataclass(old) else value)
+    return base.replace(**fields)
+
+
+def solve_one(spec: dict, solver: str, paper_cap: int, changes: dict | None = None) -> dict:
+    """Solve one problem with one tocopt configuration, in this process.
+
+    ``changes`` (JSON-like: field -> value, a dict for a nested field) alter the default
+    settings, e.g. ``{"method": "gn"}`` or ``{"gauss_newton": {"eps": 1e-6}}``.
+    """
     import tocopt
 
     _robot, problem, _qb, _vl = build(spec)
-    settings = (tocopt.SolverSettings() if solver == "default"
+    settings = (settings_with(tocopt.SolverSettings(), changes) if solver == "default"
                 else tocopt.SolverSettings.paper(max_iterations=paper_cap))
     t, c = time.perf_counter(), time.process_time()
     sol = tocopt.solve(problem, settings)
@@ -85,17 +102,17 @@ def solve_one(spec: dict, solver: str, paper_cap: int) -> dict:
 
 
 def _job(args):
-    spec, solver, cap = args
+    spec, solver, cap, changes = args
     try:
-        return solve_one(spec, solver, cap)
+        return solve_one(spec, solver, cap, changes)
     except Exception as exc:  # a crash is a result too: reported, not hidden
         return dict(id=spec["id"], solver=solver, t_final=float("nan"), status="crashed",
                     iterations=0, wall=0.0, cpu=0.0, error=f"{type(exc).__name__}: {exc}")
 
 
 def _problem_job(args):
-    spec, solvers, cap = args
-    return [_job((spec, s, cap)) for s in solvers]
+    spec, solvers, cap, changes = args
+    return [_job((spec, s, cap, changes)) for s in solvers]
 
 
 def ipopt_entry(ref: dict) -> dict:
@@ -174,6 +191,9 @@ def main(argv=None) -> int:
                     help="IPOPT's runs from FILE instead of reference.json (the best-known "
                          "t_f stays): a re-timing on this machine by make_reference.py "
                          "--starts interpolated --force --output FILE")
+    ap.add_argument("--settings", type=json.loads, default=None, metavar="JSON",
+                    help='changes to the default settings, e.g. \'{"method": "gn"}\' or '
+                         '\'{"gauss_newton": {"eps": 1e-6}}\'')
     args = ap.parse_args(argv)
     import tocopt
 
@@ -250,7 +270,7 @@ def main(argv=None) -> int:
     for p in problems:
         if p not in todo:
             print(line(p), flush=True)
-    tasks = [(p, solvers, args.paper_cap) for p in todo]
+    tasks = [(p, solvers, args.paper_cap, args.settings) for p in todo]
     t0 = time.perf_counter()
     if args.jobs > 1:
         pool = ProcessPoolExecutor(max_workers=args.jobs)
