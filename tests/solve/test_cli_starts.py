@@ -41,12 +41,10 @@ def test_bad_starts_exit_2_before_solving(tmp_path, capsys, bad):
 def test_restart_options_reach_the_settings(tmp_path, capsys):
     out = tmp_path / "run"
     code = main(["solve", "--example", "2dof", "--restarts", "none", "--abandon-after", "0",
-                 "--second-opinion", "0", "--resume-below", "0.05", "--out", str(out),
-                 "--no-replay"])
+                 "--out", str(out), "--no-replay"])
     assert code == 0
     data = json.loads((out / "result.json").read_text())
     assert data["settings"]["restarts"] == [] and data["settings"]["abandon_after"] == 0
-    assert data["settings"]["second_opinion"] == 0 and data["settings"]["resume_below"] == 0.05
     out2 = tmp_path / "run2"
     assert main(["solve", "--example", "2dof", "--restarts", "random:3", "bang-bang",
                  "--out", str(out2), "--no-replay"]) == 0
@@ -105,10 +103,10 @@ def test_a_lone_solve_s_progress_lines_carry_no_tag(tmp_path, capsys):
 
 @pytest.mark.parametrize("bad, text", [(["--workers", "0"], "--workers must be >= 1"),
                                        (["--abandon-after", "-1"], "--abandon-after must be >= 0"),
-                                       (["--second-opinion", "-1"],
-                                        "--second-opinion must be >= 0"),
-                                       (["--resume-below", "1"],
-                                        "--resume-below must be in [0, 1)"),
+                                       (["--second-opinion", "30"],
+                                        "--second-opinion is no longer an option"),
+                                       (["--resume-below", "0.05"],
+                                        "--resume-below is no longer an option"),
                                        (["--restarts", "zigzag"], "unknown start 'zigzag'")])
 def test_bad_restart_options_exit_2_before_solving(tmp_path, capsys, bad, text):
     code = main(["solve", "--example", "2dof", *bad, "--out", str(tmp_path / "x")])

@@ -14,7 +14,7 @@
   their multipliers' sign, the solve converges to a point whose first-order conditions
   hold on the problem's own S.
 - A random chain of the suite (``chain-09``) whose residual hovers just outside the
-  Newton step's reach for hundreds of iterations: after ``newton_far_after`` iterations
+  Newton step's reach for hundreds of iterations: after ``NEWTON_FAR_AFTER`` iterations
   the step is tried there too, and the solve converges well inside the budget that it
   exhausts without.
 - The UR5 move with its URDF joint limits, where the step carries the constraint rows:
@@ -112,8 +112,9 @@ def test_the_corrected_newton_step_lands_where_halved_steps_creep():
     last = sol.history[-1]
     assert last.method == "NT" and last.alpha == 1.0 and last.residual <= 1e-4
 
-    halved = tocopt.solve(problem, tocopt.SolverSettings(
-        gauss_newton=GaussNewtonSettings(newton_correction=False)))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(tocopt.solver.loop, "NEWTON_CORRECTION", False)
+        halved = tocopt.solve(problem)
     assert halved.status is tocopt.Status.CONVERGED
     cut = [r.alpha for r in halved.history if r.method == "NT"]
     assert len(cut) > 10 and np.median(cut) < 1.0  # kept only halved, again and again
@@ -196,9 +197,10 @@ def test_a_start_creeping_outside_the_reach_gets_the_newton_step_after_far_after
     H = sol.history
     assert any(b.method == "NT" and a.residual > 1e-2 for a, b in zip(H, H[1:]))
 
-    off = tocopt.solve(problem, tocopt.SolverSettings(
-        max_iterations=250, restarts=("bang-bang",),
-        gauss_newton=GaussNewtonSettings(newton_far_after=None)))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(tocopt.solver.loop, "NEWTON_FAR_AFTER", None)
+        off = tocopt.solve(problem, tocopt.SolverSettings(
+            max_iterations=250, restarts=("bang-bang",)))
     assert off.status is tocopt.Status.MAX_ITERATIONS
 
 
@@ -208,7 +210,7 @@ def test_a_newton_step_rejected_on_a_flat_null_space_is_retried_in_smaller_boxes
     # reach by iteration 31, then the Lagrangian's Hessian is flat on the free set's
     # null space, each Newton step moves the torques by 13-25 N m for ~1e-6 s and is
     # rejected at every halving, and the Gauss-Newton steps creep to the iteration limit.
-    # In smaller boxes (newton_box_retries) the Newton steps land: measured 40 iterations
+    # In smaller boxes (NEWTON_BOX_RETRIES) the Newton steps land: measured 40 iterations
     robot = tocopt.Robot.from_urdf(SUITE / "robots" / "planar3.urdf", friction=0.0)
     problem = tocopt.TimeOptimalProblem(robot, [-1.9254, -0.4215, 0.2322],
                                         [-2.4, 0.6993, -1.3829], N=16,
@@ -223,6 +225,7 @@ def test_a_newton_step_rejected_on_a_flat_null_space_is_retried_in_smaller_boxes
     # 0.130971 s, which the random:1 and bang-bang starts reach from another basin
     assert 0.13097 < sol.t_final < 1.05 * 0.13097
 
-    off = tocopt.solve(problem, tocopt.SolverSettings(
-        max_iterations=150, gauss_newton=GaussNewtonSettings(newton_box_retries=0)))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(tocopt.solver.loop, "NEWTON_BOX_RETRIES", 0)
+        off = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=150))
     assert off.status is tocopt.Status.MAX_ITERATIONS

@@ -118,12 +118,11 @@ def test_bad_starts_are_refused_before_any_work(problem):
         tocopt.solve(problem, starts=0)
 
 
-def test_a_quick_solve_gets_a_second_opinion_that_finds_the_better_optimum():
+def test_a_second_start_finds_the_better_optimum_of_a_quick_solve():
     # the suite's frictionless horizontal two-link move `two-link-nofriction-01`: the
     # paper's start converges in ~15 iterations at a local optimum 5.9 % slower than the
     # best-known t_f (CasADi + IPOPT, best of four starts, benchmarks/suite/reference.json);
-    # with a second opinion it is followed by the bang-bang start and the better optimum
-    # is kept
+    # with two starts (paper, bang-bang) the better optimum is kept
     import sys
 
     suite_dir = ROOT / "benchmarks" / "suite"
@@ -135,7 +134,7 @@ def test_a_quick_solve_gets_a_second_opinion_that_finds_the_better_optimum():
     spec = next(s for s in load_problems() if s["id"] == "two-link-nofriction-01")
     move, best = build(spec)[1], load_reference()[spec["id"]]["t_final"]
 
-    sol = tocopt.solve(move, tocopt.SolverSettings(second_opinion=30))
+    sol = tocopt.solve(move, tocopt.SolverSettings(starts=2))
     assert sol.converged
     assert [r.name for r in sol.starts] == ["paper", "bang-bang"]
     assert sol.initial_guess["start"] == "bang-bang"
@@ -145,7 +144,7 @@ def test_a_quick_solve_gets_a_second_opinion_that_finds_the_better_optimum():
     assert ref.constraint_violation < 1e-8
     assert ref.t_final == pytest.approx(sol.t_final, rel=1e-3)
 
-    alone = tocopt.solve(move)  # the default: no second opinion
+    alone = tocopt.solve(move)  # the default: one start
     assert alone.converged and alone.starts == ()
     assert alone.t_final > 1.05 * best
     paper_record = sol.starts[0]

@@ -91,11 +91,11 @@ def two_link():
                                      state_limits=False)
 
 
-def test_when_every_start_is_abandoned_the_nearest_is_resumed(two_link):
+def test_when_every_start_is_abandoned_the_nearest_is_resumed(two_link, monkeypatch):
     # abandoned after 2 iterations, both starts are still far from the goal there; only
-    # the nearest is resumed (resume_below=0: not the other after it converged)
-    settings = tocopt.SolverSettings(abandon_after=2, restarts=("random:1",),
-                                     resume_below=0.0)
+    # the nearest is resumed (RESUME_BELOW = 0: not the other after it converged)
+    monkeypatch.setattr(tocopt.multistart.portfolio, "RESUME_BELOW", 0.0)
+    settings = tocopt.SolverSettings(abandon_after=2, restarts=("random:1",))
     sol = tocopt.solve(two_link, settings)
     assert sol.converged
     assert [r.name for r in sol.starts] == ["paper", "random:1"]
@@ -162,9 +162,11 @@ def test_an_abandoned_start_well_under_the_converged_t_f_is_resumed(two_optima):
     assert sol.t_final == pytest.approx(independent.t_final, rel=1e-4)
     paper = next(r for r in sol.starts if r.name == "paper")
     assert paper.t_final > 1.05 * independent.t_final
-    # resume_below=0: the converged paper start ends it, the better optimum is not found
-    only = tocopt.solve(two_optima, tocopt.SolverSettings(
-        abandon_after=5, restarts=("random:1",), resume_below=0.0))
+    # RESUME_BELOW = 0: the converged paper start ends it, the better optimum is not found
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(tocopt.multistart.portfolio, "RESUME_BELOW", 0.0)
+        only = tocopt.solve(two_optima, tocopt.SolverSettings(
+            abandon_after=5, restarts=("random:1",)))
     assert [(r.name, r.abandoned) for r in only.starts] == [("paper", False),
                                                            ("random:1", True)]
     assert only.t_final == pytest.approx(paper.t_final, rel=1e-9)
@@ -174,7 +176,7 @@ def test_an_abandoned_start_well_under_the_converged_t_f_is_resumed(two_optima):
 def test_from_the_projected_start_restored_newton_steps_reach_the_optimum(pid):
     """UR5 moves from the projected start (the interpolated start moved onto the goal at
     its dt): every rejected Newton trial is restored onto the goal
-    (``GaussNewtonSettings.newton_restoration``) and the move converges within 0.1 % of
+    (``tocopt.solver.steps.newton.NEWTON_RESTORATION``) and the move converges within 0.1 % of
     CasADi + IPOPT's best-known t_f. Without the restoration the penalty rejects every
     useful step from there: the same 100 iterations end well above it. On
     ``ur5-random-03`` a restored whole Newton step lands on the goal at 0.2051 s
@@ -191,8 +193,9 @@ def test_from_the_projected_start_restored_newton_steps_reach_the_optimum(pid):
     assert "NT" in {r.method for r in sol.history}
     xN = dop853_final_state(problem.robot, problem.x0, sol.controls, sol.dt)
     assert np.max(np.abs(xN - problem.xf)) <= 1e-4
-    plain = tocopt.solve(problem, tocopt.SolverSettings(
-        max_iterations=100, gauss_newton=tocopt.GaussNewtonSettings(newton_restoration=0)),
-        starts=("projected",))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(tocopt.solver.loop, "NEWTON_RESTORATION", 0)
+        plain = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=100),
+                             starts=("projected",))
     assert plain.status is tocopt.Status.MAX_ITERATIONS
     assert plain.t_final > best * 1.02

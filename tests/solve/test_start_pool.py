@@ -62,10 +62,11 @@ def test_starts_at_once_give_the_answer_of_starts_in_turn(two_optima):
     assert parallel.t_final == pytest.approx(independent.t_final, rel=1e-4)
 
 
-def test_an_abandoned_start_is_resumed_in_its_own_process(two_optima):
+def test_an_abandoned_start_is_resumed_in_its_own_process(two_optima, monkeypatch):
     # both starts are far from the goal at iteration 2 and abandoned; none converged, so
     # the nearest goes on where it stopped: in the process that kept its solver state
-    kw = dict(starts=("paper", "random:2"), abandon_after=2, restarts=(), resume_below=0.0)
+    monkeypatch.setattr(tocopt.multistart.portfolio, "RESUME_BELOW", 0.0)
+    kw = dict(starts=("paper", "random:2"), abandon_after=2, restarts=())
     inline = tocopt.solve(two_optima, tocopt.SolverSettings(workers=1, **kw))
     parallel = tocopt.solve(two_optima, tocopt.SolverSettings(workers=2, **kw))
     assert _records(parallel) == _records(inline)

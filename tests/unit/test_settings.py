@@ -1,19 +1,24 @@
-"""Every named setting reaches the code it governs, and is recorded by describe().
+"""Every named setting reaches the code it governs, and is recorded by describe();
+every retired setting is refused by name, with what replaced it.
 
-The solver's former literals (the interior point's tolerance and iteration cap, the
-reduced QP's share of the box, the optimality check's eps, the DOP853 check's
-tolerances) are settings now: each test sets a non-default value and watches the call it
-must reach.
+The DOP853 check's tolerances and the Newton step's wait and cut are settings: each test
+sets a non-default value and watches the call it must reach. The solver's fixed numbers
+(the interior point's tolerance and iteration cap, the reduced QP's share of the box, the
+optimality check's eps, the Newton step's reach) are module constants: the tests patch
+them and watch the same calls.
 """
 
 import json
-from dataclasses import asdict, fields
+from dataclasses import asdict, fields, replace
 
 import numpy as np
 import pytest
 
 import tocopt
 from tocopt.solver import loop as solver_module
+from tocopt.solver import stopping
+from tocopt.solver.retired_settings import RETIRED
+from tocopt.solver.steps import newton
 from tocopt.solver.steps import gauss_newton
 from tocopt.solver.settings import GaussNewtonSettings, StoppingSettings, SwitchingSettings
 
@@ -25,15 +30,14 @@ def small(mk2):
 
 def test_describe_records_every_setting():
     s = tocopt.SolverSettings(stopping=StoppingSettings(max_refinements=1, check_rtol=1e-9),
-                              gauss_newton=GaussNewtonSettings(ip_tol=1e-8, ip_max_iter=30,
-                                                               reduced_share=1e-2),
-                              switching=SwitchingSettings(stationarity_eps=1e-2))
+                              gauss_newton=GaussNewtonSettings(eps=1e-7, newton_wait=3),
+                              switching=SwitchingSettings(stall_window=4))
     d = json.loads(json.dumps(s.describe()))
     for section in ("stopping", "gauss_newton", "switching", "penalty", "trust_region"):
         value = getattr(s, section)
         assert d[section] == json.loads(json.dumps(asdict(value))), section
         assert set(d[section]) == {f.name for f in fields(value)}
-    assert d["stopping"]["max_refinements"] == 1 and d["gauss_newton"]["ip_max_iter"] == 30
+    assert d["stopping"]["max_refinements"] == 1 and d["gauss_newton"]["newton_wait"] == 3
 
 
 def test_interior_point_settings_reach_it(monkeypatch, small):
@@ -45,13 +49,13 @@ def test_interior_point_settings_reach_it(monkeypatch, small):
         return real(*args, **kwargs)
 
     monkeypatch.setattr(gauss_newton, "solve_box_qp", spy)
-    settings = tocopt.SolverSettings(max_iterations=4,
-                                     gauss_newton=GaussNewtonSettings(ip_tol=3e-9, ip_max_iter=41))
-    tocopt.solve(small, settings)
+    monkeypatch.setattr(gauss_newton, "IP_TOL", 3e-9)
+    monkeypatch.setattr(gauss_newton, "IP_MAX_ITER", 41)
+    tocopt.solve(small, tocopt.SolverSettings(max_iterations=4))
     assert seen and set(seen) == {(3e-9, 41)}
 
 
-def test_reduced_share_fixes_the_variables_near_their_bounds():
+def test_reduced_share_fixes_the_variables_near_their_bounds(monkeypatch):
     # x sits 0.5 % of the box width from its lower bound on variable 0: fixed there with a
     # share of 1e-2, left free with the default 1e-3
     rng = np.random.default_rng(0)
@@ -62,7 +66,8 @@ def test_reduced_share_fixes_the_variables_near_their_bounds():
     x[-1] = 0.0
     free_counts = {}
     for share in (1e-3, 1e-2):
-        qp = gauss_newton.GaussNewtonQP(9, 2, GaussNewtonSettings(reduced_share=share))
+        monkeypatch.setattr(gauss_newton, "REDUCED_SHARE", share)
+        qp = gauss_newton.GaussNewtonQP(9, 2, GaussNewtonSettings())
         qp._reduced_step(S, np.ones(2), np.ones(2), 1, lower, upper, x)
         free_counts[share] = qp._reduced.nvar
     assert free_counts == {1e-3: 2, 1e-2: 1}  # dt is always free
@@ -77,7 +82,8 @@ def test_optimality_check_eps(monkeypatch, small):
             super().__init__(nvar, nx, settings)
 
     monkeypatch.setattr(solver_module, "GaussNewtonQP", Spy)
-    settings = tocopt.SolverSettings(switching=SwitchingSettings(stationarity_eps=0.02))
+    monkeypatch.setattr(stopping, "STATIONARITY_EPS", 0.02)
+    settings = tocopt.SolverSettings()
     sol = tocopt.solve(small, settings)
     assert sol.status is tocopt.Status.CONVERGED  # the check ran
     assert made == [settings.gauss_newton.eps, 0.02]
@@ -95,26 +101,6 @@ def test_dop853_check_tolerances(monkeypatch, small):
     tocopt.solve(small, tocopt.SolverSettings(stopping=StoppingSettings(check_rtol=2e-10,
                                                                          check_atol=3e-12)))
     assert seen and set(seen) == {(2e-10, 3e-12)}
-
-
-def test_second_order_correction_reaches_the_line_search(monkeypatch, small):
-    """Off by default; on, every rejected first Gauss-Newton trial asks for a correction."""
-    calls = []
-    real = solver_module.second_order_correction
-
-    def spy(*args, **kwargs):
-        calls.append(args[3])
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(solver_module, "second_order_correction", spy)
-    tocopt.solve(small, tocopt.SolverSettings(max_iterations=30))
-    assert calls == []
-    tocopt.solve(small, tocopt.SolverSettings(
-        max_iterations=30, gauss_newton=GaussNewtonSettings(second_order_correction=True)))
-    assert calls and all(0 < a <= 1 for a in calls)
-    with pytest.raises(tocopt.InputError, match="second_order_correction must be True or False"):
-        tocopt.solve(small, tocopt.SolverSettings(
-            gauss_newton=GaussNewtonSettings(second_order_correction="yes")))
 
 
 def test_blas_threads_limit_the_pools_during_the_solve_only(small):
@@ -154,9 +140,10 @@ def test_newton_settings_reach_the_rule_and_are_validated(monkeypatch, small):
         return real(alphas, since, wait, cut, residual, reach)
 
     monkeypatch.setattr(solver_module, "newton_due", spy)
-    gn = GaussNewtonSettings(newton_wait=5, newton_cut=0.25, newton_cut_constrained=0.2,
-                             newton_reach=30.0)
-    # the MK2's joint ranges are path constraints: newton_cut_constrained applies
+    monkeypatch.setattr(newton, "NEWTON_CUT_CONSTRAINED", 0.2)
+    monkeypatch.setattr(solver_module, "NEWTON_REACH", 30.0)
+    gn = GaussNewtonSettings(newton_wait=5, newton_cut=0.25)
+    # the MK2's joint ranges are path constraints: NEWTON_CUT_CONSTRAINED applies
     tocopt.solve(small, tocopt.SolverSettings(max_iterations=20, gauss_newton=gn))
     assert seen and {c for _, c, _ in seen} == {0.2} and min(w for w, _, _ in seen) == 5
     # the reach is in units of the final-state tolerances (1e-4 rad and rad/s)
@@ -170,23 +157,7 @@ def test_newton_settings_reach_the_rule_and_are_validated(monkeypatch, small):
     for bad, match in (({"newton_wait": -1}, "newton_wait must be >= 0"),
                        ({"newton_wait": 1.5}, "newton_wait must be a whole number"),
                        ({"newton_cut": 0.0}, "newton_cut must be finite and > 0"),
-                       ({"newton_cut": 1.5}, "newton_cut must lie in"),
-                       ({"newton_share": 0.7}, "newton_share must lie in"),
-                       ({"newton_release": -1e-6}, "newton_release must be finite and >= 0"),
-                       ({"newton_far_after": 0}, "newton_far_after must be >= 1"),
-                       ({"newton_far_after": 2.5}, "newton_far_after must be a whole number"),
-                       ({"newton_release": "yes"}, "newton_release must be a number"),
-                       ({"newton_reach": -1.0}, "newton_reach must be finite and > 0"),
-                       ({"newton_reuse": -1}, "newton_reuse must be >= 0"),
-                       ({"newton_cut_constrained": 0.0},
-                        r"newton_cut_constrained must be finite and > 0"),
-                       ({"newton_cut_constrained": 1.5},
-                        r"newton_cut_constrained must lie in \(0, 1\]"),
-                       ({"newton_reuse": 2.5}, "newton_reuse must be a whole number"),
-                       ({"newton_box_retries": -1}, "newton_box_retries must be >= 0"),
-                       ({"newton_restoration": -1}, "newton_restoration must be >= 0"),
-                       ({"newton_restoration": 1.5},
-                        "newton_restoration must be a whole number")):
+                       ({"newton_cut": 1.5}, "newton_cut must lie in")):
         with pytest.raises(tocopt.InputError, match=match):
             tocopt.solve(small, tocopt.SolverSettings(gauss_newton=GaussNewtonSettings(**bad)))
 
@@ -196,38 +167,55 @@ def test_restart_settings_are_validated_and_recorded(small):
     describe() records them as JSON; the paper preset never abandons a start."""
     d = json.loads(json.dumps(tocopt.SolverSettings(restarts=("random:2", "bang-bang")).describe()))
     assert d["restarts"] == ["random:2", "bang-bang"] and d["abandon_after"] == 100
-    assert d["resume_below"] == 0.01 and d["workers"] == 1
+    assert d["workers"] == 1
     paper = tocopt.SolverSettings.paper()
     assert paper.abandon_after == 0 and paper.restarts == ()
-    assert tocopt.SolverSettings().second_opinion == 0  # opt-in
-    for bad, match in (({"second_opinion": -1}, "second_opinion must be >= 0"),
-                       ({"second_opinion": 2.5}, "second_opinion must be a whole number"),
-                       ({"abandon_after": -1}, "abandon_after must be >= 0"),
+    for bad, match in (({"abandon_after": -1}, "abandon_after must be >= 0"),
                        ({"abandon_after": 2.5}, "abandon_after must be a whole number"),
                        ({"workers": 0}, "workers must be >= 1"),
                        ({"workers": 2.0}, "workers must be a whole number"),
                        ({"workers": True}, "workers must be a whole number"),
-                       ({"resume_below": 1.0}, r"resume_below must be in \[0, 1\)"),
-                       ({"resume_below": -0.01}, "resume_below must be finite and >= 0"),
-                       ({"resume_below": "1%"}, "resume_below"),
                        ({"restarts": "bang-bang"}, "restarts must be a tuple of start names"),
                        ({"restarts": ("zigzag",)}, "unknown start 'zigzag'")):
         with pytest.raises(tocopt.InputError, match=match):
             tocopt.solve(small, tocopt.SolverSettings(**bad))
 
 
-def test_the_newton_correction_and_the_cg_repeat_skip_are_switches(small):
-    """newton_correction and switching.skip_repeats are True or False, refused otherwise
-    before any work; the paper preset counts every CG iteration as the paper does."""
-    from tocopt.solver.settings import SwitchingSettings
-
-    assert GaussNewtonSettings().newton_correction is True
+def test_the_cg_repeat_skip_is_a_switch(small):
+    """switching.skip_repeats is True or False, refused otherwise before any work; the
+    paper preset counts every CG iteration as the paper does."""
     assert SwitchingSettings().skip_repeats is True
     assert tocopt.SolverSettings.paper().switching.skip_repeats is False
-    with pytest.raises(tocopt.InputError, match="newton_correction must be True or False"):
-        tocopt.solve(small, tocopt.SolverSettings(
-            gauss_newton=GaussNewtonSettings(newton_correction=1)))
     with pytest.raises(tocopt.InputError, match="skip_repeats must be True or False"):
         tocopt.solve(small, tocopt.SolverSettings(switching=SwitchingSettings(skip_repeats=None)))
-    d = tocopt.SolverSettings().describe()
-    assert d["gauss_newton"]["newton_correction"] is True and d["switching"]["skip_repeats"] is True
+    assert tocopt.SolverSettings().describe()["switching"]["skip_repeats"] is True
+
+
+@pytest.mark.parametrize("cls, name", [
+    (cls_name, field_name) for cls_name, names in RETIRED.items() for field_name in names])
+def test_a_retired_setting_is_refused_with_what_replaced_it(cls, name):
+    """Passed by name, to the class or to replace(), a retired setting raises InputError
+    naming the field and its replacement (no TypeError about an unexpected keyword)."""
+    klass = getattr(tocopt, cls)
+    with pytest.raises(tocopt.InputError, match=rf"{cls}\({name}=\.\.\.\) is no longer a "
+                                                 rf"setting: .+; remove it"):
+        klass(**{name: 1})
+    with pytest.raises(tocopt.InputError, match=name):
+        klass().replace(**{name: 1}) if hasattr(klass, "replace") else replace(klass(), **{name: 1})
+    assert name not in {f.name for f in fields(klass)}
+
+
+def test_an_old_result_with_retired_settings_loads_and_shows_them(tmp_path, small):
+    """A result file written when second_opinion and newton_reuse were settings loads; its
+    settings record shows them as they were written."""
+    sol = tocopt.solve(small, tocopt.SolverSettings(max_iterations=3))
+    path = sol.save(tmp_path / "old")
+    result = path / "result.json" if path.is_dir() else path
+    data = json.loads(result.read_text())
+    data["settings"]["second_opinion"] = 30
+    data["settings"]["gauss_newton"]["newton_reuse"] = 10
+    result.write_text(json.dumps(data))
+    back = tocopt.load(result)
+    assert back.settings["second_opinion"] == 30
+    assert back.settings["gauss_newton"]["newton_reuse"] == 10
+    assert back.t_final == sol.t_final

@@ -4,8 +4,8 @@
 
     tocopt solve ROBOT --q0 A B ... --qf A B ... [--deg] [-N 20] [--dt-bounds MIN MAX]
                  [--preset default|paper] [--friction K] [--torque-limit U ...] [--starts K|NAME ...]
-                 [--restarts NAME ...|none] [--workers K] [--abandon-after K] [--second-opinion K]
-                 [--resume-below R] [--torque-margin S] [--out DIR] [--no-replay]
+                 [--restarts NAME ...|none] [--workers K] [--abandon-after K]
+                 [--torque-margin S] [--out DIR] [--no-replay]
     tocopt solve --example mk2|2dof|mk2-narrow|2dof-narrow [-N ...] [--out DIR]
     tocopt replay RESULT.json [--html FILE]
     tocopt batch TASKS --robot R --out DIR [--scheduler ADDR] [--workers K]
@@ -206,14 +206,9 @@ def _build_parser() -> _Parser:
     s.add_argument("--abandon-after", type=_whole, default=None, metavar="K",
                    help="abandon a start still far from the goal after K iterations "
                    "(default 100; 0: never)")
-    s.add_argument("--second-opinion", type=_whole, default=None, metavar="K",
-                   help="after a first start that converged within K iterations, solve from "
-                   "the first restart too (within 3K iterations) and keep the better "
-                   "(default 0: never)")
-    s.add_argument("--resume-below", type=float, default=None, metavar="R",
-                   help="also resume an abandoned start whose t_f was more than R (relative) "
-                   "under the best converged one's, the better kept (default 0.01; 0: only "
-                   "when no start converged)")
+    # options that are no longer settings: refused with what replaced them
+    s.add_argument("--second-opinion", default=None, help=argparse.SUPPRESS)
+    s.add_argument("--resume-below", default=None, help=argparse.SUPPRESS)
     s.add_argument("--torque-margin", type=float, default=None, metavar="S",
                    help="share of each joint's torque range kept for feedback, in [0, 1): "
                    "plan within the bounds shrunk to 1 - S of their width (default 0)")
@@ -492,16 +487,13 @@ def _solve(args) -> int:
         if args.abandon_after < 0:
             raise _UsageError(f"--abandon-after must be >= 0 (0: never), got {args.abandon_after}")
         changes["abandon_after"] = args.abandon_after
-    if args.second_opinion is not None:
-        if args.second_opinion < 0:
-            raise _UsageError(
-                f"--second-opinion must be >= 0 (0: never), got {args.second_opinion}")
-        changes["second_opinion"] = args.second_opinion
-    if args.resume_below is not None:
-        if not 0.0 <= args.resume_below < 1.0:
-            raise _UsageError(f"--resume-below must be in [0, 1) (0: only when no start "
-                              f"converged), got {args.resume_below}")
-        changes["resume_below"] = args.resume_below
+    for option, field_name in (("--second-opinion", "second_opinion"),
+                               ("--resume-below", "resume_below")):
+        if getattr(args, field_name) is not None:
+            from tocopt.solver.retired_settings import RETIRED
+
+            raise _UsageError(f"{option} is no longer an option: "
+                              f"{RETIRED['SolverSettings'][field_name]}")
     if args.restarts is not None:
         from tocopt.multistart.starts import check_spec
 

@@ -1,6 +1,5 @@
 """The decisions of a multi-start solve, each a pure function: when a start is given up
-for another, when a quick converged start earns a second opinion, and which abandoned start
-goes on where it stopped.
+for another, and which abandoned start goes on where it stopped.
 
 The portfolio (:mod:`tocopt.multistart.portfolio`) makes these decisions alike whether its starts run
 one after another or at once (:mod:`tocopt.multistart.pool`).
@@ -10,9 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from tocopt.solver.solution import Status
+__all__ = ["far_from_goal", "resume_choice", "RESUME_BELOW"]
 
-__all__ = ["far_from_goal", "second_opinion_due", "second_opinion_budget", "resume_choice"]
+#: An abandoned start also goes on where it stopped when another converged, if its iterate's
+#: t_f was more than this share under the best converged t_f (:func:`resume_choice`).
+RESUME_BELOW = 0.01
 
 
 def far_from_goal(iteration: int, stage: int, residual: np.ndarray, reach: np.ndarray,
@@ -31,13 +32,6 @@ def far_from_goal(iteration: int, stage: int, residual: np.ndarray, reach: np.nd
     if after <= 0 or stage != 0 or iteration != after:
         return False
     return not bool(np.all(np.abs(residual) <= reach))
-
-
-def second_opinion_due(status, iterations: int, within: int) -> bool:
-    """Run a second start after a first one that converged within ``within`` iterations
-    (``SolverSettings.second_opinion``; 0: never)? A quick solve is cheap to check from
-    another start, and on bang-bang problems the start decides the local optimum."""
-    return within > 0 and status is Status.CONVERGED and iterations <= within
 
 
 def resume_choice(runs, below: float, resumed: bool = False):
@@ -61,9 +55,3 @@ def resume_choice(runs, below: float, resumed: bool = False):
         return None
     return min(gone, key=lambda i: runs[i][3]) if gone else None
 
-
-def second_opinion_budget(within: int) -> int:
-    """The iteration limit of that second start: three times ``within``. A start that
-    needs more than that on a problem another start solved within ``within`` is not
-    worth its cost."""
-    return 3 * int(within)

@@ -12,7 +12,7 @@ import time
 from dataclasses import replace
 
 from tocopt.multistart import starts as _starts
-from tocopt.multistart.policy import resume_choice, second_opinion_budget, second_opinion_due
+from tocopt.multistart.policy import RESUME_BELOW, resume_choice
 from tocopt.solver.settings import SolverSettings
 from tocopt.solver.solution import Solution, StartRecord, Status
 from tocopt.solver.loop import SolverRun
@@ -33,7 +33,7 @@ def run_portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solut
     abandonment queues the next of ``spare`` (the restarts). If no start converged, the
     abandoned one with the smallest J goes on where it stopped (:meth:`SolverRun.resume`),
     its iterations counting on, to the iteration limit; so does one whose iterate's t_f
-    was more than ``settings.resume_below`` under the best converged t_f
+    was more than ``RESUME_BELOW`` (1 %) under the best converged t_f
     (:func:`resume_choice`).
 
     Best: the converged start with the smallest t_f; if none converged, the one whose
@@ -47,7 +47,6 @@ def run_portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solut
     t0 = time.perf_counter()
     queue, spare = list(guesses), list(spare)
     runs: list[list] = []  # [name, solution, abandoned] in launch order (None: running)
-    budget = None  # the iteration limit of a second opinion (None: the settings')
 
     def make_solver(run_settings, after, name):
         return SolverRun(problem, run_settings, abandon_after=after,
@@ -69,28 +68,20 @@ def run_portfolio(problem, settings: SolverSettings, guesses, spare=()) -> Solut
                     name, (U0, dt0) = queue.pop(0)
                     # a lone start is never abandoned: there would be nothing else to try
                     after = settings.abandon_after if (queue or spare or runs) else 0
-                    run_settings = (settings if budget is None
-                                    else replace(settings, max_iterations=budget))
                     runs.append([name, None, False])
-                    pool.launch(len(runs) - 1, run_settings, U0, dt0, after, name)
+                    pool.launch(len(runs) - 1, settings, U0, dt0, after, name)
                 index, sol, gone = pool.next()
                 interrupted = ended(index, sol, gone)
                 if interrupted:
                     break
-                # a quick converged first start: the next restart too, within a budget
-                second = (not gone and len(runs) == 1 and not queue
-                          and second_opinion_due(sol.status, sol.iterations,
-                                                 settings.second_opinion))
-                if spare and (gone or second):
+                if spare and gone:
                     name = spare.pop(0)
                     queue.append((name, _starts.check_guess(problem, _starts.make_start(problem, name))))
-                    if second:
-                        budget = second_opinion_budget(settings.second_opinion)
             resumed = False
             while not interrupted:
                 # a resumed start is no longer abandoned: each is resumed at most once
                 i = resume_choice([(gone, s.converged, s.t_final, s.history[-1].J)
-                                   for _, s, gone in runs], settings.resume_below, resumed)
+                                   for _, s, gone in runs], RESUME_BELOW, resumed)
                 if i is None:
                     break
                 log.info("resuming %s where it was abandoned (t_f %.6f s)", runs[i][0],

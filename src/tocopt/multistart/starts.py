@@ -16,7 +16,7 @@ dt within ``dt_bounds``:
   least-norm Newton steps on the fixed-step final state (in units of each joint's torque
   bound, the torques within their bounds): a start on the goal, from which the solve
   only has to shorten the move (its Newton steps are then restored onto the goal,
-  ``GaussNewtonSettings.newton_restoration``);
+  :data:`tocopt.solver.steps.newton.NEWTON_RESTORATION`);
 - ``"random:SEED"``: controls uniform in the bounds, dt the interpolated guess's times a
   factor in [0.8, 1.25] (for an :class:`~tocopt.ODESystem`, log-uniform in ``dt_bounds``),
   from ``numpy.random.default_rng(SEED)``.

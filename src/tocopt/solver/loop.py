@@ -34,11 +34,14 @@ from tocopt.solver.steps.conjugate import conjugate_direction
 from tocopt.solver.steps.continuation import PenaltyContinuation
 from tocopt.problem.constraints import ConstraintSet, limits_report
 from tocopt.problem.constraints.report import DENSE_POINTS
-from tocopt.solver.steps.gauss_newton import GaussNewtonQP, QPRows, second_order_correction
+from tocopt.solver.steps.gauss_newton import GaussNewtonQP, QPRows
 from tocopt.solver.steps.gradient import clip, projected_direction
 from tocopt.solver.steps.linesearch import LineSearchResult, line_search, trust_region_alpha
 from tocopt.model.integration import final_state_jacobian, relinearized_final_state_jacobian
-from tocopt.solver.steps.newton import (free_variables, lagrange_multipliers, lagrangian_hessian,
+from tocopt.solver.steps.newton import (NEWTON_BOX_RETRIES, NEWTON_CORRECTION, NEWTON_FAR_AFTER,
+                             NEWTON_REACH, NEWTON_RELEASE, NEWTON_RESTORATION,
+                             NEWTON_REUSE, NEWTON_SHARE,
+                             free_variables, lagrange_multipliers, lagrangian_hessian,
                              least_norm_correction,
                              newton_correction_residual, newton_cut, newton_due,
                              newton_reach_now, newton_step, released_variables,
@@ -80,7 +83,7 @@ class SolverRun:
         given up (:func:`far_from_goal`; 0: never; :meth:`resume` goes on with
         it). ``on_goal``: the run starts on the goal (:data:`tocopt.multistart.starts.ON_GOAL`), so
         its rejected Newton trials are restored onto it
-        (``GaussNewtonSettings.newton_restoration``). ``start``: the start's name in a
+        (:data:`tocopt.solver.steps.newton.NEWTON_RESTORATION`). ``start``: the start's name in a
         multi-start solve, carried by every ``IterationRecord`` ('' for a lone solve)."""
         self.problem = problem
         self.settings = settings
@@ -121,7 +124,7 @@ class SolverRun:
         else:
             self.tol = np.full(problem.n, pen.tol_position)
         # how near the goal the Newton step is tried, and a start counts as on its way
-        self.reach = settings.gauss_newton.newton_reach * self.tol
+        self.reach = NEWTON_REACH * self.tol
         self.guess: dict = {}
         self.refinements = 0
         self._last_gn_alpha = 1.0
@@ -197,15 +200,8 @@ class SolverRun:
             # Linearise the first trial only while full steps are being accepted: during
             # the globalisation phase most first trials from alpha = 1 are rejected.
             lin_first = gls.linearize_first and self._last_gn_alpha >= 1.0
-        correct = None
-        if self.settings.gauss_newton.second_order_correction:
-            def correct(alpha, trial):
-                return second_order_correction(S, current.residual, d, alpha, trial.residual,
-                                               trial.p, self.obj.lower, self.obj.upper,
-                                               self.tr_box[:-1])
         ls = line_search(self.obj, current, d, alpha_max, gls,
-                         min_step=self.settings.switching.tol, linearize_first=lin_first,
-                         correct=correct)
+                         min_step=self.settings.switching.tol, linearize_first=lin_first)
         self._last_gn_alpha = ls.alpha if ls.alpha > 0 else 1.0
         gain = self.qp.predicted_decrease(S, current.residual, self.weights, self.N, d)
         self._stationary = gain <= self.settings.switching.ftol * max(1.0, abs(current.J))
@@ -218,7 +214,7 @@ class SolverRun:
         within ten times their tolerance of binding bring their curvature."""
         lo, hi = self.obj.lower, self.obj.upper
         gn = self.settings.gauss_newton
-        free = free_variables(current.p, lo, hi, gn.newton_share)
+        free = free_variables(current.p, lo, hi, NEWTON_SHARE)
         if free.size == 0:
             return None
         S = current.lin.final_state_jacobian()
@@ -228,8 +224,8 @@ class SolverRun:
             # the rows near binding bring their multipliers and curvature
             near = clin.g > -10.0 * self.cs.tolerance[clin.rows]
         multipliers = None  # (lambda, mu) of the free set, where the release made them
-        if gn.newton_release is not None:
-            free, multipliers = self._released(current, S, free, near, gn.newton_release)
+        if NEWTON_RELEASE is not None:
+            free, multipliers = self._released(current, S, free, near, NEWTON_RELEASE)
         obj = self.obj
         dyn = obj.problem.workspace().dynamics
         x0 = np.array(obj.problem.x0)
@@ -313,14 +309,14 @@ class SolverRun:
                 trials += 1
                 if trial.J < current.J:
                     return LineSearchResult(alpha, trial, trials, True), step.d
-                if self.on_goal and gn.newton_restoration:
+                if self.on_goal and NEWTON_RESTORATION:
                     # from a start on the goal: back onto it along the least-norm
                     # correction, keeping the trial's dt (its t_f gain)
-                    restored = self._restore(trial, current.J, gn.newton_restoration)
+                    restored = self._restore(trial, current.J, NEWTON_RESTORATION)
                     if restored is not None:
                         return (LineSearchResult(alpha, restored, trials, True),
                                 restored.p - current.p)
-                if trial_no == 1 and gn.newton_correction and np.all(np.isfinite(trial.residual)):
+                if trial_no == 1 and NEWTON_CORRECTION and np.all(np.isfinite(trial.residual)):
                     # the whole step missed the goal by x_N's second-order term along it
                     # (the Maratos effect: the penalty then rejects a good SQP step); the
                     # same QP with the terminal condition shifted by that miss
@@ -333,11 +329,11 @@ class SolverRun:
                         if corrected.J < current.J:
                             return LineSearchResult(1.0, corrected, trials, True), soc.d
                 alpha *= 0.5
-            # the same QP in smaller boxes (GaussNewtonSettings.newton_box_retries):
+            # the same QP in smaller boxes (NEWTON_BOX_RETRIES):
             # another direction where the model is flat along the step
             last = 2.0 * alpha * step.d  # the last step tried
             sized = self.tr_box > 0
-            for _ in range(gn.newton_box_retries if sized.any() else 0):
+            for _ in range(NEWTON_BOX_RETRIES if sized.any() else 0):
                 radius = 0.25 * float(np.max(np.abs(last[sized]) / self.tr_box[sized]))
                 smaller = solve_step(current.residual, radius)
                 if not smaller.solved:
@@ -391,7 +387,7 @@ class SolverRun:
     def _released(self, current: Evaluation, S: np.ndarray, free: np.ndarray,
                   near: np.ndarray | None, tol: float) -> tuple[np.ndarray, tuple | None]:
         """``free`` with the variables at a bound whose multiplier has the wrong sign
-        (:func:`released_variables`, ``GaussNewtonSettings.newton_release``), and the
+        (:func:`released_variables`, ``NEWTON_RELEASE``), and the
         multipliers ``(lambda, mu)`` of ``free`` where it is returned unchanged (None
         where variables joined it: theirs differ)."""
         G = (current.clin.G[near] if near is not None
@@ -409,9 +405,9 @@ class SolverRun:
     def _cached_hessian(self, key: tuple, lam: np.ndarray, mu: np.ndarray | None):
         """H from the last Newton step's second differences, re-weighted by the current
         multipliers, if that step had the same free set, substep count and rows and was
-        made at most ``GaussNewtonSettings.newton_reuse`` iterations ago; else None."""
+        made at most ``NEWTON_REUSE`` iterations ago; else None."""
         cached = self._nt_differences
-        reuse = self.settings.gauss_newton.newton_reuse
+        reuse = NEWTON_REUSE
         if cached is None or cached[0] != key or self.iteration - cached[1] > reuse:
             return None
         return reweighted_hessian(cached[2]["S"], lam, cached[2]["G"], mu)
@@ -433,14 +429,14 @@ class SolverRun:
     def _gauss_newton_gain(self, current: Evaluation) -> float:
         """Decrease of J that one more Gauss-Newton step predicts at ``current``.
 
-        Solved in a QP of its own with eps at least ``SwitchingSettings.stationarity_eps``
+        Solved in a QP of its own with eps at least ``tocopt.solver.stopping.STATIONARITY_EPS``
         (the paper's 1e-3; see there why).
         """
         if current.lin is None:
             current = self.obj.linearize(current.p, current.cvals)
         if self._check_qp is None:
             gn = self.settings.gauss_newton
-            eps = max(gn.eps, self.settings.switching.stationarity_eps)
+            eps = max(gn.eps, stopping.STATIONARITY_EPS)
             self._check_qp = GaussNewtonQP(
                 self.problem.num_variables, self.problem.n, replace(gn, eps=eps)
             )
@@ -532,7 +528,7 @@ class SolverRun:
                 if newton_due(self._gn_alphas, self._since_newton, self._newton_wait,
                               self._newton_cut, current.residual,
                               newton_reach_now(self.reach, self.iteration,
-                                               gn.newton_far_after)):
+                                               NEWTON_FAR_AFTER)):
                     self._since_newton = 0
                     newton = self._newton_iteration(current)
                     # a step kept: try again as soon as the steps are cut again; one not
@@ -580,8 +576,8 @@ class SolverRun:
                 self._paused = (stage, rule, d_old, prev_mode, J_stage)
                 return current, False
             if (stopping.stage_stalled(J_stage, current.residual, self.tol,
-                                       sw.stall_window, sw.stall_rtol)
-                    or (not self.on_goal  # see GaussNewtonSettings.newton_restoration
+                                       sw.stall_window, stopping.STALL_RTOL)
+                    or (not self.on_goal  # see newton.NEWTON_RESTORATION
                         and stopping.newton_landed(mode, ls.alpha, current.residual, self.tol))):
                 # end the stage only at a point the optimality QP accepts: a stalled
                 # status is reserved for residuals above tolerance
@@ -664,12 +660,11 @@ class SolverRun:
             tol=self.tol,
             J=current.J,
             horizon=self.N * dt,
-            at_dt_max=dt >= self.problem.dt_bounds[1] * (1 - st.dt_max_rtol),
+            at_dt_max=dt >= self.problem.dt_bounds[1] * (1 - stopping.DT_MAX_RTOL),
             weight=self.penalty.largest,
             weight_limit=self.settings.penalty.q_max,
             refinements=self.refinements,
             max_refinements=st.max_refinements,
-            refine_gap=st.refine_gap,
             stationarity_tol=self.settings.switching.stationarity_tol,
             method=self.settings.method,
             max_iterations=self.settings.max_iterations,

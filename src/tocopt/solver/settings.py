@@ -23,6 +23,7 @@ import numpy as np
 from tocopt.checks import bounded_number, whole_number
 from tocopt.options import JacobianMethod, LineSearchKind, QPSolver, SolverMethod
 from tocopt.errors import InputError
+from tocopt.solver.retired_settings import refusing_retired
 
 __all__ = [
     "LineSearchSettings",
@@ -105,6 +106,7 @@ class TrustRegionSettings:
     ddt_max: float = 0.5
 
 
+@refusing_retired
 @dataclass(frozen=True)
 class GaussNewtonSettings:
     """The Gauss-Newton QP and the Newton step on the Lagrangian that can replace it.
@@ -113,7 +115,7 @@ class GaussNewtonSettings:
     term, within the trust region. Where its steps keep being cut by the line search, a
     Newton step on the Lagrangian (:mod:`tocopt.solver.steps.newton`: the SQP step with the
     terminal condition as a linearised equality and the curvature of x_N on the free
-    variables) is tried in its place; the ``newton_*`` fields set when and how.
+    variables) is tried in its place; ``newton_wait`` and ``newton_cut`` set when.
     The measurements behind each default: ``benchmarks/notes/2026-12-23-settings-defaults.md``.
 
     Parameters
@@ -124,14 +126,10 @@ class GaussNewtonSettings:
         final state does not see, and there ``eps`` alone caps the step at
         ``|g| / (2 eps)``: too large a value makes the solve creep. Default 1e-8 (the
         paper preset: 1e-3).
-    qp_eps_abs : float
-        proxsuite's absolute accuracy, > 0. Default 1e-9.
-    qp_max_iter : int
-        proxsuite's iteration limit, >= 1. Default 500.
     qp_solver : {'interior-point', 'proxsuite'}
         ``'interior-point'`` (default) tries
         :func:`tocopt.solver.steps.interior_point.solve_box_qp` first, which uses the rank-n
-        structure of the Hessian and certifies its value to ``ip_tol``; where it stalls
+        structure of the Hessian and certifies its value to 1e-9 |J|; where it stalls
         short of that, proxsuite solves the QP with the interior point's clear bounds
         fixed, then if need be the whole QP, and the answer with the best certificate is
         taken (accepted without the whole QP within 1e-8 |J|). ``'proxsuite'`` uses
@@ -139,26 +137,7 @@ class GaussNewtonSettings:
     """
 
     eps: float = 1e-8
-    qp_eps_abs: float = 1e-9
-    qp_max_iter: int = 500
     qp_solver: str = QPSolver.INTERIOR_POINT.value
-    ip_tol: float = 1e-9
-    """The interior point's answer is taken when its certificate bounds the gap to the
-    optimal QP value by ``ip_tol * max(1, |J|)`` (relative to J), > 0: a tenth of
-    ``SwitchingSettings.ftol``, the smallest predicted decrease the solver acts on.
-    Default 1e-9."""
-    ip_max_iter: int = 60
-    """Interior-point iteration cap, >= 1: Mehrotra's method needs 15-25 here; beyond that
-    it has stalled and proxsuite takes over. Default 60."""
-    reduced_share: float = 1e-3
-    """Where the interior point stalls, variables within this share of their box width of a
-    bound (dimensionless, in (0, 0.5)) are fixed there and proxsuite solves for the rest:
-    nearly all of them sit that close, so the reduced QP is small. Default 1e-3."""
-    second_order_correction: bool = False
-    """Where the first trial of a Gauss-Newton step is rejected, try it once more with the
-    final state pulled back to the model's prediction ``r + alpha S d`` by a min-norm
-    change of the free controls (same S, one rollout), before alpha is cut. Default False
-    (off)."""
     newton_wait: int = 2
     """After this many Gauss-Newton iterations in a row whose line search ended below
     ``alpha = newton_cut``, try one Newton step on the Lagrangian (one linearisation per
@@ -169,70 +148,12 @@ class GaussNewtonSettings:
     """The line-search alpha (in (0, 1]) below which a Gauss-Newton step counts as cut for
     ``newton_wait``. The Gauss-Newton line search starts at twice the last alpha, so where
     its model fails the accepted alphas alternate between c and 2c: a cut above 0.2
-    catches that. On problems with path constraints ``newton_cut_constrained`` applies
-    instead. Default 0.3."""
-    newton_cut_constrained: float = 0.1
-    """``newton_cut`` on a problem with path constraints (joint limits, clearance), in
-    (0, 1]: there the Gauss-Newton steps are also cut while the rows' active set changes,
-    which the Newton step does not mend, and each try costs more. Default 0.1."""
-    newton_reach: float = 100.0
-    """Until ``newton_far_after`` iterations, the Newton step is tried only once every
-    state's fixed-step residual is within this many times its tolerance
-    (``PenaltySettings.tol_position``, ``tol_velocity``; dimensionless, > 0): 1e-2 rad and
-    rad/s with the default tolerances. Further out the step is rarely kept, and a
-    rejected try costs one linearisation per free variable. Also the distance
-    ``SolverSettings.abandon_after`` judges a start by. Default 100."""
-    newton_far_after: int | None = 100
-    """Once a start has run this many iterations (>= 1), the Newton step is tried beyond
-    ``newton_reach`` as well (:func:`tocopt.solver.steps.newton.newton_reach_now`): a start
-    still outside the reach by then is creeping anyway. Each try that is not kept doubles
-    the wait before the next, up to 32 Gauss-Newton iterations. Default 100; None:
-    never."""
-    newton_correction: bool = True
-    """Where the whole Newton step is rejected, try once its second-order correction
-    before alpha is cut: the same QP with the terminal condition shifted by the final
-    state's miss (:func:`tocopt.solver.steps.newton.newton_correction_residual`), one QP and
-    one rollout. The whole step lands on the linearised goal, but x_N's second-order term
-    along it misses the goal and the penalty rejects the step (the Maratos effect).
-    Default True; False: halve the rejected step at once."""
-    newton_box_retries: int = 3
-    """Where the Newton step and its halvings down to 1/32 are all rejected, up to this
-    many steps of the same QP in a box a quarter of the last tried step's size (in units
-    of the trust region, eq. 13), each taken whole if J falls (>= 0). A smaller box gives
-    another direction, not the same one shortened, where the Lagrangian is flat on the
-    free set's null space. Default 3; 0: never."""
-    newton_restoration: int = 8
-    """In a run from a start on the goal (``'projected'``, :data:`tocopt.multistart.starts.ON_GOAL`),
-    a Newton trial that J rejects is first restored onto the goal: up to this many
-    least-norm Newton steps on the fixed-step final state at the trial's dt
-    (:func:`tocopt.solver.steps.newton.least_norm_correction`, re-linearised each, in units of
-    the trust region), each cutting the Q-weighted squared residual at least in half,
-    until every state is within a tenth of its tolerance; the restored point is kept if
-    its J is below the current one. Such a run never ends a stage on a landed Newton step
-    (:func:`tocopt.solver.stopping.newton_landed`), only when J stalls: a restored
-    whole step can land where the first-order optimality QP sees no decrease and yet is
-    no local optimum. Runs from the other starts are not restored (>= 0). Default 8; 0:
-    never."""
-    newton_share: float = 1e-6
-    """Variables within this share of their range (dimensionless, in (0, 0.5)) from a
-    bound stay fixed in the Newton step (unless ``newton_release`` frees them). Default
-    1e-6."""
-    newton_release: float | None = 1e-6
-    """A variable at a bound joins the Newton step's free set where the Lagrangian's
-    gradient there, with the multipliers of the free set, points inside the box by more
-    than ``newton_release * N`` (N: the objective's slope in dt; >= 0): the bound's
-    multiplier has the wrong sign, so it does not bind
-    (:func:`tocopt.solver.steps.newton.released_variables`). Without it only the Gauss-Newton
-    steps move a variable off its bound, and near the goal those are cut short. Default
-    1e-6; None: never release."""
-    newton_reuse: int = 10
-    """A Newton step within this many iterations of the last one (>= 0), on the same free
-    variables (and rows), takes that step's second differences of S (and G) re-weighted
-    by its own multipliers instead of differencing again (one linearisation per free
-    variable); a step that is not kept clears them. Default 10; 0: always difference
-    afresh."""
+    catches that. On problems with path constraints the cut is
+    :data:`tocopt.solver.steps.newton.NEWTON_CUT_CONSTRAINED` (0.1) instead: there the
+    Gauss-Newton steps are also cut while the rows' active set changes. Default 0.3."""
 
 
+@refusing_retired
 @dataclass(frozen=True)
 class SwitchingSettings:
     """The switching rule: n_CG conjugate-gradient iterations, Gauss-Newton until
@@ -246,8 +167,6 @@ class SwitchingSettings:
     tol : float
         Step-length threshold (norm of ``alpha dp`` in the decision variables' own units,
         N m and s), > 0. Default 1e-5 (the paper's).
-    stall_window : int
-        See ``stall_rtol``. Default 10 iterations; 0: off (the paper preset).
     """
 
     n_cg: int = 3
@@ -264,10 +183,6 @@ class SwitchingSettings:
     sizes said (CG alone stops on small steps far from the optimum in badly scaled
     problems). 1e-5 of J is a hundredth of the 0.1 % the benchmark suite judges t_f by.
     Default 1e-5."""
-    stationarity_eps: float = 1e-3
-    """That QP's ``eps`` (see ``GaussNewtonSettings.eps``) is at least this, > 0: any
-    eps > 0 gives a descent step wherever one exists, and a large one keeps the QP well
-    conditioned at the largest weights. Default 1e-3 (the paper's eps)."""
     skip_repeats: bool = True
     """A CG iteration that takes no step ends its run of CG iterations: the rest would
     repeat it exactly from the same point (:class:`tocopt.solver.steps.switching.SwitchingRule`).
@@ -275,13 +190,12 @@ class SwitchingSettings:
     each failed check). Default True; False in the paper preset, which counts them as
     the paper does."""
     stall_window: int = 10
-    stall_rtol: float = 1e-5
     """End a stage whose fixed-step final state is within tolerance once J fell by at most
-    ``stall_rtol * max(1, |J|)`` (relative to J, >= 0) over the last ``stall_window``
-    iterations and the optimality QP (``stationarity_tol``) finds no real decrease there
+    ``tocopt.solver.stopping.STALL_RTOL * max(1, |J|)`` (1e-5) over the last
+    ``stall_window`` iterations and the optimality QP (``stationarity_tol``) finds no real decrease there
     (:func:`tocopt.solver.stopping.stage_stalled`), so that a move that met the goal
-    does not creep on to the iteration limit. Default 1e-5; ``stall_window = 0``: off,
-    as in the paper preset."""
+    does not creep on to the iteration limit. Default 10; 0: off, as in the paper
+    preset."""
 
 
 @dataclass(frozen=True)
@@ -328,6 +242,7 @@ class PenaltySettings:
         return np.full(n, float(q)) if q.ndim == 0 else q.copy()
 
 
+@refusing_retired
 @dataclass(frozen=True)
 class StoppingSettings:
     """What happens when a penalty stage ends (:mod:`tocopt.solver.stopping`)."""
@@ -335,14 +250,6 @@ class StoppingSettings:
     max_refinements: int = 3
     """RK4 substep halvings allowed in one solve (>= 0): each doubles the cost of a
     rollout. Default 3."""
-    refine_gap: float = 0.5
-    """Halve the substep when the fixed-step final state meets the tolerance but differs
-    from the DOP853 one by more than this share of it (dimensionless, > 0): then the
-    integration error, which no penalty weight can reduce, decides the status. Default
-    0.5."""
-    dt_max_rtol: float = 1e-9
-    """dt counts as at its upper bound within this relative distance, in [0, 1) (the clip
-    into the bounds leaves it within rounding of dt_max). Default 1e-9."""
     check_rtol: float = 1e-10
     """Relative tolerance of the DOP853 re-simulation that checks every result, > 0: its
     own error is then far below the 1e-4 final-state tolerance. Default 1e-10."""
@@ -350,6 +257,7 @@ class StoppingSettings:
     """Absolute tolerance of that re-simulation (rad and rad/s), > 0. Default 1e-12."""
 
 
+@refusing_retired
 @dataclass(frozen=True)
 class SolverSettings:
     """Everything :func:`tocopt.solve` can be told.
@@ -402,7 +310,7 @@ class SolverSettings:
         a problem with path constraints (joint limits, clearance), which the generators
         ignore (:func:`tocopt.multistart.starts.restart_names`). Default ``('bang-bang',
         'projected')``: where ``bang-bang`` is abandoned too, the run from the goal
-        (``projected``, see ``GaussNewtonSettings.newton_restoration``) comes third.
+        (``projected``, see :data:`tocopt.solver.steps.newton.NEWTON_RESTORATION`) comes third.
         ``()``: never restart.
     workers : int
         How many of the starts run at once, each in a forked process of its own
@@ -416,28 +324,14 @@ class SolverSettings:
         this process.
     abandon_after : int
         A start whose fixed-step final state is, after this many iterations of its first
-        penalty stage, still farther from the goal than ``gauss_newton.newton_reach``
-        times the tolerance in some state is abandoned when there is another start to
+        penalty stage, still farther from the goal than 100 times the tolerance
+        (:data:`tocopt.solver.steps.newton.NEWTON_REACH`) in some state is abandoned when there is another start to
         try (a later one of ``starts`` or of ``restarts``). If no start converges, the
         abandoned one with the smallest J goes on where it stopped, to the iteration
         limit (a start that was slow but on its way still converges, at the cost of the
-        restarts' iterations); see also ``resume_below``. Default 100; 0: never abandon.
-    second_opinion : int
-        A single first start that converged within this many iterations is followed by
-        the first of ``restarts`` (the ``bang-bang`` start) with an iteration limit of
-        three times this, the better converged result kept
-        (:func:`tocopt.solver.stopping.second_opinion_due`): a quick solve is cheap to
-        check from another start, and on bang-bang problems the start decides which local
-        optimum is found. No second opinion where there are no restarts (path
-        constraints, the paper preset). Default 0: never.
-    resume_below : float
-        An abandoned start also goes on where it stopped, to the iteration limit, when
-        another start converged, if the abandoned iterate's t_f was more than this
-        (relative, in [0, 1)) under the best converged t_f
-        (:func:`tocopt.solver.stopping.resume_choice`): a start is abandoned for being
-        slow, and a restart that converged well above where it stood may have found a
-        worse optimum. The better converged result is kept. Default 0.01; 0: an
-        abandoned start is resumed only when no start converged.
+        restarts' iterations); it also goes on when a start converged more than 1 % above
+        where it stood (:func:`tocopt.multistart.policy.resume_choice`). Default 100; 0:
+        never abandon.
     """
 
     method: Literal["switching", "cg", "gn"] = "switching"
@@ -461,8 +355,6 @@ class SolverSettings:
     restarts: tuple = ("bang-bang", "projected")
     workers: int = 1
     abandon_after: int = 100
-    second_opinion: int = 0
-    resume_below: float = 0.01
 
     def __getstate__(self) -> dict:
         """The fields, the callback included if the standard pickler can take it.
@@ -561,41 +453,14 @@ class SolverSettings:
             raise InputError("penalty.growth_max must be >= penalty.growth_min (>= 1)")
         gn = self.gauss_newton
         bounded_number(gn.eps, "gauss_newton.eps")
-        bounded_number(gn.qp_eps_abs, "gauss_newton.qp_eps_abs")
-        whole_number(gn.qp_max_iter, "gauss_newton.qp_max_iter", 1)
         QPSolver.parse(gn.qp_solver, "gauss_newton.qp_solver")
-        bounded_number(gn.ip_tol, "gauss_newton.ip_tol")
-        whole_number(gn.ip_max_iter, "gauss_newton.ip_max_iter", 1)
         bt = self.blas_threads
         if bt is not None and (isinstance(bt, (bool, np.bool_))
                                or not isinstance(bt, (int, np.integer)) or bt < 1):
             raise InputError(f"blas_threads must be a whole number >= 1 or None, got {bt!r}")
-        if not isinstance(gn.second_order_correction, (bool, np.bool_)):
-            raise InputError("gauss_newton.second_order_correction must be True or False, "
-                             f"got {gn.second_order_correction!r}")
         whole_number(gn.newton_wait, "gauss_newton.newton_wait", 0)
-        whole_number(gn.newton_reuse, "gauss_newton.newton_reuse", 0)
-        whole_number(gn.newton_box_retries, "gauss_newton.newton_box_retries", 0)
-        whole_number(gn.newton_restoration, "gauss_newton.newton_restoration", 0)
-        bounded_number(gn.newton_reach, "gauss_newton.newton_reach")
-        if gn.newton_far_after is not None:
-            whole_number(gn.newton_far_after, "gauss_newton.newton_far_after", 1)
-        if not isinstance(gn.newton_correction, (bool, np.bool_)):
-            raise InputError("gauss_newton.newton_correction must be True or False, "
-                             f"got {gn.newton_correction!r}")
-        for cut in ("newton_cut", "newton_cut_constrained"):
-            value = getattr(gn, cut)
-            if not (0 < bounded_number(value, f"gauss_newton.{cut}") <= 1):
-                raise InputError(f"gauss_newton.{cut} must lie in (0, 1], got {value!r}")
-        if gn.newton_release is not None:
-            bounded_number(gn.newton_release, "gauss_newton.newton_release", strict=False)
-        if not (0 < bounded_number(gn.newton_share, "gauss_newton.newton_share") < 0.5):
-            raise InputError(
-                f"gauss_newton.newton_share must lie in (0, 0.5), got {gn.newton_share!r}")
-        if not (0 < bounded_number(gn.reduced_share, "gauss_newton.reduced_share") < 0.5):
-            raise InputError(
-                f"gauss_newton.reduced_share must lie in (0, 0.5), got {gn.reduced_share!r}"
-            )
+        if not (0 < bounded_number(gn.newton_cut, "gauss_newton.newton_cut") <= 1):
+            raise InputError(f"gauss_newton.newton_cut must lie in (0, 1], got {gn.newton_cut!r}")
         bounded_number(self.trust_region.du_fraction, "trust_region.du_fraction")
         bounded_number(self.trust_region.ddt_max, "trust_region.ddt_max")
         sw = self.switching
@@ -603,20 +468,15 @@ class SolverSettings:
         bounded_number(sw.tol, "switching.tol")
         bounded_number(sw.ftol, "switching.ftol", strict=False)
         bounded_number(sw.stationarity_tol, "switching.stationarity_tol")
-        bounded_number(sw.stationarity_eps, "switching.stationarity_eps")
         st = self.stopping
         if not isinstance(st, StoppingSettings):
             raise InputError("stopping must be a tocopt.StoppingSettings")
         whole_number(st.max_refinements, "stopping.max_refinements", 0)
-        bounded_number(st.refine_gap, "stopping.refine_gap")
-        if not (0 <= bounded_number(st.dt_max_rtol, "stopping.dt_max_rtol", strict=False) < 1):
-            raise InputError(f"stopping.dt_max_rtol must lie in [0, 1), got {st.dt_max_rtol!r}")
         bounded_number(st.check_rtol, "stopping.check_rtol")
         bounded_number(st.check_atol, "stopping.check_atol")
         whole_number(sw.stall_window, "switching.stall_window", 0)
         if not isinstance(sw.skip_repeats, (bool, np.bool_)):
             raise InputError(f"switching.skip_repeats must be True or False, got {sw.skip_repeats!r}")
-        bounded_number(sw.stall_rtol, "switching.stall_rtol", strict=False)
         whole_number(self.max_iterations, "max_iterations", 1)
         if self.callback is not None and not callable(self.callback):
             raise InputError(f"callback must be callable (called with each IterationRecord), got {self.callback!r}")
@@ -625,11 +485,6 @@ class SolverSettings:
         check_spec(self.starts)
         whole_number(self.abandon_after, "abandon_after", 0)
         whole_number(self.workers, "workers", 1)
-        whole_number(self.second_opinion, "second_opinion", 0)
-        if not 0.0 <= bounded_number(self.resume_below, "resume_below", strict=False) < 1.0:
-            raise InputError(f"resume_below must be in [0, 1) (0: an abandoned start is "
-                             f"resumed only when no start converged), got "
-                             f"{self.resume_below!r}")
         if isinstance(self.restarts, str) or not isinstance(self.restarts, (tuple, list)):
             raise InputError(f"restarts must be a tuple of start names (() for none), got "
                              f"{self.restarts!r}")

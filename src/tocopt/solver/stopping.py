@@ -43,7 +43,25 @@ __all__ = [
     "interrupted",
     "not_verified",
     "stage_stalled",
+    "STALL_RTOL",
+    "STATIONARITY_EPS",
+    "DT_MAX_RTOL",
+    "REFINE_GAP",
 ]
+
+#: A stage whose goal is met ends once J fell by at most this share of ``max(1, |J|)`` over
+#: the last ``SwitchingSettings.stall_window`` iterations (:func:`stage_stalled`).
+STALL_RTOL = 1e-5
+#: The optimality QP (``SwitchingSettings.stationarity_tol``) uses an eps of at least this:
+#: any eps > 0 gives a descent step wherever one exists, and a large one keeps the QP well
+#: conditioned at the largest weights (the paper's eps).
+STATIONARITY_EPS = 1e-3
+#: dt counts as at its upper bound within this relative distance (the clip into the
+#: bounds leaves it within rounding of dt_max).
+DT_MAX_RTOL = 1e-9
+#: Halve the substep when the fixed-step final state meets the tolerance but differs from
+#: the DOP853 one by more than this share of it (:func:`integration_gap`).
+REFINE_GAP = 0.5
 
 #: measurement: ``x_N - x_f`` of the DOP853 re-simulation, shape (n,)
 RESIMULATED_RESIDUAL = "resimulated_residual"
@@ -109,7 +127,7 @@ class StageState:
     horizon : float
         ``N dt`` [s].
     at_dt_max : bool
-        dt is at its upper bound (within ``StoppingSettings.dt_max_rtol``).
+        dt is at its upper bound (within :data:`DT_MAX_RTOL`).
     weight : float
         Largest penalty weight in force.
     weight_limit : float
@@ -120,7 +138,7 @@ class StageState:
         How many are allowed (``StoppingSettings.max_refinements``).
     refine_gap : float
         Refine when the fixed-step and DOP853 final states differ by more than this share
-        of the tolerance (``StoppingSettings.refine_gap``).
+        of the tolerance (default :data:`REFINE_GAP`).
     stationarity_tol : float
         ``SwitchingSettings.stationarity_tol``.
     method : str
@@ -147,7 +165,7 @@ class StageState:
     weight_limit: float
     refinements: int = 0
     max_refinements: int = 3
-    refine_gap: float = 0.5
+    refine_gap: float = REFINE_GAP
     stationarity_tol: float = 1e-5
     method: str = "switching"
     max_iterations: int = 500
@@ -369,7 +387,7 @@ def abandoned(iteration: int, residual: np.ndarray, reach: np.ndarray) -> Decisi
         Status.STALLED,
         f"abandoned after {iteration} iterations: state {i} of the final state is still "
         f"{abs(float(residual[i])):.3g} from the goal (more than {float(reach[i]):.3g}, "
-        f"newton_reach times its tolerance)",
+        f"100 times its tolerance)",
     )
 
 

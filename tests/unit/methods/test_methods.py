@@ -405,37 +405,3 @@ def test_gauss_newton_backtracking_start_does_not_change_the_answer(example):
     assert a.t_final == pytest.approx(b.t_final, rel=1e-6)
 
 
-def test_second_order_correction_pulls_the_final_state_back_to_the_model():
-    """Along a Gauss-Newton direction x_N bends away from its prediction ``r + alpha S d``
-    by O(alpha^2); the corrected point, re-simulated by its own rollout, is off it by an
-    order of magnitude less (O(alpha^3)), with dt unchanged and the controls in bounds."""
-    from tocopt.solver.steps.gauss_newton import GaussNewtonQP, second_order_correction
-
-    problem = example_problem("2dof")
-    early = tocopt.solve(problem, tocopt.SolverSettings(max_iterations=8))
-    U, dt = early.controls, early.dt
-    lin = problem.linearize(U, dt)
-    S = lin.final_state_jacobian()
-    p = np.concatenate((U.ravel(), [dt]))
-    lo = np.concatenate((np.tile(problem.u_lower, problem.N), [problem.dt_bounds[0]]))
-    hi = np.concatenate((np.tile(problem.u_upper, problem.N), [problem.dt_bounds[1]]))
-    r = lin.final_state - np.asarray(problem.xf)
-    box = np.concatenate((np.tile(0.5 * problem.u_upper, problem.N), [0.5]))
-    qp = GaussNewtonQP(p.size, problem.n, GaussNewtonSettings())
-    d = qp.step(S, r, np.full(problem.n, 1e4), problem.N, np.maximum(lo - p, -box),
-                np.minimum(hi - p, box))
-    gaps = []
-    for alpha in (0.05, 0.02):
-        trial = np.clip(p + alpha * d, lo, hi)
-        model = r + S @ (trial - p)
-        r_trial = problem.rollout(trial[:-1].reshape(U.shape), trial[-1])[-1] - problem.xf
-        pc = second_order_correction(S, r, trial - p, 1.0, r_trial, trial, lo, hi, box[:-1])
-        assert pc is not None and pc[-1] == trial[-1]
-        assert np.all(pc >= lo) and np.all(pc <= hi)
-        r_corr = problem.rollout(pc[:-1].reshape(U.shape), pc[-1])[-1] - problem.xf
-        before, after = np.abs(r_trial - model).max(), np.abs(r_corr - model).max()
-        assert before > 1e-4  # long enough to bend x_N
-        assert after < 0.15 * before
-        gaps.append((before, after))
-    # quadratic before, cubic after: the share left falls as alpha does
-    assert gaps[1][1] / gaps[1][0] < gaps[0][1] / gaps[0][0]

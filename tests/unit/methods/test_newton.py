@@ -256,7 +256,7 @@ def test_the_cut_sees_the_alternating_alphas_of_an_expanding_line_search():
     alternating = [0.1, 0.2, 0.056, 0.111]
     assert newton_due(alternating, 2, 2, newton_cut(gn, constrained=False), near, reach)
     assert not newton_due(alternating, 2, 2, 0.1, near, reach)
-    assert newton_cut(gn, constrained=True) == gn.newton_cut_constrained == 0.1
+    assert newton_cut(gn, constrained=True) == 0.1
     assert newton_cut(gn, constrained=False) == gn.newton_cut == 0.3
     # far from the goal it still waits
     assert not newton_due(alternating, 2, 2, 0.3, np.full(4, 0.5), reach)

@@ -142,17 +142,6 @@ def test_a_start_is_abandoned_only_far_from_the_goal_at_its_iteration():
     assert "abandoned after 100 iterations" in d.message and "0.02" in d.message
 
 
-def test_a_second_opinion_follows_a_quick_converged_first_start():
-    from tocopt.multistart.policy import second_opinion_budget, second_opinion_due
-
-    assert second_opinion_due(Status.CONVERGED, 30, 30)
-    assert not second_opinion_due(Status.CONVERGED, 31, 30)       # not quick
-    assert not second_opinion_due(Status.STALLED, 10, 30)         # not converged
-    assert not second_opinion_due(Status.MAX_ITERATIONS, 10, 30)
-    assert not second_opinion_due(Status.CONVERGED, 5, 0)         # off
-    assert second_opinion_budget(30) == 90
-
-
 def test_which_abandoned_start_is_resumed():
     from tocopt.multistart.policy import resume_choice
 

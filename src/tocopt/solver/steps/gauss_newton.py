@@ -50,6 +50,20 @@ _FREE = 1e20  # proxsuite's "no bound" for the lifted variables y
 #: proxsuite for the whole QP: the solver's smallest decision threshold
 #: (``SwitchingSettings.ftol``, a predicted decrease of 1e-8 |J|).
 _ACCEPT = 1e-8
+#: proxsuite's absolute accuracy: well below the interior point's certificate.
+QP_EPS_ABS = 1e-9
+#: proxsuite's iteration limit.
+QP_MAX_ITER = 500
+#: The interior point's answer is taken when its certificate bounds the gap to the optimal
+#: QP value by ``IP_TOL * max(1, |J|)``: a tenth of ``SwitchingSettings.ftol``, the
+#: smallest predicted decrease the solver acts on.
+IP_TOL = 1e-9
+#: Interior-point iteration cap: Mehrotra's method needs 15-25 here; beyond that it has
+#: stalled and proxsuite takes over.
+IP_MAX_ITER = 60
+#: Where the interior point stalls, variables within this share of their box width of a
+#: bound are fixed there and proxsuite solves for the rest (see ``_reduced_step``).
+REDUCED_SHARE = 1e-3
 
 
 def _aligned(shape: tuple[int, ...], align: int = 64) -> np.ndarray:
@@ -117,9 +131,9 @@ class GaussNewtonQP:
         self.nx = nx
         self.settings = settings
         self.qp = proxsuite.proxqp.dense.QP(nvar + nx, nx, 0, True)
-        self.qp.settings.eps_abs = settings.qp_eps_abs
+        self.qp.settings.eps_abs = QP_EPS_ABS
         self.qp.settings.eps_rel = 0.0
-        self.qp.settings.max_iter = settings.qp_max_iter
+        self.qp.settings.max_iter = QP_MAX_ITER
         self.qp.settings.verbose = False
         self._initialised = False
         self.last_status = None
@@ -172,7 +186,7 @@ class GaussNewtonQP:
             Box on dp (bounds and trust region combined); lower <= upper.
         scale : float, optional
             Size of J at the current point; the interior-point result must be within
-            ``GaussNewtonSettings.ip_tol * scale`` of the optimal QP value (default
+            ``IP_TOL * scale`` of the optimal QP value (default
             ``max(1, |r|_Q^2)``).
         rows : QPRows, optional
             Linear rows ``G dp <= h``, ``E dp = e`` (path constraints, terminal
@@ -195,7 +209,7 @@ class GaussNewtonQP:
             scale = max(1.0, float(residual @ (weights * residual)))
         eps = self.settings.eps
         res = solve_box_qp(S, residual, weights, N, eps, lower, upper, scale=scale,
-                           tol=self.settings.ip_tol, max_iter=self.settings.ip_max_iter)
+                           tol=IP_TOL, max_iter=IP_MAX_ITER)
         if res.certified:
             return self._answer(res.x, _IP, res.iterations)
         # Every candidate is judged by the same certificate, and the best one is kept:
@@ -326,9 +340,9 @@ class GaussNewtonQP:
         ub = np.concatenate((upper, np.full(nx, _FREE)))
         try:
             qp = proxsuite.proxqp.dense.QP(nz, nx + ne, k, True)
-            qp.settings.eps_abs = self.settings.qp_eps_abs
+            qp.settings.eps_abs = QP_EPS_ABS
             qp.settings.eps_rel = 0.0
-            qp.settings.max_iter = self.settings.qp_max_iter
+            qp.settings.max_iter = QP_MAX_ITER
             qp.settings.verbose = False
             qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
             qp.init(H, g, A, b, C, np.full(k, -_FREE), h, lb, ub)
@@ -412,13 +426,13 @@ class GaussNewtonQP:
         """proxsuite on the variables the interior point leaves undecided: (dp, its) or None.
 
         Where the interior point stalls, nearly all variables already sit within
-        ``GaussNewtonSettings.reduced_share`` (1e-3) of their box width of a bound (all but
+        ``REDUCED_SHARE`` (1e-3) of their box width of a bound (all but
         11-20 of 401-801 on the MK2 at N = 80-160).
         Fixing those there leaves a dense QP of a few dozen variables, which proxsuite
         solves in a small fraction of the whole one's time; the caller judges the answer
         by the whole QP's certificate. dt stays free (it carries the objective's linear term).
         """
-        near = self.settings.reduced_share * (upper - lower)
+        near = REDUCED_SHARE * (upper - lower)
         at_lo = x - lower <= near
         at_hi = (upper - x <= near) & ~at_lo
         free = ~(at_lo | at_hi)
@@ -441,44 +455,3 @@ class GaussNewtonQP:
         r1 = residual + S @ d
         return float(residual @ (weights * residual) - N * d[-1] - r1 @ (weights * r1))
 
-
-def second_order_correction(S, residual, d, alpha, trial_residual, trial_p, lower, upper,
-                            scale) -> np.ndarray | None:
-    """A point near a rejected Gauss-Newton trial whose final state is pulled back to the
-    model's prediction, or None.
-
-    The trial ``p + alpha d`` ended at ``trial_residual`` where the model predicted
-    ``residual + alpha S d``; the controls strictly inside their bounds move by the
-    min-norm change (in units of ``scale``, the trust box per control) that the same S
-    says removes the difference. dt is left alone, so the step keeps its gain in t_f.
-
-    Parameters
-    ----------
-    S : ndarray, shape (n, N m + 1)
-    residual, trial_residual : ndarray, shape (n,)
-    d : ndarray, shape (N m + 1,)
-    alpha : float
-    trial_p, lower, upper : ndarray, shape (N m + 1,)
-    scale : ndarray, shape (N m,)
-
-    Returns
-    -------
-    ndarray, shape (N m + 1,), inside [lower, upper]; or None (no free control, or a
-    singular system).
-    """
-    dr = trial_residual - (residual + alpha * (S @ d))
-    free = (trial_p > lower) & (trial_p < upper)
-    free[-1] = False
-    if not free.any():
-        return None
-    w = np.square(scale[free[:-1]])
-    Sf = S[:, free]
-    M = (Sf * w) @ Sf.T
-    M[np.diag_indices_from(M)] += 1e-12 * max(np.trace(M), np.finfo(float).tiny)
-    try:
-        y = np.linalg.solve(M, dr)
-    except np.linalg.LinAlgError:
-        return None
-    out = trial_p.copy()
-    out[free] -= w * (Sf.T @ y)
-    return np.clip(out, lower, upper)

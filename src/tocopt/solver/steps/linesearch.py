@@ -64,7 +64,6 @@ def line_search(
     settings: LineSearchSettings,
     min_step: float = 0.0,
     linearize_first: bool | None = None,
-    correct=None,
 ) -> LineSearchResult:
     """Choose alpha along ``d`` from ``start`` (see module docstring).
 
@@ -75,17 +74,13 @@ def line_search(
         as no step for the switching rule, so trying it is wasted work.
     linearize_first : bool or None
         Overrides ``settings.linearize_first`` for this search.
-    correct : callable(alpha, Evaluation) -> ndarray or None, optional
-        Backtracking: where the first trial is rejected, a corrected point near it (a
-        second-order correction) is tried before alpha shrinks; None: no correction.
     """
     if not np.isfinite(alpha_max) or alpha_max <= 0 or not np.any(d):
         return LineSearchResult(0.0, start, 0, False)
     if settings.kind in (LineSearchKind.BACKTRACKING, LineSearchKind.MODEL):
         alpha0 = 1.0 if settings.kind == LineSearchKind.BACKTRACKING else model_alpha(obj, start, d)
         lin_first = settings.linearize_first if linearize_first is None else linearize_first
-        return _backtracking(obj, start, d, min(alpha0, alpha_max), settings, min_step, lin_first,
-                             correct)
+        return _backtracking(obj, start, d, min(alpha0, alpha_max), settings, min_step, lin_first)
     return _grid(obj, start, d, alpha_max, settings)
 
 
@@ -136,7 +131,7 @@ def _grid(obj, start, d, alpha_max, settings) -> LineSearchResult:
     return LineSearchResult(float(best_alpha), best_eval, count, True)
 
 
-def _backtracking(obj, start, d, alpha0, settings, min_step, lin_first, correct=None) -> LineSearchResult:
+def _backtracking(obj, start, d, alpha0, settings, min_step, lin_first) -> LineSearchResult:
     """Shrink alpha until J decreases.
 
     After a failed trial the next alpha minimises the quadratic through J(0), its slope
@@ -155,12 +150,6 @@ def _backtracking(obj, start, d, alpha0, settings, min_step, lin_first, correct=
         e = _trial(obj, start, d, alpha, with_jacobians=lin_first and count == 1)
         if np.isfinite(e.J) and e.J < start.J:
             return LineSearchResult(alpha, e, count, True)
-        if correct is not None and count == 1 and np.all(np.isfinite(e.residual)):
-            pc = correct(alpha, e)
-            if pc is not None:
-                ec = obj.linearize(pc) if lin_first else obj.evaluate(pc)
-                if np.isfinite(ec.J) and ec.J < start.J:
-                    return LineSearchResult(alpha, ec, count, True)
         shrunk = settings.factor * alpha
         if np.isfinite(e.J) and slope < 0:
             curvature = (e.J - start.J - slope * alpha) / alpha**2

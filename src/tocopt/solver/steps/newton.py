@@ -42,7 +42,51 @@ import numpy as np
 __all__ = ["free_variables", "released_variables", "terminal_multipliers",
            "lagrange_multipliers", "lagrangian_hessian", "reweighted_hessian", "newton_step",
            "newton_due", "newton_cut", "newton_correction_residual", "newton_reach_now",
-           "least_norm_correction", "NewtonStep"]
+           "least_norm_correction", "NewtonStep", "NEWTON_CUT_CONSTRAINED", "NEWTON_REACH",
+           "NEWTON_FAR_AFTER", "NEWTON_CORRECTION", "NEWTON_BOX_RETRIES", "NEWTON_RESTORATION",
+           "NEWTON_SHARE", "NEWTON_RELEASE", "NEWTON_REUSE"]
+
+#: ``GaussNewtonSettings.newton_cut`` on a problem with path constraints (joint limits,
+#: clearance): there the Gauss-Newton steps are also cut while the rows' active set
+#: changes, which the Newton step does not mend, and each try costs more.
+NEWTON_CUT_CONSTRAINED = 0.1
+#: Until ``NEWTON_FAR_AFTER`` iterations, the Newton step is tried only once every state's
+#: fixed-step residual is within this many times its tolerance (``PenaltySettings``'
+#: ``tol_position``, ``tol_velocity``): 1e-2 rad and rad/s with the default tolerances.
+#: Further out the step is rarely kept, and a rejected try costs one linearisation per
+#: free variable. Also the distance ``SolverSettings.abandon_after`` judges a start by.
+NEWTON_REACH = 100.0
+#: Once a start has run this many iterations, the Newton step is tried beyond
+#: ``NEWTON_REACH`` as well (:func:`newton_reach_now`): a start still outside the reach by
+#: then is creeping anyway.
+NEWTON_FAR_AFTER = 100
+#: Where the whole Newton step is rejected, its second-order correction
+#: (:func:`newton_correction_residual`: one QP and one rollout) is tried once before the
+#: step is halved: the whole step lands on the linearised goal, but x_N's second-order term
+#: along it misses the goal and the penalty rejects it (the Maratos effect).
+NEWTON_CORRECTION = True
+#: Where the Newton step and its halvings down to 1/32 are all rejected, up to this many
+#: steps of the same QP in a box a quarter of the last tried step's size, each taken whole
+#: if J falls: a smaller box gives another direction where the Lagrangian is flat on the
+#: free set's null space.
+NEWTON_BOX_RETRIES = 3
+#: In a run from a start on the goal (``'projected'``), a rejected Newton trial is first
+#: restored onto the goal by up to this many least-norm Newton steps
+#: (:func:`least_norm_correction`), each cutting the weighted squared residual at least in
+#: half, until every state is within a tenth of its tolerance; the restored point is kept
+#: if its J is below the current one.
+NEWTON_RESTORATION = 8
+#: Variables within this share of their range from a bound stay fixed in the Newton step
+#: (unless released, ``NEWTON_RELEASE``).
+NEWTON_SHARE = 1e-6
+#: A variable at a bound joins the Newton step's free set where the Lagrangian's gradient
+#: there points inside the box by more than ``NEWTON_RELEASE * N`` (N: the objective's
+#: slope in dt): the bound's multiplier has the wrong sign (:func:`released_variables`).
+NEWTON_RELEASE = 1e-6
+#: A Newton step within this many iterations of the last one, on the same free variables
+#: (and rows), re-weights that step's second differences of S (and G) by its own
+#: multipliers instead of differencing again; a step that is not kept clears them.
+NEWTON_REUSE = 10
 
 
 def free_variables(p: np.ndarray, lower: np.ndarray, upper: np.ndarray, share: float) -> np.ndarray:
@@ -239,9 +283,9 @@ def newton_correction_residual(trial_residual: np.ndarray, S: np.ndarray,
 
 def newton_cut(settings, constrained: bool) -> float:
     """The alpha below which a Gauss-Newton step counts as cut for :func:`newton_due`:
-    ``settings.newton_cut``, or ``settings.newton_cut_constrained`` on a problem with path
+    ``settings.newton_cut``, or :data:`NEWTON_CUT_CONSTRAINED` on a problem with path
     constraints (``settings``: a :class:`tocopt.GaussNewtonSettings`)."""
-    return float(settings.newton_cut_constrained if constrained else settings.newton_cut)
+    return float(NEWTON_CUT_CONSTRAINED if constrained else settings.newton_cut)
 
 
 def newton_reach_now(reach: np.ndarray, iteration: int, far_after: int | None) -> np.ndarray:
