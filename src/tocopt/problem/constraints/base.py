@@ -30,6 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scipy.sparse import csr_matrix
+
 from tocopt.model.integration import linearize as _linearize
 from tocopt.model.integration import substep_rollout as _substep_rollout
 
@@ -326,9 +328,17 @@ class ConstraintSet:
                 X_sub = X_lin
         if X_sub is None:
             X_sub = _substep_rollout(problem.workspace().dynamics, np.array(problem.x0), U, dt, S)
-        need = np.zeros(tmax + 1, dtype=bool)
-        need[samples] = True
-        sens = {int(t): use["sens"][int(t)] for t in samples if t <= t0} if k0 else {}
+        # The sensitivities are chained with dt as their first column: dx_t/dp vanishes
+        # on the controls of the intervals after t's, so each substep multiplies only the
+        # leading 1 + (k + 1) m columns (the zeros beyond stay zero). Each needed substep's
+        # sensitivity goes into one array, slot by slot in time order.
+        times = np.unique(samples)
+        slot = np.full(tmax + 1, -1, dtype=np.intp)
+        slot[times] = np.arange(times.size)
+        sens = np.empty((times.size, n, nv))
+        if k0:
+            done = int(np.searchsorted(times, t0, side="right"))
+            sens[:done] = use["sens"][:done]
         P = use["P"][k0].copy() if k0 else np.zeros((n, nv))
         P_bounds = None
         if use is not None and not use:
@@ -337,20 +347,28 @@ class ConstraintSet:
             k = t // S
             if P_bounds is not None and t % S == 0:
                 P_bounds[k] = P
-            P = A[t] @ P
-            P[:, k * m:(k + 1) * m] += B[t]
-            P[:, -1] += c[t]
-            if need[t + 1]:
-                sens[t + 1] = P.copy()
+            w = 1 + (k + 1) * m
+            P[:, :w] = A[t] @ P[:, :w]
+            P[:, 1 + k * m:w] += B[t]
+            P[:, 0] += c[t]
+            if slot[t + 1] >= 0:
+                sens[slot[t + 1]] = P
         if P_bounds is not None:
             P_bounds[N] = P
             use.update(U=np.array(U, copy=True), dt=dt, S=S, samples=samples.copy(), A=A, B=B,
                        c=c, X=X_sub, P=P_bounds, sens=sens)
+        back = np.r_[1:nv, 0]  # the columns back in the order (controls, dt)
         G = np.empty((samples.size, nv))
         if samples.size:
             Jx = self.state_jacobian(X_sub[samples])  # (k, rows_all, n)
-            for i, (t, r) in enumerate(zip(samples, rows)):
-                G[i] = Jx[i, r] @ sens[int(t)]
+            J = Jx[np.arange(samples.size), rows]  # (k, n)
+            # row i is J_i @ sens[slot of its substep]: one sparse-times-dense product
+            # over all rows instead of a Python loop (680 rows on the Panda move)
+            cols = slot[samples][:, None] * n + np.arange(n)
+            Jsp = csr_matrix((J.ravel(), cols.ravel(), np.arange(0, J.size + 1, n)),
+                             shape=(samples.size, times.size * n))
+            G = (Jsp @ sens.reshape(times.size * n, nv))[:, back]
+        P = P[:, back]
         return G, (P if final else None)
 
     def _none_near(self, cv: ConstraintValues) -> bool:
