@@ -37,8 +37,6 @@ import numpy as np
 from scipy.linalg import cho_factor
 from scipy.linalg.lapack import dpotrs
 
-from tocopt.solver.steps.staircase import StaircaseGram
-
 __all__ = ["BoxQPResult", "solve_box_qp", "certificate", "QPResult", "solve_qp",
            "general_certificate"]
 
@@ -456,9 +454,6 @@ def _solve_qp(
     B0 = np.vstack((np.sqrt(two_w)[:, None] * Sf, Gf))
     n_s = Sf.shape[0]
     STS = Sf.T @ (two_w[:, None] * Sf)  # constant over the iterations
-    # the rows' weighted Gram matrix, formed anew at every iteration, skips the zeros of
-    # their staircase (a row sampled in interval k does not depend on later controls)
-    gram = StaircaseGram(Gf, max_groups=8) if k else None
 
     def gradient(x):
         return _gradient(Sf, r, two_w, g, eps, x)
@@ -506,7 +501,8 @@ def _solve_qp(
         # against the full operator below recover them, and the certificate judges the
         # answer either way. Only where the factor fails (the rows' z / s beyond ~1e9 in
         # the last iterations) does the SVD take over.
-        M = STS + gram.weighted(w3) if k else STS.copy()
+        Gw = np.sqrt(w3)[:, None] * Gf
+        M = STS + Gw.T @ Gw
         M *= np.outer(Dh, Dh)
         M.flat[:: x.size + 1] += 1.0
         chol = None
