@@ -21,12 +21,10 @@ import json
 import os
 import subprocess
 import sys
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+from revisions import checked_out  # benchmarks/ is sys.path[0] when run as a script
 
 CHILD = r"""
 import json, sys, time
@@ -61,29 +59,18 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=3, help="timed solves per move and revision")
     ap.add_argument("--moves", nargs="+", default=["ur5", "panda"], choices=["ur5", "panda"])
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory(prefix="tocopt-limits-revisions-") as tmp:
-        trees = {}
-        for rev in args.revisions:
-            path = Path(tmp) / rev.replace("/", "_")
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-f",
-                            str(path), rev], check=True, capture_output=True)
-            trees[rev] = path
-        try:
-            results = {(move, rev): [] for move in args.moves for rev in args.revisions}
-            for r in range(args.rounds):
-                for move in args.moves:
-                    for rev, path in trees.items():
-                        env = dict(os.environ, PYTHONPATH=str(path / "src"))
-                        out = subprocess.run([sys.executable, "-c", CHILD, move], env=env,
-                                             check=True, capture_output=True, text=True)
-                        res = json.loads(out.stdout.strip().splitlines()[-1])
-                        results[(move, rev)].append(res)
-                        print(f"  round {r + 1} {move:5s} {rev:10s} CPU {res['cpu']:7.3f} s  "
-                              f"wall {res['wall']:7.3f} s  t_f {res['t_f']:.9f}", flush=True)
-        finally:
-            for path in trees.values():
-                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
-                                str(path)], capture_output=True)
+    with checked_out(args.revisions, prefix="tocopt-limits-revisions-") as trees:
+        results = {(move, rev): [] for move in args.moves for rev in args.revisions}
+        for r in range(args.rounds):
+            for move in args.moves:
+                for rev, path in trees.items():
+                    env = dict(os.environ, PYTHONPATH=str(path / "src"))
+                    out = subprocess.run([sys.executable, "-c", CHILD, move], env=env,
+                                         check=True, capture_output=True, text=True)
+                    res = json.loads(out.stdout.strip().splitlines()[-1])
+                    results[(move, rev)].append(res)
+                    print(f"  round {r + 1} {move:5s} {rev:10s} CPU {res['cpu']:7.3f} s  "
+                          f"wall {res['wall']:7.3f} s  t_f {res['t_f']:.9f}", flush=True)
     print(f"\n## Constrained moves by revision, {args.rounds} alternated rounds (medians)")
     for move in args.moves:
         print(f"{move}:")

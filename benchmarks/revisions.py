@@ -12,6 +12,7 @@ Run: ``python benchmarks/revisions.py REV [REV ...] [--rounds 5]``, e.g.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import subprocess
@@ -46,32 +47,40 @@ def _mk2_urdf(tree: Path) -> Path:
     return packaged if packaged.is_file() else tree / "robots" / "mk2.urdf"
 
 
+@contextlib.contextmanager
+def checked_out(revisions, prefix="tocopt-revisions-"):
+    """Each revision in a temporary detached git worktree: yields {revision: path}, and
+    removes the worktrees afterwards."""
+    with tempfile.TemporaryDirectory(prefix=prefix) as tmp:
+        trees = {}
+        try:
+            for rev in revisions:
+                path = Path(tmp) / rev.replace("/", "_")
+                subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-f",
+                                str(path), rev], check=True, capture_output=True)
+                trees[rev] = path
+            yield trees
+        finally:
+            for path in trees.values():
+                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
+                                str(path)], capture_output=True)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("revisions", nargs="+", help="git revisions (hashes, tags, HEAD)")
     ap.add_argument("--rounds", type=int, default=5, help="timed solves per revision")
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory(prefix="tocopt-revisions-") as tmp:
-        trees = {}
-        for rev in args.revisions:
-            path = Path(tmp) / rev.replace("/", "_")
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-f",
-                            str(path), rev], check=True, capture_output=True)
-            trees[rev] = path
-        try:
-            results = {rev: [] for rev in args.revisions}
-            for _ in range(args.rounds):
-                for rev, path in trees.items():
-                    env = dict(os.environ, PYTHONPATH=str(path / "src"))
-                    out = subprocess.run(
-                        [sys.executable, "-c", CHILD, str(_mk2_urdf(path))],
-                        env=env, check=True, capture_output=True, text=True,
-                    )
-                    results[rev].append(json.loads(out.stdout.strip().splitlines()[-1]))
-        finally:
-            for path in trees.values():
-                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
-                                str(path)], capture_output=True)
+    with checked_out(args.revisions) as trees:
+        results = {rev: [] for rev in args.revisions}
+        for _ in range(args.rounds):
+            for rev, path in trees.items():
+                env = dict(os.environ, PYTHONPATH=str(path / "src"))
+                out = subprocess.run(
+                    [sys.executable, "-c", CHILD, str(_mk2_urdf(path))],
+                    env=env, check=True, capture_output=True, text=True,
+                )
+                results[rev].append(json.loads(out.stdout.strip().splitlines()[-1]))
     print(f"## MK2 default solve (N = 20) by revision, {args.rounds} alternated rounds")
     print(f"{'revision':12s} {'wall [s]':>22s} {'process CPU [s]':>22s} {'t_f [s]':>10s} "
           f"{'iters':>6s}  status")
