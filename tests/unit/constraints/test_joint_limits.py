@@ -189,3 +189,22 @@ def test_integration_linearize_keeps_the_substeps_for_a_robot(ur5):
     assert keep["G"].shape == (3 * S, 12 + 6 + 1, 12 + 6 + 1)  # (x, u, dt)
     X2, A2, B2, c2 = integration.linearize(dyn, np.array(problem.x0), U, 0.03, S)
     assert all(np.array_equal(a, b) for a, b in ((X, X2), (A, A2), (B, B2), (c, c2)))
+
+
+def test_rows_in_any_order_and_repeated_are_the_same_rows(ur5):
+    """sample_jacobians on (substep, row) samples shuffled, repeated and with several rows
+    at one substep gives, row by row, the rows of the whole working set (which the test
+    above checks against central differences), and dx_N/dp the problem's own."""
+    problem = tocopt.TimeOptimalProblem(ur5, UR5_Q0, UR5_QF, N=5)
+    cs = ConstraintSet(problem.constraints())
+    rng = np.random.default_rng(11)
+    U = rng.uniform(-0.6, 0.6, (5, 6)) * problem.u_upper
+    dt = 0.029
+    cv = cs.evaluate(problem, U, dt)
+    cl = cs.linearize(problem, U, dt, cv, all_rows=True)
+    pick = rng.choice(cl.rows.size, size=60, replace=True)
+    G, P = cs.sample_jacobians(problem, U, dt, cv.S, cl.samples[pick], cl.rows[pick],
+                               final=True)
+    assert np.allclose(G, cl.G[pick], rtol=1e-12, atol=1e-12 * np.abs(cl.G).max())
+    S_ref = problem.final_state_jacobian(U, dt)[1]
+    assert np.allclose(P, S_ref, rtol=1e-9, atol=1e-9 * np.abs(S_ref).max())
