@@ -66,6 +66,23 @@ def checked_out(revisions, prefix="tocopt-revisions-"):
                                 str(path)], capture_output=True)
 
 
+def module_at(rev: str, relpath: str, tmp: Path, name: str):
+    """The module ``relpath`` (a path in the repository) as it is at git revision ``rev``,
+    loaded from its source under the module name ``name`` (its own imports resolve to
+    the running checkout's tocopt)."""
+    import importlib.util
+
+    src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{relpath}"],
+                         check=True, capture_output=True, text=True).stdout
+    path = Path(tmp) / f"{name}.py"
+    path.write_text(src)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("revisions", nargs="+", help="git revisions (hashes, tags, HEAD)")
