@@ -50,6 +50,7 @@ __all__ = [
     "resimulate",
     "MAX_SUBSTEPS",
     "HARD_MAX_SUBSTEPS",
+    "SCHEMES",
 ]
 
 MAX_SUBSTEPS = 10_000
@@ -61,6 +62,10 @@ a rollout costs minutes: the problem is refused, naming the stiff joint."""
 HARD_MAX_SUBSTEPS = 8 * MAX_SUBSTEPS
 """Substeps per interval that any integrator setting may give at ``dt_max``: the cap with
 room for the solver's three halvings of the substep."""
+
+
+SCHEMES = ("rk4", "etdrk4")
+"""The integration schemes of :class:`Integrator`."""
 
 
 @dataclass(frozen=True)
@@ -84,12 +89,19 @@ class Integrator:
         At least this many substeps per interval.
     substeps_fixed : int or None
         If set, exactly this many substeps per interval, whatever dt (overrides the rest).
+    scheme : {'rk4', 'etdrk4'}
+        ``'rk4'``: classical RK4, whose substep resolves the fastest friction rate.
+        ``'etdrk4'`` (robots only): exponential RK4 with the friction operator
+        ``-M(q_ref)^{-1} K`` frozen at the midpoint of the start and goal configurations
+        and integrated exactly (:mod:`tocopt.model.exponential`); ``lambda`` is then the
+        rate of what the frozen operator leaves out, ``(M(q)^{-1} - M(q_ref)^{-1}) K``.
     """
 
     step_rate: float = 0.5
     max_substep: float = 0.002
     min_substeps: int = 2
     substeps_fixed: int | None = None
+    scheme: str = "rk4"
 
     def __post_init__(self) -> None:
         # checked here so that a result file's settings are refused before any work
@@ -111,6 +123,9 @@ class Integrator:
                     f"Integrator.{name} must be between 1 and {HARD_MAX_SUBSTEPS} substeps per "
                     f"interval, got {value!r}"
                 )
+
+        if self.scheme not in SCHEMES:
+            raise InputError(f"Integrator.scheme must be one of {', '.join(SCHEMES)}, got {self.scheme!r}")
 
     def substep_bound(self, stiffness: float) -> float:
         """The longest substep [s] for a system of the given stiffness [1/s]."""

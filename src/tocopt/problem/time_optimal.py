@@ -37,6 +37,7 @@ from tocopt.model.integration import (
 from tocopt.io.json_values import plain
 from tocopt.machine_memory import available_memory
 from tocopt.model.catalog import example_srdf
+from tocopt.model.exponential import ExponentialRobotDynamics, residual_rate
 
 
 # The interval widths accepted [s]: the torque scale divides by dt_min^2, which under-
@@ -162,7 +163,10 @@ class Workspace:
     """Scratch memory for one thread: the dynamics evaluator (Pinocchio ``Data``)."""
 
     def __init__(self, problem: "TimeOptimalProblem") -> None:
-        self.dynamics: Dynamics = problem.system.dynamics()
+        if problem.integrator.scheme == "etdrk4":
+            self.dynamics: Dynamics = ExponentialRobotDynamics(problem.system, problem.friction_reference)
+        else:
+            self.dynamics = problem.system.dynamics()
 
 
 @dataclass(frozen=True, eq=False)
@@ -294,6 +298,9 @@ class TimeOptimalProblem:
         set_("jacobians", JacobianMethod.parse(self.jacobians, "jacobians").value)
         if not isinstance(self.integrator, Integrator):
             raise InputError("integrator must be a tocopt.Integrator")
+        if self.integrator.scheme == "etdrk4" and not is_robot:
+            raise InputError("Integrator(scheme='etdrk4') integrates a robot's viscous friction "
+                             "exactly and needs a tocopt.Robot; use scheme='rk4' for an ODESystem")
 
         if is_robot:
             names = system.joint_names
@@ -355,6 +362,8 @@ class TimeOptimalProblem:
             self._check_speed_reach(system, x0[:m], xf[:m])
         set_("_clearance", self._clearance_kind(system, is_robot, x0[:m], xf[:m]))
 
+        if self.integrator.scheme == "etdrk4":  # where its friction operator is frozen
+            set_("friction_reference", frozen(0.5 * (x0[:m] + xf[:m])))
         # Stiffness: the fastest friction time constant over the start, the goal and the
         # straight line between them (for arms it barely depends on q: the distal links
         # set it).
@@ -366,6 +375,12 @@ class TimeOptimalProblem:
         else:
             stiff = dyn.stiffness(np.stack((x0, xf)))
         set_("stiffness", float(stiff))
+        # what the substep resolves: all of the stiffness for RK4; for the exponential
+        # scheme only the friction that its operator, frozen at the midpoint, leaves out
+        integration_stiffness = float(stiff)
+        if self.integrator.scheme == "etdrk4":
+            integration_stiffness = residual_rate(system, line, self.friction_reference)
+        set_("integration_stiffness", integration_stiffness)
         self._check_cost(names)
 
     # Bytes per (substep x nz^2) entry of the linearisation's arrays: the stage Jacobians
@@ -376,7 +391,7 @@ class TimeOptimalProblem:
         """Refuse, before any work, a problem whose integration cannot finish or whose
         linearisation cannot fit in memory (and warn when it will need a lot)."""
         dt_max = self.dt_bounds[1]
-        needed = int(math.ceil(dt_max * self.stiffness / Integrator().step_rate))
+        needed = int(math.ceil(dt_max * self.integration_stiffness / Integrator().step_rate))
         if needed > MAX_SUBSTEPS:
             raise InputError(self._stiff_message(needed, names))
         if needed > MAX_SUBSTEPS // 8:
@@ -698,7 +713,7 @@ class TimeOptimalProblem:
 
     def substeps(self, dt: float) -> int:
         """RK4 substeps per interval at interval width dt."""
-        return self.integrator.substeps(dt, self.stiffness)
+        return self.integrator.substeps(dt, self.integration_stiffness)
 
     # ------------------------------------------------------------------ checks
     def check_controls(self, controls, dt) -> tuple[np.ndarray, float]:
