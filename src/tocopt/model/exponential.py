@@ -4,10 +4,10 @@ The viscous term of a robot's dynamics, ``-M(q)^{-1} K v``, is linear in v and s
 light distal links (the MK2 wrist decays at about 714/s): classical RK4 has to resolve it
 with its substeps. This scheme splits the right-hand side as
 
-    f(x, u) = L x + N(x, u),   L = [[0, 0], [0, -M(q_ref)^{-1} K]],
+    f(x, u) = L x + N(x, u),   L = [[0, I], [0, -M(q_ref)^{-1} K]],
 
-with the friction operator ``L`` frozen at one reference configuration ``q_ref`` for the
-whole problem, and integrates ``L`` exactly through the matrix functions
+with the linear part ``L`` (the kinematics ``q' = v`` and the friction operator frozen at
+one reference configuration ``q_ref`` for the whole problem) integrated exactly through the matrix functions
 ``phi_j(h L)`` (``phi_0 = exp``, ``phi_{j+1}(z) = (phi_j(z) - 1/j!) / z``). One substep of
 width h (Krogstad 2005; fourth order):
 
@@ -51,11 +51,12 @@ __all__ = [
 
 
 def friction_operator(robot, q_ref: np.ndarray) -> np.ndarray:
-    """The frozen friction operator ``L`` (n, n) of the state ``[q, v]``: zero but for its
-    velocity block ``-M(q_ref)^{-1} K`` [1/s]. ``q_ref`` (m,) [rad]."""
+    """The frozen linear part ``L = [[0, I], [0, -M(q_ref)^{-1} K]]`` (n, n) of the
+    dynamics of the state ``[q, v]`` [1/s]. ``q_ref`` (m,) [rad]."""
     m = robot.nq
     Minv = np.linalg.inv(robot.mass_matrix(q_ref))
     L = np.zeros((2 * m, 2 * m))
+    L[:m, m:] = np.eye(m)
     L[m:, m:] = -Minv * np.asarray(robot.friction, dtype=float)[None, :]
     return L
 
@@ -203,14 +204,13 @@ def _forward(dyn: ExponentialRobotDynamics, x0, U, dt, S, record, derivatives: b
     X_sub[0] = x0
     R = np.empty((T, 5 * n)) if record else None
     D = np.empty((T, 4, m, 3 * m)) if record else None
-    row = np.empty(5 * n)
+    row = np.zeros(5 * n)  # the q rows of N = f - L y stay zero: q' = v is all in L
     row[:n] = x0
     x = row[:n]
     Y = np.empty((4, n))  # stage inputs y_2 .. y_4 in rows 1 .. 3
     ys = [x, Y[1], Y[2], Y[3]]
     qs = [y[:m] for y in ys]
     vs = [y[m:] for y in ys]
-    Nq = [row[(i + 1) * n : (i + 1) * n + m] for i in range(4)]
     Na = [row[(i + 1) * n + m : (i + 2) * n] for i in range(4)]
     heads = [row[: (i + 1) * n] for i in range(4)]
     M = np.empty((4, m, 3 * m))
@@ -223,12 +223,12 @@ def _forward(dyn: ExponentialRobotDynamics, x0, U, dt, S, record, derivatives: b
         ddq, ddq_dq, ddq_dv, Minv = data.ddq, data.ddq_dq, data.ddq_dv, data.Minv
     else:
         aba = pin.aba
-    stages = list(zip(range(4), qs, vs, Nq, Na, Mi))
+    stages = list(zip(range(4), qs, vs, Na, Mi))
     t = 0
     for k in range(N):
         u = U[k]
         for _ in range(S):
-            for i, q, v, nq, na, mi in stages:
+            for i, q, v, na, mi in stages:
                 if i:
                     dot(C[i - 1], heads[i], ys[i])
                 mul(K, v, tmp)
@@ -242,7 +242,6 @@ def _forward(dyn: ExponentialRobotDynamics, x0, U, dt, S, record, derivatives: b
                         mi[2][...] = ddq_dv
                 else:
                     a = aba(model, data, q, v, tau)
-                nq[...] = v
                 sub(a, dot(Lv, v, tmp), na)
             if record:
                 R[t] = row
@@ -287,9 +286,8 @@ def etd_linearize(dyn: ExponentialRobotDynamics, x0, U, dt, S, keep: dict | None
     nz = n + m + 1
     C, dC = dyn.coefficients(dt, S)
     X_sub, R, D = _forward(dyn, x0, U, dt, S, True, True)
-    # stage Jacobians of N = f - L y: [[0, I], [da/dq, da/dv - Minv K - L_v]], [[0], [Minv]]
+    # stage Jacobians of N = f - L y: [[0, 0], [da/dq, da/dv - Minv K - L_v]], [[0], [Minv]]
     J = np.zeros((4, T, n, n))
-    J[:, :, :m, m:] = np.eye(m)
     Dt = D.transpose(1, 0, 2, 3)  # (4, T, m, 3m)
     J[:, :, m:, :m] = Dt[..., m : 2 * m]
     J[:, :, m:, m:] = Dt[..., 2 * m :] - Dt[..., :m] * K[None, None, None, :] - L[m:, m:]
