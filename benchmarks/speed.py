@@ -254,6 +254,51 @@ def _solve_counting_qp(problem, acc):
         gauss_newton.GaussNewtonQP.step = original
 
 
+def exponential(repeat: int) -> None:
+    """The exponential RK4 scheme against RK4 on the MK2: one rollout and linearisation
+    at each scheme's substeps, and the default solve with each, alternated (CPU time)."""
+    rk4 = mk2_problem()
+    etd = rk4.replace(integrator=tocopt.Integrator(scheme="etdrk4"))
+    rng = np.random.default_rng(0)
+    U = rng.uniform(-1, 1, (20, 5)) * rk4.robot.torque_upper
+    dt = 0.023
+    x0 = np.array(rk4.x0)
+    print(f"\n## Exponential RK4 (Integrator(scheme='etdrk4')) against RK4, MK2, N = 20, dt = {dt} s "
+          "(CPU time)")
+    rows = {}
+    for name, problem in (("rk4", rk4), ("etdrk4", etd)):
+        dyn, S = problem.workspace().dynamics, problem.substeps(dt)
+        rows[name] = (S, cpu_timed(lambda: dyn.rollout(x0, U, dt, S), repeat),
+                      cpu_timed(lambda: dyn.linearize(x0, U, dt, S), repeat))
+    for name, (S, ro, lin) in rows.items():
+        print(f"{name:7s} {S:3d} substeps: rollout {fmt(*ro)}, linearisation {fmt(*lin)}")
+    times = {"rk4": [], "etdrk4": []}
+    sols = {}
+    for _ in range(repeat):
+        for name, problem in (("rk4", rk4), ("etdrk4", etd)):
+            t = time.process_time()
+            sols[name] = tocopt.solve(problem)
+            times[name].append(time.process_time() - t)
+    for name, sol in sols.items():
+        e = sol.final_state_error
+        ts = times[name]
+        print(f"{name:7s} solve: CPU {fmt(float(np.median(ts)), min(ts), max(ts), 1, 's')}, t_f = "
+              f"{sol.t_final:.9f} s, DOP853 final-state error: position {e.position:.2e}, velocity "
+              f"{e.velocity:.2e}, integration {e.integration:.2e}")
+    print(f"etdrk4 / rk4 solve CPU (medians): {np.median(times['etdrk4']) / np.median(times['rk4']):.3f}; "
+          f"t_f relative difference {abs(sols['etdrk4'].t_final / sols['rk4'].t_final - 1):.1e}")
+
+
+def cpu_timed(fn, repeat: int) -> tuple[float, float, float]:
+    """(median, min, max) CPU time [s] of ``fn()`` over ``repeat`` calls."""
+    ts = []
+    for _ in range(repeat):
+        t = time.process_time()
+        fn()
+        ts.append(time.process_time() - t)
+    return float(np.median(ts)), float(min(ts)), float(max(ts))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats in the phase timings and the scaling tables")
@@ -262,6 +307,7 @@ def main() -> None:
     rep = 3 if args.quick else 5
     print("machine:", machine())
     phases(rep)
+    exponential(rep)
     solve_mk2(5, args.paper_iterations)  # the headline figure: a median of 5 either way
     scaling(1 if args.quick else 5, [20, 40, 80, 160])
 

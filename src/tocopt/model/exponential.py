@@ -286,23 +286,24 @@ def etd_linearize(dyn: ExponentialRobotDynamics, x0, U, dt, S, keep: dict | None
     nz = n + m + 1
     C, dC = dyn.coefficients(dt, S)
     X_sub, R, D = _forward(dyn, x0, U, dt, S, True, True)
-    # stage Jacobians of N = f - L y: [[0, 0], [da/dq, da/dv - Minv K - L_v]], [[0], [Minv]]
-    J = np.zeros((4, T, n, n))
+    # stage Jacobians of N = f - L y: zero in the q rows (q' = v is all in L); in the v
+    # rows [da/dq, da/dv - Minv K - L_v] and [Minv] for u
     Dt = D.transpose(1, 0, 2, 3)  # (4, T, m, 3m)
-    J[:, :, m:, :m] = Dt[..., m : 2 * m]
-    J[:, :, m:, m:] = Dt[..., 2 * m :] - Dt[..., :m] * K[None, None, None, :] - L[m:, m:]
+    Jv = np.empty((4, T, m, n))
+    Jv[..., :m] = Dt[..., m : 2 * m]
+    Jv[..., m:] = Dt[..., 2 * m :] - Dt[..., :m] * K[None, None, None, :] - L[m:, m:]
     dR = np.zeros((T, 5 * n, nz))
     dR[:, :n, :n] = np.eye(n)
     for i in range(4):
         rows = (i + 1) * n
         if i == 0:
-            dy = dR[:, :n].copy()
+            dy = dR[:, :n]
         else:
             dy = np.matmul(C[i - 1], dR[:, :rows])
             dy[:, :, -1] += R[:, :rows] @ dC[i - 1].T
-        dN = dR[:, rows : rows + n]
-        np.matmul(J[i], dy, out=dN)
-        dN[:, m:, n : n + m] += Dt[i, :, :, :m]
+        dNa = dR[:, rows + m : rows + n]
+        np.matmul(Jv[i], dy, out=dNa)
+        dNa[:, :, n : n + m] += Dt[i, :, :, :m]
     G = np.empty((T, nz, nz))
     G[:, n:] = np.eye(m + 1, nz, n)
     np.matmul(C[3], dR, out=G[:, :n])
