@@ -43,6 +43,7 @@ __all__ = [
     "friction_operator",
     "phi_functions",
     "etd_coefficients",
+    "stage_maps",
     "residual_rate",
     "ExponentialRobotDynamics",
     "etd_rollout",
@@ -139,6 +140,62 @@ def etd_coefficients(L: np.ndarray, dt: float, S: int) -> tuple[list, list]:
     return C, dC
 
 
+def stage_maps(L: np.ndarray, K: np.ndarray, C: list, dC: list):
+    """The substep as linear maps of its row ``r = [u, x, a_1, a_2, a_3, a_4]`` (7m,).
+
+    With ``N_j = f(y_j) - L y_j = [0; a_j - L_v v_j]`` (``a_j`` the acceleration at stage
+    j, ``L_v`` the velocity block of L) every stage input is linear in the row, so
+    stage i's ABA input is ``[tau_i; q_i; v_i] = Z[i] r[: (i + 3) m]`` (3m,), with
+    ``tau_i = u - K v_i``, and the substep's result is ``x+ = X r`` (n,).
+
+    Returns ``(Z, dZ, X, dX)``, ``dZ`` and ``dX`` their derivatives along dt; ``C`` and
+    ``dC`` as :func:`etd_coefficients` returns them, ``K`` (m,) the viscous friction.
+    """
+    n = L.shape[0]
+    m = n // 2
+    width = 7 * m
+    Lv = L[m:, m:]
+    Y1 = np.zeros((n, width))
+    Y1[:, m : 3 * m] = np.eye(n)
+
+    def n_map(Y, dY, j):
+        """N_j and d N_j / d dt as maps of the row, from y_j's (Y, dY)."""
+        Nm = np.zeros((n, width))
+        Nm[m:, (j + 2) * m : (j + 3) * m] = np.eye(m)
+        Nm[m:] -= Lv @ Y[m:]
+        dN = np.zeros((n, width))
+        dN[m:] -= Lv @ dY[m:]
+        return Nm, dN
+
+    Ys, dYs, Ns, dNs = [Y1], [np.zeros((n, width))], [], []
+    for i in range(4):
+        Nm, dN = n_map(Ys[i], dYs[i], i + 1)
+        Ns.append(Nm)
+        dNs.append(dN)
+        # the next stage's input (i < 3) or x+ (i = 3) from the coefficient row C[i]
+        blocks = [Y1] + Ns
+        dblocks = [dYs[0]] + dNs
+        Y = sum(C[i][:, j * n : (j + 1) * n] @ blocks[j] for j in range(i + 2))
+        dY = sum(dC[i][:, j * n : (j + 1) * n] @ blocks[j] + C[i][:, j * n : (j + 1) * n] @ dblocks[j]
+                 for j in range(i + 2))
+        Ys.append(Y)
+        dYs.append(dY)
+    Z, dZ = [], []
+    for i in range(4):
+        cols = (i + 3) * m
+        Zi = np.zeros((3 * m, width))
+        dZi = np.zeros((3 * m, width))
+        Zi[:m, :m] = np.eye(m)
+        Zi[:m] -= K[:, None] * Ys[i][m:]
+        dZi[:m] -= K[:, None] * dYs[i][m:]
+        Zi[m:] = Ys[i]
+        dZi[m:] = dYs[i]
+        # stage i reads only u, x and the accelerations before it
+        Z.append(np.ascontiguousarray(Zi[:, :cols]))
+        dZ.append(np.ascontiguousarray(dZi[:, :cols]))
+    return Z, dZ, Ys[4], dYs[4]
+
+
 class ExponentialRobotDynamics(RobotDynamics):
     """A robot's dynamics integrated with exponential RK4 on its frozen friction operator.
 
@@ -161,14 +218,14 @@ class ExponentialRobotDynamics(RobotDynamics):
         self._coefficients: dict = {}
 
     def coefficients(self, dt: float, S: int):
-        """:func:`etd_coefficients` at (dt, S), cached: a solve meets few distinct dt at a
-        time (the line search's trials), and each costs two matrix exponentials."""
+        """:func:`stage_maps` at (dt, S), cached: a solve meets few distinct dt at a time
+        (the line search's trials), and each costs two matrix exponentials."""
         key = (float(dt), int(S))
         hit = self._coefficients.get(key)
         if hit is None:
             if len(self._coefficients) > 64:
                 self._coefficients.clear()
-            hit = self._coefficients[key] = etd_coefficients(self.L, dt, S)
+            hit = self._coefficients[key] = stage_maps(self.L, self.K, *etd_coefficients(self.L, dt, S))
         return hit
 
     def rollout(self, x0, U, dt, S):
@@ -185,68 +242,64 @@ def _forward(dyn: ExponentialRobotDynamics, x0, U, dt, S, record, derivatives: b
     """The substeps of every interval: states, and with ``record`` their rows and
     Pinocchio's raw derivatives.
 
-    Returns ``(X_sub (N S + 1, n), R (N S, 5n) or None, D (N S, 4, m, 3m) or None)``:
-    ``R[t] = [x, N_1, N_2, N_3, N_4]`` of substep t and ``D[t, i] = [Minv, ddq_dq, ddq_dv]``
-    of its stage i.
+    Returns ``(X_sub (N S + 1, n), R (N S, 7m) or None, D (N S, 4, m, 3m) or None)``:
+    ``R[t] = [u, x, a_1, .., a_4]`` of substep t (:func:`stage_maps`) and
+    ``D[t, i] = [Minv, ddq_dq, ddq_dv]``, the derivatives of stage i's acceleration with
+    respect to ``(tau, q, v)``.
 
-    Written for its Python overhead (each numpy call costs as much as a small part of
-    ABA): every array the loop touches is bound to a name beforehand and written in
-    place, and a stage's input is one matrix-vector product of its coefficients with the
-    substep's rows so far.
+    Written for its Python overhead (a numpy call costs a tenth of an ABA call at this
+    size): every array the loop touches is bound to a name beforehand and written in
+    place, and a stage is one matrix-vector product for its input, the Pinocchio call and
+    plain copies of its results (which alias ``data`` and are overwritten by the next
+    call).
     """
-    model, data, K, m = dyn.model, dyn.data, dyn.K, dyn.m
+    model, data, m = dyn.model, dyn.data, dyn.m
     n = 2 * m
     N = U.shape[0]
     T = N * S
-    C, _ = dyn.coefficients(dt, S)
-    Lv = np.ascontiguousarray(dyn.L[m:, m:])
+    Z, _, Xmap, _ = dyn.coefficients(dt, S)
     X_sub = np.empty((T + 1, n))
     X_sub[0] = x0
-    R = np.empty((T, 5 * n)) if record else None
+    R = np.empty((T, 7 * m)) if record else None
     D = np.empty((T, 4, m, 3 * m)) if record else None
-    row = np.zeros(5 * n)  # the q rows of N = f - L y stay zero: q' = v is all in L
-    row[:n] = x0
-    x = row[:n]
-    Y = np.empty((4, n))  # stage inputs y_2 .. y_4 in rows 1 .. 3
-    ys = [x, Y[1], Y[2], Y[3]]
-    qs = [y[:m] for y in ys]
-    vs = [y[m:] for y in ys]
-    Na = [row[(i + 1) * n + m : (i + 2) * n] for i in range(4)]
-    heads = [row[: (i + 1) * n] for i in range(4)]
+    r = np.empty(7 * m)
+    r[m : 3 * m] = x0
+    u_row, x = r[:m], r[m : 3 * m]
+    Y = np.empty((4, 3 * m))  # stage i's ABA input [tau_i, q_i, v_i]
     M = np.empty((4, m, 3 * m))
-    Mi = [(M[i, :, :m], M[i, :, m : 2 * m], M[i, :, 2 * m :]) for i in range(4)]
-    tau, tmp, step = np.empty(m), np.empty(m), np.empty(n)
-    mul, sub, dot = np.multiply, np.subtract, np.dot
+    step = np.empty(n)
+    dot = np.dot
+    # per stage: its map and row prefix, its input, where a_i, Minv, ddq_dq, ddq_dv go
+    stages = [(Z[i], r[: (i + 3) * m], Y[i], Y[i, m : 2 * m], Y[i, 2 * m :], Y[i, :m],
+               r[(i + 3) * m : (i + 4) * m], M[i, :, :m], M[i, :, m : 2 * m], M[i, :, 2 * m :])
+              for i in range(4)]
     if derivatives:
         deriv = pin.computeABADerivatives
         # Pinocchio returns views of the Data members that every call overwrites
         ddq, ddq_dq, ddq_dv, Minv = data.ddq, data.ddq_dq, data.ddq_dv, data.Minv
+        record_m = record
     else:
         aba = pin.aba
-    stages = list(zip(range(4), qs, vs, Na, Mi))
+        record_m = False
     t = 0
     for k in range(N):
-        u = U[k]
+        u_row[...] = U[k]
         for _ in range(S):
-            for i, q, v, na, mi in stages:
-                if i:
-                    dot(C[i - 1], heads[i], ys[i])
-                mul(K, v, tmp)
-                sub(u, tmp, tau)
+            for Zi, head, y, q, v, tau, a, mi, dq, dv in stages:
+                dot(Zi, head, y)
                 if derivatives:
                     deriv(model, data, q, v, tau)
-                    a = ddq
-                    if record:
-                        mi[0][...] = Minv
-                        mi[1][...] = ddq_dq
-                        mi[2][...] = ddq_dv
+                    a[...] = ddq
+                    if record_m:
+                        mi[...] = Minv
+                        dq[...] = ddq_dq
+                        dv[...] = ddq_dv
                 else:
-                    a = aba(model, data, q, v, tau)
-                sub(a, dot(Lv, v, tmp), na)
+                    a[...] = aba(model, data, q, v, tau)
             if record:
-                R[t] = row
+                R[t] = r
                 D[t] = M
-            dot(C[3], row, step)
+            dot(Xmap, r, step)
             x[...] = step
             t += 1
             X_sub[t] = step
@@ -270,44 +323,36 @@ def etd_linearize(dyn: ExponentialRobotDynamics, x0, U, dt, S, keep: dict | None
 
     Returns ``(X (N + 1, n), A (N, n, n), B (N, n, m), c (N, n))`` as
     :func:`tocopt.model.integration.linearize`, and fills ``keep`` alike (``"X_sub"``,
-    ``"G"``). The chain rule through the stages runs on all substeps at once: with
-    ``z = (x, u, dt)`` (nz = n + m + 1 columns) and ``R_0 = x``, ``R_i = N_i``,
+    ``"G"``). The chain rule through the stages runs on all substeps at once, on the
+    substep's row ``r = [u, x, a_1, .., a_4]`` (:func:`stage_maps`): with ``z = (x, u,
+    dt)`` (nz = n + m + 1 columns),
 
-        dy_i = sum_j C_ij dR_j + (sum_j dC_ij R_j) e_dt,
-        dN_i = (df/dx(y_i) - L) dy_i + [0, df/du(y_i), 0],
+        d[tau_i; q_i; v_i] = Z_i dr + (dZ_i r) e_dt,   da_i = D_i d[tau_i; q_i; v_i],
+        dx+ = X dr + (dX r) e_dt,
 
-    and the same sum for ``dx+`` with the last row of coefficients.
+    ``D_i = [Minv, ddq_dq, ddq_dv]`` of stage i, one batched product per stage.
     """
     x0 = np.asarray(x0, dtype=float)
-    m, K, L = dyn.m, dyn.K, dyn.L
+    m = dyn.m
     n = 2 * m
     N = U.shape[0]
     T = N * S
     nz = n + m + 1
-    C, dC = dyn.coefficients(dt, S)
+    Z, dZ, Xmap, dXmap = dyn.coefficients(dt, S)
     X_sub, R, D = _forward(dyn, x0, U, dt, S, True, True)
-    # stage Jacobians of N = f - L y: zero in the q rows (q' = v is all in L); in the v
-    # rows [da/dq, da/dv - Minv K - L_v] and [Minv] for u
-    Dt = D.transpose(1, 0, 2, 3)  # (4, T, m, 3m)
-    Jv = np.empty((4, T, m, n))
-    Jv[..., :m] = Dt[..., m : 2 * m]
-    Jv[..., m:] = Dt[..., 2 * m :] - Dt[..., :m] * K[None, None, None, :] - L[m:, m:]
-    dR = np.zeros((T, 5 * n, nz))
-    dR[:, :n, :n] = np.eye(n)
+    dR = np.zeros((T, 7 * m, nz))
+    dR[:, :m, n : n + m] = np.eye(m)  # du / du
+    dR[:, m : 3 * m, :n] = np.eye(n)  # dx / dx
+    dy = np.empty((T, 3 * m, nz))
     for i in range(4):
-        rows = (i + 1) * n
-        if i == 0:
-            dy = dR[:, :n]
-        else:
-            dy = np.matmul(C[i - 1], dR[:, :rows])
-            dy[:, :, -1] += R[:, :rows] @ dC[i - 1].T
-        dNa = dR[:, rows + m : rows + n]
-        np.matmul(Jv[i], dy, out=dNa)
-        dNa[:, :, n : n + m] += Dt[i, :, :, :m]
+        cols = (i + 3) * m
+        np.matmul(Z[i], dR[:, :cols], out=dy)
+        dy[:, :, -1] += R[:, :cols] @ dZ[i].T
+        np.matmul(D[:, i], dy, out=dR[:, cols : cols + m])
     G = np.empty((T, nz, nz))
     G[:, n:] = np.eye(m + 1, nz, n)
-    np.matmul(C[3], dR, out=G[:, :n])
-    G[:, :n, -1] += R @ dC[3].T
+    np.matmul(Xmap, dR, out=G[:, :n])
+    G[:, :n, -1] += R @ dXmap.T
     if keep is not None:
         keep["X_sub"] = X_sub
         keep["G"] = G
