@@ -256,3 +256,20 @@ def test_exponential_scheme_needs_a_robot():
     with pytest.raises(tocopt.InputError, match="needs a tocopt.Robot"):
         tocopt.TimeOptimalProblem.from_states(system, [0.0, 0.0], [1.0, 0.0], 10, (0.01, 0.1),
                                               integrator=Integrator(scheme="etdrk4"))
+
+
+def test_mk2_solve_with_the_exponential_scheme_round_trips(mk2, tmp_path):
+    """A whole solve: its answer checked against DOP853 independently of the solver's own
+    check, the same t_f as the RK4 default's recorded optimum to 1e-6, and the result
+    file read back with the scheme (its rollout reproduces the recorded states)."""
+    problem = etd_problem(mk2, MK2_Q0, MK2_QF, 20)
+    solution = tocopt.solve(problem)
+    assert solution.status.value == "converged"
+    assert problem.substeps(solution.dt) == 12
+    assert solution.t_final == pytest.approx(0.457455761, rel=1e-6)
+    X_ref, _, _ = problem.resimulate(solution.controls, solution.dt)
+    assert np.abs(X_ref[-1] - np.array(problem.xf)).max() < 2e-5
+    assert np.abs(problem.rollout(solution.controls, solution.dt)[-1] - X_ref[-1]).max() < 2e-5
+    loaded = tocopt.load(solution.save(tmp_path / "etd.json"))
+    assert loaded.problem.integrator.scheme == "etdrk4"
+    assert np.array_equal(loaded.controls, solution.controls) and loaded.dt == solution.dt
