@@ -273,3 +273,52 @@ def test_mk2_solve_with_the_exponential_scheme_round_trips(mk2, tmp_path):
     loaded = tocopt.load(solution.save(tmp_path / "etd.json"))
     assert loaded.problem.integrator.scheme == "etdrk4"
     assert np.array_equal(loaded.controls, solution.controls) and loaded.dt == solution.dt
+
+
+def test_kernel_is_the_scheme_written_from_its_formulas(mk2):
+    """The kernel's substep against Krogstad's formulas evaluated directly (dyn.f and the
+    phi functions of scipy's expm, one matrix product at a time)."""
+    from scipy.linalg import expm
+
+    q_ref = 0.5 * (MK2_Q0 + MK2_QF)
+    dyn = ExponentialRobotDynamics(mk2, q_ref)
+    m, n = 5, 10
+    L = np.zeros((n, n))
+    L[:m, m:] = np.eye(m)
+    L[m:, m:] = -np.linalg.solve(mk2.mass_matrix(q_ref), np.diag(mk2.friction))
+    rng = np.random.default_rng(6)
+    x = np.concatenate((rng.uniform(-1, 1, m), rng.uniform(-3, 3, m)))
+    U = rng.uniform(-0.8, 0.8, (2, m)) * mk2.torque_upper
+    dt, S = 0.02, 3
+    h = dt / S
+
+    # phi_j(A) as the top-right block of expm([[A, I, ..], [0, 0, I, ..], ..]) of size
+    # (j + 1) n, one exponential per j (phi_functions takes them from one of size 4n)
+    def phi_chain(A):
+        out = [expm(A)]
+        for j in range(1, 4):
+            Z = np.zeros(((j + 1) * n, (j + 1) * n))
+            Z[:n, :n] = A
+            for i in range(j):
+                Z[i * n:(i + 1) * n, (i + 1) * n:(i + 2) * n] = np.eye(n)
+            out.append(expm(Z)[:n, j * n:])
+        return out
+
+    E, p1, p2, p3 = phi_chain(h * L)
+    Eh, q1, q2, _ = phi_chain(0.5 * h * L)
+    X = [x]
+    for u in U:
+        for _ in range(S):
+            g = lambda y: dyn.f(y, u) - L @ y  # noqa: E731
+            N1 = g(x)
+            y2 = Eh @ x + 0.5 * h * q1 @ N1
+            N2 = g(y2)
+            y3 = Eh @ x + 0.5 * h * q1 @ N1 + h * q2 @ (N2 - N1)
+            N3 = g(y3)
+            y4 = E @ x + h * p1 @ N1 + 2 * h * p2 @ (N3 - N1)
+            N4 = g(y4)
+            x = E @ x + h * ((p1 - 3 * p2 + 4 * p3) @ N1 + 2 * (p2 - 2 * p3) @ (N2 + N3)
+                             + (4 * p3 - p2) @ N4)
+            X.append(x)
+    np.testing.assert_allclose(dyn.substep_rollout(X[0], U, dt, S), np.array(X),
+                               rtol=0, atol=1e-12)

@@ -7,9 +7,9 @@ with its substeps. This scheme splits the right-hand side as
     f(x, u) = L x + N(x, u),   L = [[0, I], [0, -M(q_ref)^{-1} K]],
 
 with the linear part ``L`` (the kinematics ``q' = v`` and the friction operator frozen at
-one reference configuration ``q_ref`` for the whole problem) integrated exactly through the matrix functions
-``phi_j(h L)`` (``phi_0 = exp``, ``phi_{j+1}(z) = (phi_j(z) - 1/j!) / z``). One substep of
-width h (Krogstad 2005; fourth order):
+one reference configuration ``q_ref`` for the whole problem) integrated exactly through
+the matrix functions ``phi_j(h L)`` (``phi_0 = exp``, ``phi_{j+1}(z) = (phi_j(z) - 1/j!)
+/ z``). One substep of width h (Krogstad 2005; fourth order):
 
     y_2 = e^{hL/2} x + h/2 phi_1(hL/2) N_1
     y_3 = e^{hL/2} x + h/2 phi_1(hL/2) N_1 + h phi_2(hL/2) (N_2 - N_1)
@@ -123,6 +123,8 @@ def etd_coefficients(L: np.ndarray, dt: float, S: int) -> tuple[list, list]:
                 deriv += scale * (w * phi[c][j] + h * dphi[c][j])
         return value, deriv
 
+    # the formulas of the module docstring, block by block of [x, N_1, ..]: each block a
+    # list of (scale, power of h, c, j) terms
     zero = []
     rows = [
         [[(1, 0, 0.5, 0)], [(0.5, 1, 0.5, 1)]],
