@@ -263,6 +263,12 @@ class TimeOptimalProblem:
     u_upper_physical: np.ndarray = field(init=False, repr=False)
     stiffness: float = field(init=False, repr=False, metadata={
         _SKIP: "computed from the system and the boundary states"})
+    friction_reference: Any = field(init=False, repr=False, metadata={
+        _SKIP: "the midpoint of q0 and qf (robots), where Integrator(scheme='etdrk4') freezes "
+               "the friction operator"})
+    integration_stiffness: float = field(init=False, repr=False, metadata={
+        _SKIP: "the stiffness the substep resolves, computed from the system and the "
+               "boundary states"})
     _local: threading.local = field(init=False, repr=False, compare=False, metadata={
         _SKIP: "per-thread scratch memory"})
     _clearance: Any = field(init=False, repr=False, compare=False, default=None, metadata={
@@ -362,8 +368,8 @@ class TimeOptimalProblem:
             self._check_speed_reach(system, x0[:m], xf[:m])
         set_("_clearance", self._clearance_kind(system, is_robot, x0[:m], xf[:m]))
 
-        if self.integrator.scheme == "etdrk4":  # where its friction operator is frozen
-            set_("friction_reference", frozen(0.5 * (x0[:m] + xf[:m])))
+        # where Integrator(scheme="etdrk4") freezes the friction operator
+        set_("friction_reference", frozen(0.5 * (x0[:m] + xf[:m])) if is_robot else None)
         # Stiffness: the fastest friction time constant over the start, the goal and the
         # straight line between them (for arms it barely depends on q: the distal links
         # set it).
@@ -712,7 +718,8 @@ class TimeOptimalProblem:
         return ws
 
     def substeps(self, dt: float) -> int:
-        """RK4 substeps per interval at interval width dt."""
+        """Substeps per interval at interval width dt (of RK4, or of the exponential
+        scheme with ``Integrator(scheme="etdrk4")``)."""
         return self.integrator.substeps(dt, self.integration_stiffness)
 
     # ------------------------------------------------------------------ checks
