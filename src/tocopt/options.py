@@ -46,6 +46,9 @@ class SolverMethod(Choice):
     """Conjugate gradients alone."""
     GN = "gn"
     """Gauss-Newton alone."""
+    LIFTED = "lifted"
+    """Lifted (multiple-shooting) SQP with the goal as an equality
+    (:mod:`tocopt.solver.lifted`)."""
 
 
 class LineSearchKind(Choice):

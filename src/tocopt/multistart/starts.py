@@ -41,6 +41,7 @@ __all__ = [
     "GENERATORS",
     "paper_start",
     "interpolated_start",
+    "interpolated_path",
     "bang_bang_start",
     "projected_start",
     "random_start",
@@ -100,6 +101,13 @@ def _cubic_path(problem, T: float, tau: np.ndarray):
     ds = (6 * tau - 6 * tau**2) / T
     dds = (6 - 12 * tau) / T**2
     return q0 + np.outer(s, dq), np.outer(ds, dq), np.outer(dds, dq)
+
+
+def interpolated_path(problem, T: float, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (k, m) [rad] and velocities (k, m) [rad/s] of the interpolated start's
+    cubic rest-to-rest path of duration T [s] at the times ``tau * T`` (tau in [0, 1])."""
+    q, v, _ = _cubic_path(problem, T, np.asarray(tau, dtype=float))
+    return q, v
 
 
 def _violation(problem, U: np.ndarray) -> float:

@@ -28,7 +28,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from tocopt.options import JacobianMethod, LineSearchKind
+from tocopt.options import JacobianMethod, LineSearchKind, SolverMethod
 from tocopt.solver import stopping
 from tocopt.solver.steps.conjugate import conjugate_direction
 from tocopt.solver.steps.continuation import PenaltyContinuation
@@ -43,6 +43,7 @@ from tocopt.solver.steps.newton import (free_variables, lagrange_multipliers, la
                              newton_correction_residual, newton_cut, newton_due,
                              newton_reach_now, newton_step, released_variables,
                              reweighted_hessian, terminal_multipliers)
+from tocopt.solver.lifted.run import LiftedRun, halved_substep
 from tocopt.solver.steps.objective import Evaluation, Objective
 from tocopt.solver.stopping import Action, Decision, StageState
 from tocopt.solver.steps.switching import SwitchingRule
@@ -597,6 +598,9 @@ class SolverRun:
     # ------------------------------------------------------------------ the solve
     def run(self, U0: np.ndarray, dt0: float) -> Solution:
         """Solve from the controls ``U0`` (N, m) [N m] and the interval ``dt0`` [s]."""
+        if SolverMethod.parse(self.settings.method, "method") is SolverMethod.LIFTED:
+            # never abandoned: a lifted run goes to its end
+            return LiftedRun(self.problem, self.settings, start=self.start).run(U0, dt0)
         self.t_start = time.perf_counter()
         self.guess = {"controls": U0.tolist(), "dt": float(dt0)}
         p0 = clip(self.obj.pack(U0, dt0), self.obj.lower, self.obj.upper)
@@ -689,14 +693,7 @@ class SolverRun:
 
     def _refine_integrator(self, current: Evaluation) -> Evaluation:
         """Continue on the same problem with half the RK4 substep."""
-        integ = self.problem.integrator
-        finer = replace(
-            integ,
-            step_rate=integ.step_rate / 2,
-            max_substep=integ.max_substep / 2,
-            substeps_fixed=None if integ.substeps_fixed is None else 2 * integ.substeps_fixed,
-        )
-        self.problem = self.problem.replace(integrator=finer)
+        self.problem = halved_substep(self.problem)
         self.obj = self.obj.for_problem(self.problem)
         self.refinements += 1
         self._checked = None

@@ -360,9 +360,13 @@ class SolverSettings:
 
     Parameters
     ----------
-    method : {'switching', 'cg', 'gn'}
-        The paper's switching rule, conjugate gradients only, or Gauss-Newton only.
-        Default ``'switching'``.
+    method : {'switching', 'cg', 'gn', 'lifted'}
+        The paper's switching rule, conjugate gradients only, Gauss-Newton only, or the
+        lifted (multiple-shooting) SQP with the goal as an equality
+        (:mod:`tocopt.solver.lifted`: the node states iterated too, no penalty; it uses
+        ``max_iterations``, ``trust_region``, ``penalty``'s tolerances and ``stopping``;
+        its ``interpolated`` start puts the nodes on that start's path). Default
+        ``'switching'``.
     cg_line_search, gn_line_search : LineSearchSettings
         Line search along CG and along Gauss-Newton directions. Defaults
         ``LineSearchSettings(kind='model', max_trials=6)`` and
@@ -440,7 +444,7 @@ class SolverSettings:
         abandoned start is resumed only when no start converged.
     """
 
-    method: Literal["switching", "cg", "gn"] = "switching"
+    method: Literal["switching", "cg", "gn", "lifted"] = "switching"
     cg_line_search: LineSearchSettings = field(
         default_factory=lambda: LineSearchSettings(kind="model", max_trials=6)
     )
