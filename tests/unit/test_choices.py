@@ -10,7 +10,7 @@ from tocopt.options import JacobianMethod, LineSearchKind, QPSolver, SolverMetho
 
 
 def test_names_are_the_documented_strings():
-    assert SolverMethod.names() == ("switching", "cg", "gn")
+    assert SolverMethod.names() == ("switching", "cg", "gn", "lifted")
     assert LineSearchKind.names() == ("grid", "backtracking", "model")
     assert QPSolver.names() == ("interior-point", "proxsuite")
     assert JacobianMethod.names() == ("analytic", "perturbation", "perturbation-central")

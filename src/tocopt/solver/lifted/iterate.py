@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["LiftedIterate", "evaluate", "linearize", "rollout_nodes"]
+__all__ = ["LiftedIterate", "evaluate", "linearize", "rollout_nodes", "path_violation"]
 
 
 @dataclass(frozen=True)
@@ -35,6 +35,9 @@ class LiftedIterate:
     A, B, c : ndarray or None
         Jacobians of each interval's flow at its node: (N, n, n), (N, n, m), (N, n);
         None for an iterate evaluated without them.
+    path : float
+        ``sum max(g, 0)`` of the path constraints' rows at the nodes 1 .. N-1 (0 without
+        them, :func:`path_violation`).
     """
 
     U: np.ndarray
@@ -45,6 +48,7 @@ class LiftedIterate:
     A: np.ndarray | None = None
     B: np.ndarray | None = None
     c: np.ndarray | None = None
+    path: float = 0.0
 
     @property
     def defects(self) -> np.ndarray:
@@ -58,8 +62,9 @@ class LiftedIterate:
 
     @property
     def violation(self) -> float:
-        """``|defects|_1 + |residual|_1``: what the merit prices."""
-        return float(np.abs(self.defects).sum() + np.abs(self.residual).sum())
+        """``|defects|_1 + |residual|_1`` plus the path rows' excess at the nodes: what
+        the merit prices."""
+        return float(np.abs(self.defects).sum() + np.abs(self.residual).sum()) + self.path
 
     @property
     def infeasibility(self) -> float:
@@ -107,3 +112,11 @@ def rollout_nodes(problem, U: np.ndarray, dt: float) -> np.ndarray:
     """Nodes on the rollout of (U, dt): rows 0 .. N-1 of ``problem.rollout``, shape (N, n),
     so that every defect is zero and the lifted iterate is the single-shooting one."""
     return np.array(problem.rollout(U, dt)[:-1])
+
+
+def path_violation(cs, X: np.ndarray) -> float:
+    """``sum max(g, 0)`` of the rows of the constraint set ``cs`` (with its margins) at the
+    nodes X[1:] (the start is given); 0 for an empty set."""
+    if not cs:
+        return 0.0
+    return float(np.maximum(cs.raw_values(X[1:]) + cs.margin, 0.0).sum())

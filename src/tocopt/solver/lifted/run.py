@@ -26,7 +26,10 @@ from tocopt.errors import InputError
 from tocopt.options import QPSolver
 from tocopt.solver.lifted.condensing import condense
 from tocopt.solver.lifted.hessian import block_hessians, convexified
-from tocopt.solver.lifted.iterate import LiftedIterate, evaluate, linearize, rollout_nodes
+from tocopt.problem.constraints import ConstraintSet, limits_report
+from tocopt.problem.constraints.report import DENSE_POINTS
+from tocopt.solver.lifted.iterate import (LiftedIterate, evaluate, linearize, path_violation,
+                                          rollout_nodes)
 from tocopt.solver.lifted.merit import (ARMIJO, SHRINK, Backtrack, backtrack, merit,
                                         penalty_parameter)
 from tocopt.solver.lifted.step_qp import solve_step
@@ -89,8 +92,9 @@ class LiftedRun:
     Parameters
     ----------
     problem : TimeOptimalProblem
-        Without path constraints (joint limits, clearance): the lifted method does not
-        take their rows yet.
+        Its path constraints (joint limits, clearance) are linearised rows at the nodes
+        (not at the substeps between them) and priced in the merit there; the DOP853
+        check then measures them along the whole motion.
     settings : SolverSettings
         ``method == 'lifted'``; ``max_iterations``, ``trust_region``, ``penalty``
         (its ``tol_position`` and ``tol_velocity`` for the DOP853 check) and ``stopping``
@@ -101,10 +105,7 @@ class LiftedRun:
     """
 
     def __init__(self, problem, settings: SolverSettings, start: str = "") -> None:
-        if problem.is_robot and problem.constraints():
-            raise InputError(
-                "method='lifted' does not enforce path constraints (joint limits, clearance) "
-                "yet: use method='switching' for this problem, or state_limits=False")
+        self.cs = ConstraintSet(problem.constraints()) if problem.is_robot else ConstraintSet(())
         self.problem = problem
         self.settings = settings
         self.start = str(start)
@@ -131,11 +132,28 @@ class LiftedRun:
     # ------------------------------------------------------------------ evaluations
     def _linearize(self, U, dt, X) -> LiftedIterate:
         self.linearizations += 1
-        return linearize(self.problem, U, dt, X)
+        return replace(linearize(self.problem, U, dt, X), path=path_violation(self.cs, X))
 
     def _evaluate(self, U, dt, X) -> LiftedIterate:
         self.rollouts += 1
-        return evaluate(self.problem, U, dt, X)
+        return replace(evaluate(self.problem, U, dt, X), path=path_violation(self.cs, X))
+
+    def _rows(self, current: LiftedIterate, cond) -> tuple | None:
+        """The path rows near binding at the nodes, condensed: (C (k, nv), u (k,)) with
+        ``C dp <= u``, or None."""
+        if not self.cs:
+            return None
+        X = current.X[1:]
+        g = self.cs.raw_values(X) + self.cs.margin  # (N - 1, rows)
+        near = g > -self.cs.near[None, :]
+        if not near.any():
+            return None
+        G = self.cs.state_jacobian(X)  # (N - 1, rows, n)
+        k, r = np.nonzero(near)
+        Gk = G[k, r]  # (q, n)
+        C = np.einsum("qi,qij->qj", Gk, cond.Sx[1:][k])
+        u = -g[k, r] - np.einsum("qi,qi->q", Gk, cond.ex[1:][k])
+        return C, u
 
     def initial_nodes(self, U: np.ndarray, dt: float) -> np.ndarray:
         """The nodes a run from (U, dt) starts with: on the rollout, or on the
@@ -194,7 +212,8 @@ class LiftedRun:
             lower = np.maximum(self.lo - p, -self.tr)
             upper = np.minimum(self.hi - p, self.tr)
             blocks = self._blocks(current, lam)
-            step = solve_step(cond, blocks, current.A, m, lower, upper, nu)
+            rows = self._rows(current, cond)
+            step = solve_step(cond, blocks, current.A, m, lower, upper, nu, rows)
             self.qps += 1
             dp, dX = step.dp, step.dX
             size = max(float(np.max(np.abs(dp[:-1]) / np.tile(self.u_scale, N))),
@@ -210,6 +229,10 @@ class LiftedRun:
                     continue
                 err = self.final_state_error(current)
                 if np.all(np.abs(err.residual_resimulated) <= self.tol):
+                    limits = self._limits(current)
+                    if limits is not None and limits.enforced and not limits.within:
+                        return Status.STALLED, (
+                            f"re-simulated motion leaves a limit between the nodes: {limits.worst}")
                     return Status.CONVERGED, "converged: lifted SQP step below tolerance, goal met"
                 if self.refinements >= st.max_refinements:
                     return Status.STALLED, (
@@ -265,7 +288,7 @@ class LiftedRun:
                               current.X + step.dX)
         soc = condense(current.A, current.B, current.c, current.defects + full.defects,
                        current.residual + full.residual)
-        st = solve_step(soc, blocks, current.A, m, lower, upper, nu)
+        st = solve_step(soc, blocks, current.A, m, lower, upper, nu, self._rows(current, soc))
         self.qps += 1
         dU = st.dp[:-1].reshape(N, m)
         point = self._linearize(current.U + dU, current.dt + st.dp[-1], current.X + st.dX)
@@ -304,6 +327,18 @@ class LiftedRun:
             integration=float(np.max(np.abs(res - res_ref))),
         )
 
+    def _limits(self, current: LiftedIterate):
+        """The joint limits of the DOP853 re-simulation of ``current``'s controls
+        (:func:`tocopt.problem.constraints.limits_report`), or None without path
+        constraints."""
+        if not self.cs:
+            return None
+        st = self.settings.stopping
+        _, t_d, X_d = self.problem.resimulate(current.U, current.dt, dense_points=DENSE_POINTS,
+                                              rtol=st.check_rtol, atol=st.check_atol)
+        return limits_report(self.problem.robot, t_d, X_d,
+                             enforced=bool(self.problem.state_limits))
+
     def _solution(self, current: LiftedIterate, status: Status, message: str,
                   guess: dict) -> Solution:
         counts = dict.fromkeys(QPSolver.names(), 0)
@@ -325,4 +360,5 @@ class LiftedRun:
             weights=np.zeros(self.n),
             settings=self.settings.describe(),
             initial_guess=guess,
+            limits=self._limits(current),
         )

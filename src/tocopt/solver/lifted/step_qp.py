@@ -73,11 +73,13 @@ def condensed_qp(cond: Condensed, blocks: np.ndarray, m: int) -> tuple[np.ndarra
 
 
 def solve_step(cond: Condensed, blocks: np.ndarray, A: np.ndarray, m: int,
-               lower: np.ndarray, upper: np.ndarray, nu: float = np.inf) -> LiftedStep:
+               lower: np.ndarray, upper: np.ndarray, nu: float = np.inf,
+               rows: tuple | None = None) -> LiftedStep:
     """Solve the step QP (see the module). ``blocks`` (N, nz, nz), ``A`` (N, n, n) the
     interval Jacobians (for the multipliers), ``lower``/``upper`` (nv,) the box on dp,
     ``nu`` > 0 the price of the goal's slack [s per unit of state] (inf: no slack, the
-    goal a hard equality)."""
+    goal a hard equality); ``rows`` (C (k, nv), u (k,)): linearised path rows
+    ``C dp <= u``, or None."""
     N, n, nv = cond.Sx.shape
     H, g, P = condensed_qp(cond, blocks, m)
     elastic = np.isfinite(nu)
@@ -91,12 +93,20 @@ def solve_step(cond: Condensed, blocks: np.ndarray, A: np.ndarray, m: int,
         hi = np.concatenate((upper, np.full(ns, 1e20)))
     else:
         E, lo, hi = cond.S, lower, upper
-    qp = proxsuite.proxqp.dense.QP(H.shape[0], n, 0, True)
+    C = u_in = l_in = None
+    k_in = 0
+    if rows is not None:
+        C, u_in = rows
+        k_in = C.shape[0]
+        if elastic:
+            C = np.hstack((C, np.zeros((k_in, 2 * n))))
+        l_in = np.full(k_in, -1e20)
+    qp = proxsuite.proxqp.dense.QP(H.shape[0], n, k_in, True)
     qp.settings.eps_abs = QP_EPS
     qp.settings.eps_rel = 0.0
     qp.settings.max_iter = 5_000
     qp.settings.verbose = False
-    qp.init(H, g, E, -cond.r_lift, None, None, None, lo, hi)
+    qp.init(H, g, E, -cond.r_lift, C, l_in, u_in, lo, hi)
     qp.solve()
     res = qp.results
     solved = res.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
