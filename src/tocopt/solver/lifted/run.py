@@ -128,6 +128,9 @@ class LiftedRun:
         self.history: list[IterationRecord] = []
         self.iteration = 0
         self.refinements = 0
+        #: the step QP's multipliers (N, n) at a converged end (None before):
+        #: ``-multipliers[-1]`` is the sensitivity of the optimal t_f to the goal x_f
+        self.multipliers = None
 
     # ------------------------------------------------------------------ evaluations
     def _linearize(self, U, dt, X) -> LiftedIterate:
@@ -233,6 +236,7 @@ class LiftedRun:
                     if limits is not None and limits.enforced and not limits.within:
                         return Status.STALLED, (
                             f"re-simulated motion leaves a limit between the nodes: {limits.worst}")
+                    self.multipliers = step.multipliers
                     return Status.CONVERGED, "converged: lifted SQP step below tolerance, goal met"
                 if self.refinements >= st.max_refinements:
                     return Status.STALLED, (
