@@ -3,8 +3,9 @@
 Each iteration linearises every interval at its node, condenses the lifted constraints
 (:mod:`tocopt.solver.lifted.condensing`), solves the step QP with the goal as an equality
 (:mod:`tocopt.solver.lifted.step_qp`), backtracks on the exact-penalty merit
-(:mod:`tocopt.solver.lifted.merit`) and moves controls, dt and nodes together; the block
-curvature (:mod:`tocopt.solver.lifted.hessian`) is updated from the accepted step.
+(:mod:`tocopt.solver.lifted.merit`) and moves controls, dt and nodes together. The QP's
+curvature is the Lagrangian's, block by block at the last step's multipliers
+(:mod:`tocopt.solver.lifted.hessian`; the floor alone on the first iteration).
 
 The run is converged when the QP step is below :data:`STEP_TOL` (scaled), the defects
 and the goal are met to :data:`FEASIBILITY_TOL` with the nodes on the rollout of the
