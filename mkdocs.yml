@@ -47,6 +47,7 @@ nav:
   - Guide:
       - What is enforced: guide/enforced.md
       - Problems: guide/problems.md
+      - Integration: guide/integration.md
       - Starts and local optima: guide/starts.md
       - Obstacles: guide/obstacles.md
       - Batch runs: guide/batch.md
