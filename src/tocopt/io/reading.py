@@ -186,31 +186,8 @@ def solution_from_dict(data: Any, *, where: str = "result", base_dir: str | os.P
 
 
 def _solution_from_dict(data: Any, *, where: str, base_dir, check: bool):
-    """:func:`solution_from_dict` without its net for unforeseen exceptions.
-
-    Parameters
-    ----------
-    data : dict
-        The parsed JSON.
-    where : str
-        Names the origin in error messages (the file path).
-    base_dir : path, optional
-        Folder against which a relative URDF path is also tried.
-    check : bool
-        Re-run the fixed-step rollout of the recorded controls on the rebuilt robot and
-        refuse the file if it does not reproduce the recorded states (relative deviation
-        above 1e-8): the robot's dynamics changed since the result was saved.
-
-    Returns
-    -------
-    tocopt.Solution
-
-    Raises
-    ------
-    InputError
-        Not a tocopt result, a newer format, missing or malformed entries, or a robot that
-        does not match.
-    """
+    """:func:`solution_from_dict` without its net for unforeseen exceptions (the same
+    parameters, result and InputError)."""
     from tocopt.model.integration import Integrator
     from tocopt.problem.time_optimal import TimeOptimalProblem
     from tocopt.problem.constraints.report import LimitsReport

@@ -20,7 +20,7 @@ integration error of any result can be measured.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -126,6 +126,13 @@ class Integrator:
 
         if self.scheme not in SCHEMES:
             raise InputError(f"Integrator.scheme must be one of {', '.join(SCHEMES)}, got {self.scheme!r}")
+
+    def halved(self) -> "Integrator":
+        """This integrator with half the substep: the refinement a solve makes when its
+        DOP853 check finds the fixed-step final state off by more than the tolerance."""
+        return replace(self, step_rate=self.step_rate / 2, max_substep=self.max_substep / 2,
+                       substeps_fixed=(None if self.substeps_fixed is None
+                                       else 2 * self.substeps_fixed))
 
     def substep_bound(self, stiffness: float) -> float:
         """The longest substep [s] for a system of the given stiffness [1/s]."""

@@ -46,7 +46,7 @@ from tocopt.solver.steps.newton import (NEWTON_BOX_RETRIES, NEWTON_CORRECTION, N
                              newton_correction_residual, newton_cut, newton_due,
                              newton_reach_now, newton_step, released_variables,
                              reweighted_hessian, terminal_multipliers)
-from tocopt.solver.lifted.run import LiftedRun, halved_substep
+from tocopt.solver.lifted.run import LiftedRun
 from tocopt.solver.steps.objective import Evaluation, Objective
 from tocopt.solver.stopping import Action, Decision, StageState
 from tocopt.solver.steps.switching import SwitchingRule
@@ -688,7 +688,7 @@ class SolverRun:
 
     def _refine_integrator(self, current: Evaluation) -> Evaluation:
         """Continue on the same problem with half the RK4 substep."""
-        self.problem = halved_substep(self.problem)
+        self.problem = self.problem.replace(integrator=self.problem.integrator.halved())
         self.obj = self.obj.for_problem(self.problem)
         self.refinements += 1
         self._checked = None

@@ -38,7 +38,7 @@ from tocopt.solver.settings import SolverSettings
 from tocopt.solver.solution import FinalStateError, IterationRecord, Solution, Status
 
 __all__ = ["LiftedRun", "STEP_TOL", "FEASIBILITY_TOL", "MAX_TRIALS", "CURVATURE_FLOOR",
-           "halved_substep", "interpolated_nodes"]
+           "interpolated_nodes"]
 
 log = logging.getLogger(__name__)
 log.addHandler(logging.NullHandler())
@@ -61,18 +61,6 @@ NU_START = 1.0
 #: scaled variables (states, u / u_max, dt / dt_max): the proximal term that keeps the
 #: step QP strictly convex
 CURVATURE_FLOOR = 1e-3
-
-
-def halved_substep(problem):
-    """The problem with half the RK4 substep (the integrator refinement of a solve)."""
-    integ = problem.integrator
-    finer = replace(
-        integ,
-        step_rate=integ.step_rate / 2,
-        max_substep=integ.max_substep / 2,
-        substeps_fixed=None if integ.substeps_fixed is None else 2 * integ.substeps_fixed,
-    )
-    return problem.replace(integrator=finer)
 
 
 def interpolated_nodes(problem, dt: float) -> np.ndarray:
@@ -243,7 +231,7 @@ class LiftedRun:
                     return Status.STALLED, (
                         f"integration error above tolerance after {self.refinements} "
                         f"refinements of the RK4 substep")
-                self.problem = halved_substep(self.problem)
+                self.problem = self.problem.replace(integrator=self.problem.integrator.halved())
                 self.refinements += 1
                 log.info("integration error above tolerance: RK4 substep halved (%d)",
                          self.refinements)
