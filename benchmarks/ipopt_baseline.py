@@ -28,6 +28,8 @@ Run: ``python benchmarks/ipopt_baseline.py`` (needs the ``bench`` extra: ``pip i
 -e .[bench]``). ``--repeat`` sets the runs per timing (default 3). It takes about 20
 minutes on 2 cores: gcc spends about 6.5 minutes on the generated exact-Hessian code
 (about 20 MB of C) and the interpreted exact-Hessian IPOPT solve about 2 minutes a run.
+``--variants limited-memory-compiled`` times the fastest variant alone, in about two
+minutes on a free core.
 """
 
 from __future__ import annotations
@@ -815,10 +817,22 @@ def limits_main(args) -> int:
     return 0
 
 
+# the four IPOPT variants: Hessian, and whether CasADi compiles the derivatives with gcc
+VARIANT_NAMES = {
+    "exact-interpreted": ("exact", False),
+    "limited-memory-interpreted": ("limited-memory", False),
+    "exact-compiled": ("exact", True),
+    "limited-memory-compiled": ("limited-memory", True),
+}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3, help="runs per timing (median)")
     ap.add_argument("--tol", type=float, default=1e-8, help="IPOPT tol")
+    ap.add_argument("--variants", nargs="+", choices=VARIANT_NAMES, default=list(VARIANT_NAMES),
+                    help="the IPOPT variants to time (default: all four; 'limited-memory-compiled' "
+                         "alone skips the 10 minutes of gcc on the exact Hessian)")
     ap.add_argument("--limits", action="store_true",
                     help="instead: the knot-bounded UR5, Panda and MK2-ranges moves, best of "
                          "several starts, written to --output")
@@ -887,7 +901,7 @@ def main(argv=None) -> int:
     )
 
     # ---- solvers: interpreted and compiled, exact and limited-memory Hessian
-    variants = [("exact", False), ("limited-memory", False), ("exact", True), ("limited-memory", True)]
+    variants = [VARIANT_NAMES[name] for name in VARIANT_NAMES if name in args.variants]
     solvers, build = {}, {}
     # jit writes its C files and shared objects into tmp; CasADi deletes them when the
     # solvers are destroyed (after main returns), the folder goes at exit.
@@ -928,7 +942,8 @@ def main(argv=None) -> int:
         # ---- IPOPT started from tocopt's solution (same local optimum?)
         sol = results["tocopt"]
         Xs = np.asarray(sol.states)[1:-1]
-        warm = run_ipopt(solvers["exact", True], tr, tr.pack(sol.controls, Xs, sol.dt))
+        reference = ("exact", True) if ("exact", True) in variants else variants[-1]
+        warm = run_ipopt(solvers[reference], tr, tr.pack(sol.controls, Xs, sol.dt))
 
     # ---- report
     print(f"\n## Results, median [min-max] wall time over {repeat} interleaved runs")
@@ -953,17 +968,25 @@ def main(argv=None) -> int:
     t_toc = median(times["tocopt"])[0]
     print("\n## Ratios (tocopt wall time / IPOPT wall time, medians; < 1: tocopt faster)")
     for hess in ("exact", "limited-memory"):
-        tc = median(times[hess, True])[0]
-        ti = median(times[hess, False])[0]
-        print(f"Hessian {hess:14s}: tocopt / IPOPT-compiled = {t_toc / tc:.3g}, "
-              f"tocopt / IPOPT-interpreted = {t_toc / ti:.3g} "
-              f"(compiled is {ti / tc:.1f}x faster than interpreted; compile time "
-              f"{build[hess, True]:.1f} s = {build[hess, True] / tc:.0f} solves)")
+        parts = []
+        if (hess, True) in variants:
+            tc = median(times[hess, True])[0]
+            parts.append(f"tocopt / IPOPT-compiled = {t_toc / tc:.3g}")
+        if (hess, False) in variants:
+            ti = median(times[hess, False])[0]
+            parts.append(f"tocopt / IPOPT-interpreted = {t_toc / ti:.3g}")
+        if (hess, True) in variants and (hess, False) in variants:
+            parts.append(f"(compiled is {ti / tc:.1f}x faster than interpreted)")
+        if (hess, True) in variants:
+            parts.append(f"compile time {build[hess, True]:.1f} s = {build[hess, True] / tc:.0f} solves")
+        if parts:
+            print(f"Hessian {hess:14s}: " + ", ".join(parts))
 
     # ---- agreement
-    best = results["exact", True]
+    best = results[reference]
+    label = f"{reference[0]}, {'compiled' if reference[1] else 'interpreted'}"
     print("\n## Agreement")
-    print(f"t_f: IPOPT (exact, compiled) {best['t_final']:.9f} s, tocopt {sol.t_final:.9f} s, "
+    print(f"t_f: IPOPT ({label}) {best['t_final']:.9f} s, tocopt {sol.t_final:.9f} s, "
           f"difference tocopt - IPOPT = {sol.t_final - best['t_final']:+.2e} s "
           f"({(sol.t_final - best['t_final']) / best['t_final']:+.1e} relative); dt "
           f"{best['dt']:.9f} vs {sol.dt:.9f} s")
@@ -971,10 +994,11 @@ def main(argv=None) -> int:
     print(f"controls: max |u_IPOPT - u_tocopt| = {du:.2e} N m; IPOPT shooting defect "
           f"(RK4, M = {M}) {best['defect']:.1e}; tocopt final-state error (its own check) "
           f"{sol.final_state_error.max:.1e}")
-    lm = results["limited-memory", True]
-    print(f"limited-memory vs exact: t_f differs by {lm['t_final'] - best['t_final']:+.2e} s, "
-          f"max |du| = {np.max(np.abs(lm['U'] - best['U'])):.2e} N m")
-    print(f"IPOPT (exact, compiled) started from tocopt's solution: t_f = {warm['t_final']:.9f} s, "
+    if ("limited-memory", True) in variants and reference != ("limited-memory", True):
+        lm = results["limited-memory", True]
+        print(f"limited-memory vs exact: t_f differs by {lm['t_final'] - best['t_final']:+.2e} s, "
+              f"max |du| = {np.max(np.abs(lm['U'] - best['U'])):.2e} N m")
+    print(f"IPOPT ({label}) started from tocopt's solution: t_f = {warm['t_final']:.9f} s, "
           f"{warm['iterations']} iterations, {warm['status']}, max |u - u_IPOPT| = "
           f"{np.max(np.abs(warm['U'] - best['U'])):.2e} N m")
     print(f"\ntotal run time {time.perf_counter() - t_start:.0f} s")
