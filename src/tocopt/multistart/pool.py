@@ -13,9 +13,9 @@ abandoned start to resume) are made by one loop on the same information either w
 
 The same runs are made, decided alike, and recorded in the same order, so a solve with
 several workers returns what it returns with one, but for one thing: the Gauss-Newton
-QP's proxsuite fallback answers repeatably only to ~1e-9 from one process to another
-(``tocopt.solver.steps.gauss_newton._aligned``), and over a long run such a difference can
-grow (``benchmarks/parallel_starts.py`` counts the moves where it did).
+QP's proxsuite fallback does not answer a QP the same way twice (see
+:class:`tocopt.solver.steps.gauss_newton.GaussNewtonQP`), and over a long run such a
+difference can grow (``benchmarks/parallel_starts.py`` counts the moves where it did).
 
 The processes are forked (no pickling of the problem, ~15 ms each) and put in a process
 group of their own, so that a Ctrl-C in the terminal reaches this process only: an

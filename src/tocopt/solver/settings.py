@@ -319,8 +319,8 @@ class SolverSettings:
     workers : int
         How many of the starts run at once, each in a forked process of its own
         (:mod:`tocopt.multistart.pool`), >= 1. The same runs are made and decided alike (the
-        answer the same but where the QP's proxsuite fallback, repeatable to ~1e-9 across
-        processes, lets a long run end apart), the CPU time the same; the wall time falls
+        answer the same but where the QP's proxsuite fallback, which does not answer a QP
+        the same way twice, lets a long run end apart), the CPU time the same; the wall time falls
         towards that of the slowest start where the cores are free. Used only where there
         are several ``starts``, and only from the main thread of a process that may fork
         children (not in a Dask or multiprocessing worker, whose solves run inline).

@@ -259,3 +259,32 @@ def test_reduced_proxsuite_step_recovers_the_minimiser_from_its_active_set(seed)
     f_ref = _value(ref, S, r, w, N, eps)
     assert _value(d, S, r, w, N, eps) == pytest.approx(f_ref, rel=1e-9)
     assert certificate(S, r, w, N, eps, lo, hi, d) <= 1e-9 * f_ref
+
+
+def _offset_copy(a: np.ndarray, offset: int) -> np.ndarray:
+    """``a`` copied into a buffer whose data starts ``offset`` bytes (a multiple of 8) past
+    a 64-byte boundary: the same values at another alignment."""
+    raw = np.zeros(a.size * 8 + 128, dtype=np.uint8)
+    start = (-raw.ctypes.data) % 64 + offset
+    out = raw[start : start + a.size * 8].view(np.float64).reshape(a.shape)
+    out[...] = a
+    return out
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_answers_repeat_to_the_bit_whatever_the_alignment(seed):
+    # The solver's steps repeat exactly only if its QPs do (proxsuite's do not: see
+    # GaussNewtonQP); the interior point's answer must not depend on where its inputs sit
+    rng = np.random.default_rng(seed)
+    S, r, w, lo, hi = _random_qp(rng, n=10, nv=101, w_scale=1e4, r_scale=1e-2)
+    scale = max(1.0, float(r @ (w * r)))
+    answers = []
+    for offset in (0, 8, 16, 24, 40):
+        args = [_offset_copy(a, offset) for a in (S, r, w, lo, hi)]
+        junk = [np.empty(int(k)) for k in rng.integers(1, 4000, size=offset)]  # another heap
+        res = solve_box_qp(args[0], args[1], args[2], 20, 1e-8, args[3], args[4], scale=scale)
+        answers.append((res.x, res.bound, res.iterations))
+        del junk
+    for x, bound, iterations in answers[1:]:
+        assert np.array_equal(x, answers[0][0])
+        assert bound == answers[0][1] and iterations == answers[0][2]

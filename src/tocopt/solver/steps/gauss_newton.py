@@ -71,10 +71,12 @@ def _aligned(shape: tuple[int, ...], align: int = 64) -> np.ndarray:
 
     proxsuite 0.8's results depend on the alignment of the input arrays: with numpy's
     ordinary 16-byte alignment the same QP gives answers that differ by ~1e-9 from one
-    allocation to the next, and solves stop being repeatable within a process. (They
-    also vary with the state of the heap its own buffers come from, so solves in two
-    processes can still differ; in the flat directions of a small eps such a difference
-    grows to ~1e-2 in the step.)
+    allocation to the next. Aligned inputs remove that part. The answers still vary
+    with where proxsuite's own buffers fall, from call to call in one process as well as
+    between processes: on a QP of ``mk2-random-06`` that the interior point left to
+    proxsuite, eight fresh solves of the same arrays gave steps up to 3.6e-5 apart, and
+    in the flat directions of a small eps such a difference grows to ~1e-2 in the step.
+    A solve that reaches proxsuite is therefore not repeatable to the bit.
     """
     count = int(np.prod(shape))
     raw = np.zeros(count * 8 + align, dtype=np.uint8)
@@ -116,6 +118,10 @@ class GaussNewtonQP:
     ``last_solver`` names the solver of the last step, ``last_iterations`` its
     iterations (the interior point's best iterate, or proxsuite's count), ``counts`` the
     QPs each solver has answered.
+
+    The interior point's answers repeat to the bit; proxsuite's do not (its results move
+    with where its buffers fall in memory, see ``_aligned``), so a solve in which a QP
+    reaches proxsuite can take another path when it is repeated.
 
     Parameters
     ----------
