@@ -208,8 +208,12 @@ def test_embedded_workers_drop_only_the_heartbeat_record_of_a_closing_scheduler(
 
 @pytest.mark.slow
 def test_interrupted_run_resumes_without_duplicates(tmp_path):
+    # Enough moves that the interrupt, sent once three are logged, finds some unfinished
+    # on a free machine too (two workers finish a two-link move in about 0.1 s)
+    total = 40
     text = "id,q0,qf,N\n" + "".join(
-        f"t{i:02d},0 0,{-1.2 + 0.2 * i} {0.6 - 0.1 * i},10\n" for i in range(12))
+        f"t{i:02d},0 0,{-1.2 + 2.2 * i / (total - 1):.4f} {0.6 - 1.1 * i / (total - 1):.4f},10\n"
+        for i in range(total))
     table = tmp_path / "moves.csv"
     table.write_text(text)
     out = tmp_path / "run"
@@ -241,7 +245,7 @@ def test_interrupted_run_resumes_without_duplicates(tmp_path):
     assert not alive
     first = _table(out)
     done = set(batch.read_log(out)[1])
-    assert 3 <= len(first) < 12 and {r["id"] for r in first} == done
+    assert 3 <= len(first) < total and {r["id"] for r in first} == done
     for r in first:  # every finished task's result is complete on disk
         tocopt.load(out / r["result"])
     rerun = subprocess.run(cmd + ["--no-progress"], cwd=tmp_path, capture_output=True, text=True,
@@ -250,7 +254,7 @@ def test_interrupted_run_resumes_without_duplicates(tmp_path):
     assert f"{len(first)} skipped as done before" in rerun.stdout
     rows = _table(out)
     ids = [r["id"] for r in rows]
-    assert ids == [f"t{i:02d}" for i in range(12)]  # all, once each, in table order
+    assert ids == [f"t{i:02d}" for i in range(total)]  # all, once each, in table order
     assert {r["id"]: r["t_f"] for r in rows if r["id"] in done} == {r["id"]: r["t_f"] for r in first}
 
 
