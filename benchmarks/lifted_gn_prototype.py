@@ -65,10 +65,13 @@ GAMMA = 1e-5  # the filter's margins on theta and f
 ARMIJO = 1e-4
 
 
-def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str = "paper"):
+def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str = "paper",
+                 reset_after: int = 0):
     """Run the lifted Gauss-Newton iteration; returns a dict with the controls ``U``,
     ``dt``, ``status`` ('converged' or 'max_iterations'), ``iterations``, ``resets``,
-    ``corrections`` and the last point's largest defect."""
+    ``corrections`` and the last point's largest defect. ``reset_after`` > 0: the nodes
+    also go back on the rollout when the sum of the defects has not halved in that many
+    iterations."""
     settings = tocopt.SolverSettings()
     run = SolverRun(problem, settings)  # its bounds, trust box, tolerances and QP
     lo, hi, box = run.obj.lower, run.obj.upper, run.tr_box
@@ -81,6 +84,7 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
     L = linearize(problem, U, dt, X)
     status, it, resets, corrections, nu = "max_iterations", 0, 0, 0, 1.0
     filt: list[tuple[float, float]] = []
+    mark = (0, 0.0)  # (iteration, sum of defects) the next halving is measured from
 
     def f_of(P):
         return N * P.dt + float(P.residual @ (w * P.residual))
@@ -96,12 +100,13 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
         return Ut, dtt, Xt, evaluate(problem, Ut, dtt, Xt)
 
     def reset(Ut, dtt):
-        nonlocal U, dt, X, L, filt, resets
+        nonlocal U, dt, X, L, filt, resets, mark
         U, dt = Ut, dtt
         X = rollout_nodes(problem, U, dt)
         L = linearize(problem, U, dt, X)
         filt = []
         resets += 1
+        mark = (it, 0.0)
 
     while it < max_iterations:
         it += 1
@@ -170,15 +175,20 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
             continue
         U, dt, X, _ = accepted
         L = linearize(problem, U, dt, X)
+        th = float(np.abs(L.defects).sum())
+        if th <= 0.5 * mark[1] or th > THETA_MIN and mark[1] <= THETA_MIN:
+            mark = (it, th)
+        elif reset_after and th > THETA_MIN and it - mark[0] >= reset_after:
+            reset(U, dt)
     return dict(U=U, dt=dt, status=status, iterations=it, resets=resets,
                 corrections=corrections, defect=float(np.abs(L.defects).max(initial=0.0)))
 
 
 def one(job):
-    spec, best, k, merit = job
+    spec, best, k, merit, reset_after = job
     problem = suite.build(spec)[1]
     c = time.process_time()
-    ph = lifted_phase(problem, k, merit)
+    ph = lifted_phase(problem, k, merit, reset_after=reset_after)
     sol = tocopt.solve(problem, tocopt.SolverSettings(), initial_guess=(ph["U"], ph["dt"]))
     fe = sol.final_state_error
     return dict(id=spec["id"], lifted=ph["status"], lifted_it=ph["iterations"],
@@ -193,13 +203,16 @@ def main() -> int:
     ap.add_argument("--only", nargs="+", default=None)
     ap.add_argument("--lifted-iterations", type=int, default=40)
     ap.add_argument("--merit", choices=("filter", "l1"), default="filter")
+    ap.add_argument("--reset-after", type=int, default=0, metavar="K",
+                    help="put the nodes back on the rollout when the defects have not halved in K iterations")
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
     problems, reference = problem_set(args.holdout, args.set)
     ref = load_reference(reference)
     specs = [s for s in load_problems(problems)
              if s["id"] in ref and not s.get("limits") and (args.only is None or s["id"] in args.only)]
-    jobs = [(s, ref[s["id"]]["t_final"], args.lifted_iterations, args.merit) for s in specs]
+    jobs = [(s, ref[s["id"]]["t_final"], args.lifted_iterations, args.merit, args.reset_after)
+            for s in specs]
     with Pool(args.jobs) as pool:
         rows = pool.map(one, jobs, chunksize=1)
     for r in rows:
