@@ -66,12 +66,13 @@ ARMIJO = 1e-4
 
 
 def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str = "paper",
-                 reset_after: int = 0):
+                 reset_after: int = 0, theta_cap: float = 0.0):
     """Run the lifted Gauss-Newton iteration; returns a dict with the controls ``U``,
     ``dt``, ``status`` ('converged' or 'max_iterations'), ``iterations``, ``resets``,
     ``corrections`` and the last point's largest defect. ``reset_after`` > 0: the nodes
     also go back on the rollout when the sum of the defects has not halved in that many
-    iterations."""
+    iterations. ``theta_cap`` > 0: the largest sum of defects the filter accepts (else
+    ``1e4 max(1, theta)``)."""
     settings = tocopt.SolverSettings()
     run = SolverRun(problem, settings)  # its bounds, trust box, tolerances and QP
     lo, hi, box = run.obj.lower, run.obj.upper, run.tr_box
@@ -143,7 +144,8 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
             th, ft = theta_of(P), f_of(P)
             if merit == "l1":
                 return ft + nu * th <= phi0 + ARMIJO * a * min(D, 0.0)
-            if th > 1e4 * max(1.0, theta0) or any(th >= a_ and ft >= b_ for a_, b_ in filt):
+            cap = theta_cap if theta_cap > 0 else 1e4 * max(1.0, theta0)
+            if th > cap or any(th >= a_ and ft >= b_ for a_, b_ in filt):
                 return False
             if theta0 <= THETA_MIN and slope < 0 and (-a * slope) ** 2.3 > theta0 ** 1.1:
                 return ft <= f0 + ARMIJO * a * slope  # an f-type step
@@ -185,10 +187,10 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
 
 
 def one(job):
-    spec, best, k, merit, reset_after = job
+    spec, best, k, merit, reset_after, theta_cap = job
     problem = suite.build(spec)[1]
     c = time.process_time()
-    ph = lifted_phase(problem, k, merit, reset_after=reset_after)
+    ph = lifted_phase(problem, k, merit, reset_after=reset_after, theta_cap=theta_cap)
     sol = tocopt.solve(problem, tocopt.SolverSettings(), initial_guess=(ph["U"], ph["dt"]))
     fe = sol.final_state_error
     return dict(id=spec["id"], lifted=ph["status"], lifted_it=ph["iterations"],
@@ -205,14 +207,16 @@ def main() -> int:
     ap.add_argument("--merit", choices=("filter", "l1"), default="filter")
     ap.add_argument("--reset-after", type=int, default=0, metavar="K",
                     help="put the nodes back on the rollout when the defects have not halved in K iterations")
+    ap.add_argument("--theta-cap", type=float, default=0.0, metavar="T",
+                    help="the largest sum of defects the filter accepts (0: 1e4 max(1, theta))")
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
     problems, reference = problem_set(args.holdout, args.set)
     ref = load_reference(reference)
     specs = [s for s in load_problems(problems)
              if s["id"] in ref and not s.get("limits") and (args.only is None or s["id"] in args.only)]
-    jobs = [(s, ref[s["id"]]["t_final"], args.lifted_iterations, args.merit, args.reset_after)
-            for s in specs]
+    jobs = [(s, ref[s["id"]]["t_final"], args.lifted_iterations, args.merit, args.reset_after,
+             args.theta_cap) for s in specs]
     with Pool(args.jobs) as pool:
         rows = pool.map(one, jobs, chunksize=1)
     for r in rows:
