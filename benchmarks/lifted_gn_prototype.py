@@ -66,13 +66,14 @@ ARMIJO = 1e-4
 
 
 def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str = "paper",
-                 reset_after: int = 0, theta_cap: float = 0.0):
+                 reset_after: int = 0, theta_cap: float = 0.0, cut_after: int = 0):
     """Run the lifted Gauss-Newton iteration; returns a dict with the controls ``U``,
     ``dt``, ``status`` ('converged' or 'max_iterations'), ``iterations``, ``resets``,
     ``corrections`` and the last point's largest defect. ``reset_after`` > 0: the nodes
     also go back on the rollout when the sum of the defects has not halved in that many
     iterations. ``theta_cap`` > 0: the largest sum of defects the filter accepts (else
-    ``1e4 max(1, theta)``)."""
+    ``1e4 max(1, theta)``). ``cut_after`` > 0: the phase ends ('cut') after that many
+    steps in a row shorter than 1."""
     settings = tocopt.SolverSettings()
     run = SolverRun(problem, settings)  # its bounds, trust box, tolerances and QP
     lo, hi, box = run.obj.lower, run.obj.upper, run.tr_box
@@ -86,6 +87,7 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
     status, it, resets, corrections, nu = "max_iterations", 0, 0, 0, 1.0
     filt: list[tuple[float, float]] = []
     mark = (0, 0.0)  # (iteration, sum of defects) the next halving is measured from
+    cut = 0  # steps in a row shorter than 1
 
     def f_of(P):
         return N * P.dt + float(P.residual @ (w * P.residual))
@@ -177,6 +179,10 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
             continue
         U, dt, X, _ = accepted
         L = linearize(problem, U, dt, X)
+        cut = cut + 1 if a < 1.0 else 0
+        if cut_after and cut >= cut_after:
+            status = "cut"
+            break
         th = float(np.abs(L.defects).sum())
         if th <= 0.5 * mark[1] or th > THETA_MIN and mark[1] <= THETA_MIN:
             mark = (it, th)
@@ -187,10 +193,11 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
 
 
 def one(job):
-    spec, best, k, merit, reset_after, theta_cap = job
+    spec, best, k, merit, reset_after, theta_cap, cut_after = job
     problem = suite.build(spec)[1]
     c = time.process_time()
-    ph = lifted_phase(problem, k, merit, reset_after=reset_after, theta_cap=theta_cap)
+    ph = lifted_phase(problem, k, merit, reset_after=reset_after, theta_cap=theta_cap,
+                      cut_after=cut_after)
     sol = tocopt.solve(problem, tocopt.SolverSettings(), initial_guess=(ph["U"], ph["dt"]))
     fe = sol.final_state_error
     return dict(id=spec["id"], lifted=ph["status"], lifted_it=ph["iterations"],
@@ -209,6 +216,8 @@ def main() -> int:
                     help="put the nodes back on the rollout when the defects have not halved in K iterations")
     ap.add_argument("--theta-cap", type=float, default=0.0, metavar="T",
                     help="the largest sum of defects the filter accepts (0: 1e4 max(1, theta))")
+    ap.add_argument("--cut-after", type=int, default=0, metavar="C",
+                    help="hand over after C steps in a row shorter than 1")
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
     problems, reference = problem_set(args.holdout, args.set)
@@ -216,7 +225,7 @@ def main() -> int:
     specs = [s for s in load_problems(problems)
              if s["id"] in ref and not s.get("limits") and (args.only is None or s["id"] in args.only)]
     jobs = [(s, ref[s["id"]]["t_final"], args.lifted_iterations, args.merit, args.reset_after,
-             args.theta_cap) for s in specs]
+             args.theta_cap, args.cut_after) for s in specs]
     with Pool(args.jobs) as pool:
         rows = pool.map(one, jobs, chunksize=1)
     for r in rows:
