@@ -54,6 +54,7 @@ import suite  # noqa: E402
 from tocopt.multistart.starts import make_start  # noqa: E402
 from tocopt.solver.lifted.condensing import condense  # noqa: E402
 from tocopt.solver.lifted.iterate import evaluate, linearize, rollout_nodes  # noqa: E402
+from tocopt.solver.lifted.run import interpolated_nodes  # noqa: E402
 from tocopt.solver.loop import SolverRun  # noqa: E402
 from tocopt.solver.steps.continuation import grown_weights  # noqa: E402
 
@@ -66,23 +67,25 @@ ARMIJO = 1e-4
 
 
 def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str = "paper",
-                 reset_after: int = 0, theta_cap: float = 0.0, cut_after: int = 0):
+                 reset_after: int = 0, theta_cap: float = 0.0, cut_after: int = 0,
+                 interpolated: bool = False):
     """Run the lifted Gauss-Newton iteration; returns a dict with the controls ``U``,
     ``dt``, ``status`` ('converged' or 'max_iterations'), ``iterations``, ``resets``,
     ``corrections`` and the last point's largest defect. ``reset_after`` > 0: the nodes
     also go back on the rollout when the sum of the defects has not halved in that many
     iterations. ``theta_cap`` > 0: the largest sum of defects the filter accepts (else
     ``1e4 max(1, theta)``). ``cut_after`` > 0: the phase ends ('cut') after that many
-    steps in a row shorter than 1."""
+    steps in a row shorter than 1. ``interpolated``: start from the ``interpolated``
+    start's controls with the nodes on its path (``tocopt.solver.lifted.run.interpolated_nodes``)."""
     settings = tocopt.SolverSettings()
     run = SolverRun(problem, settings)  # its bounds, trust box, tolerances and QP
     lo, hi, box = run.obj.lower, run.obj.upper, run.tr_box
     N, m, n = problem.N, problem.m, problem.n
     w = settings.penalty.initial_weights(n)
     tol = run.tol
-    U, dt = make_start(problem, start)
+    U, dt = make_start(problem, "interpolated" if interpolated else start)
     U, dt = np.array(U, float), float(dt)
-    X = rollout_nodes(problem, U, dt)
+    X = interpolated_nodes(problem, dt) if interpolated else rollout_nodes(problem, U, dt)
     L = linearize(problem, U, dt, X)
     status, it, resets, corrections, nu = "max_iterations", 0, 0, 0, 1.0
     filt: list[tuple[float, float]] = []
@@ -193,11 +196,11 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
 
 
 def one(job):
-    spec, best, k, merit, reset_after, theta_cap, cut_after = job
+    spec, best, k, merit, reset_after, theta_cap, cut_after, interpolated = job
     problem = suite.build(spec)[1]
     c = time.process_time()
     ph = lifted_phase(problem, k, merit, reset_after=reset_after, theta_cap=theta_cap,
-                      cut_after=cut_after)
+                      cut_after=cut_after, interpolated=interpolated)
     sol = tocopt.solve(problem, tocopt.SolverSettings(), initial_guess=(ph["U"], ph["dt"]))
     fe = sol.final_state_error
     return dict(id=spec["id"], lifted=ph["status"], lifted_it=ph["iterations"],
@@ -218,6 +221,8 @@ def main() -> int:
                     help="the largest sum of defects the filter accepts (0: 1e4 max(1, theta))")
     ap.add_argument("--cut-after", type=int, default=0, metavar="C",
                     help="hand over after C steps in a row shorter than 1")
+    ap.add_argument("--interpolated", action="store_true",
+                    help="start from the interpolated start, the nodes on its path")
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
     problems, reference = problem_set(args.holdout, args.set)
@@ -225,7 +230,7 @@ def main() -> int:
     specs = [s for s in load_problems(problems)
              if s["id"] in ref and not s.get("limits") and (args.only is None or s["id"] in args.only)]
     jobs = [(s, ref[s["id"]]["t_final"], args.lifted_iterations, args.merit, args.reset_after,
-             args.theta_cap, args.cut_after) for s in specs]
+             args.theta_cap, args.cut_after, args.interpolated) for s in specs]
     with Pool(args.jobs) as pool:
         rows = pool.map(one, jobs, chunksize=1)
     for r in rows:
