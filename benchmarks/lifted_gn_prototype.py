@@ -98,12 +98,15 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
     def theta_of(P):
         return float(np.abs(P.defects).sum())
 
-    def moved(d, dX, a):
+    def moved(d, dX, a, with_jacobians=False):
         Ut = np.clip(U + a * d[:-1].reshape(N, m), lo[:-1].reshape(N, m), hi[:-1].reshape(N, m))
         dtt = float(np.clip(dt + a * d[-1], lo[-1], hi[-1]))
         Xt = X + a * dX
         Xt[0] = X[0]
-        return Ut, dtt, Xt, evaluate(problem, Ut, dtt, Xt)
+        # the full step is linearised at once (it is usually taken), the shorter ones only
+        # rolled out, as the default's line search does (linearize_first)
+        at = (linearize if with_jacobians else evaluate)(problem, Ut, dtt, Xt)
+        return Ut, dtt, Xt, at
 
     def reset(Ut, dtt):
         nonlocal U, dt, X, L, filt, resets, mark
@@ -161,7 +164,7 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
 
         a, accepted = 1.0, None
         for _ in range(30):
-            trial = moved(dp, dX, a)
+            trial = moved(dp, dX, a, with_jacobians=a == 1.0)
             if np.all(np.isfinite(trial[3].ends)):
                 if acceptable(trial[3], a, commit=True):
                     accepted = trial
@@ -180,8 +183,8 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
         if accepted is None or a < RESET_BELOW:
             reset(*(accepted[:2] if accepted is not None else (U, dt)))
             continue
-        U, dt, X, _ = accepted
-        L = linearize(problem, U, dt, X)
+        U, dt, X, at = accepted
+        L = at if at.A is not None else linearize(problem, U, dt, X)
         cut = cut + 1 if a < 1.0 else 0
         if cut_after and cut >= cut_after:
             status = "cut"
