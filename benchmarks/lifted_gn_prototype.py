@@ -68,7 +68,7 @@ ARMIJO = 1e-4
 
 def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str = "paper",
                  reset_after: int = 0, theta_cap: float = 0.0, cut_after: int = 0,
-                 interpolated: bool = False):
+                 interpolated: bool = False, linearize_full_step: bool = False):
     """Run the lifted Gauss-Newton iteration; returns a dict with the controls ``U``,
     ``dt``, ``status`` ('converged' or 'max_iterations'), ``iterations``, ``resets``,
     ``corrections`` and the last point's largest defect. ``reset_after`` > 0: the nodes
@@ -76,7 +76,10 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
     iterations. ``theta_cap`` > 0: the largest sum of defects the filter accepts (else
     ``1e4 max(1, theta)``). ``cut_after`` > 0: the phase ends ('cut') after that many
     steps in a row shorter than 1. ``interpolated``: start from the ``interpolated``
-    start's controls with the nodes on its path (``tocopt.solver.lifted.run.interpolated_nodes``)."""
+    start's controls with the nodes on its path (``tocopt.solver.lifted.run.interpolated_nodes``).
+    ``linearize_full_step``: the full step's trial is linearised at once (it is usually
+    taken), as the default's line search does (``linearize_first``); the shorter ones are
+    only rolled out."""
     settings = tocopt.SolverSettings()
     run = SolverRun(problem, settings)  # its bounds, trust box, tolerances and QP
     lo, hi, box = run.obj.lower, run.obj.upper, run.tr_box
@@ -103,8 +106,6 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
         dtt = float(np.clip(dt + a * d[-1], lo[-1], hi[-1]))
         Xt = X + a * dX
         Xt[0] = X[0]
-        # the full step is linearised at once (it is usually taken), the shorter ones only
-        # rolled out, as the default's line search does (linearize_first)
         at = (linearize if with_jacobians else evaluate)(problem, Ut, dtt, Xt)
         return Ut, dtt, Xt, at
 
@@ -164,7 +165,7 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
 
         a, accepted = 1.0, None
         for _ in range(30):
-            trial = moved(dp, dX, a, with_jacobians=a == 1.0)
+            trial = moved(dp, dX, a, with_jacobians=linearize_full_step and a == 1.0)
             if np.all(np.isfinite(trial[3].ends)):
                 if acceptable(trial[3], a, commit=True):
                     accepted = trial
