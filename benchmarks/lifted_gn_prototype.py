@@ -31,6 +31,9 @@ the iterations reported are the sum of both.
 
     python benchmarks/lifted_gn_prototype.py [--holdout | --set DIR] [--only ID ...]
         [--lifted-iterations 40] [--merit filter|l1] [--jobs 2]
+        [--reset-after K] [--theta-cap T] [--cut-after C] [--interpolated]
+
+(the last four are variants the note measured and did not keep).
 
 Figures: ``benchmarks/notes/2026-12-24-suite-cpu-and-qps.md``.
 """
@@ -70,7 +73,7 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
                  reset_after: int = 0, theta_cap: float = 0.0, cut_after: int = 0,
                  interpolated: bool = False, linearize_full_step: bool = False):
     """Run the lifted Gauss-Newton iteration; returns a dict with the controls ``U``,
-    ``dt``, ``status`` ('converged' or 'max_iterations'), ``iterations``, ``resets``,
+    ``dt``, ``status`` ('converged', 'max_iterations' or 'cut'), ``iterations``, ``resets``,
     ``corrections`` and the last point's largest defect. ``reset_after`` > 0: the nodes
     also go back on the rollout when the sum of the defects has not halved in that many
     iterations. ``theta_cap`` > 0: the largest sum of defects the filter accepts (else
