@@ -16,7 +16,7 @@ the trust box and the continuation of Q, and lifts the node states x_1 .. x_{N-1
   (Fletcher and Leyffer 2002; the switching rule and the margins of Waechter and Biegler
   2006, with theta_min = 1e-4), with one second-order correction of a rejected full step;
   ``--merit l1`` uses ``N dt + |r|_Q^2 + nu sum |d_k|`` with Armijo backtracking instead
-  (nu = 1.5 times the largest defect multiplier);
+  (nu kept above the largest defect multiplier by ``tocopt.solver.lifted.merit.penalty_parameter``);
 - where a step is shorter than 1/64, or the QP predicts no gain while defects remain, the
   nodes are put back on the rollout of the controls (the defects are then zero);
 - a Q stage ends where the QP predicts a gain below 1e-8 |J| with every defect below 1e-9;
@@ -57,6 +57,7 @@ import suite  # noqa: E402
 from tocopt.multistart.starts import make_start  # noqa: E402
 from tocopt.solver.lifted.condensing import condense  # noqa: E402
 from tocopt.solver.lifted.iterate import evaluate, linearize, rollout_nodes  # noqa: E402
+from tocopt.solver.lifted.merit import penalty_parameter  # noqa: E402
 from tocopt.solver.lifted.run import interpolated_nodes  # noqa: E402
 from tocopt.solver.loop import SolverRun  # noqa: E402
 from tocopt.solver.steps.continuation import grown_weights  # noqa: E402
@@ -69,9 +70,9 @@ GAMMA = 1e-5  # the filter's margins on theta and f
 ARMIJO = 1e-4
 
 
-def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str = "paper",
-                 reset_after: int = 0, theta_cap: float = 0.0, cut_after: int = 0,
-                 interpolated: bool = False, linearize_full_step: bool = False):
+def lifted_phase(problem, max_iterations: int, merit: str = "filter", reset_after: int = 0,
+                 theta_cap: float = 0.0, cut_after: int = 0, interpolated: bool = False,
+                 linearize_full_step: bool = False):
     """Run the lifted Gauss-Newton iteration; returns a dict with the controls ``U``,
     ``dt``, ``status`` ('converged', 'max_iterations' or 'cut'), ``iterations``, ``resets``,
     ``corrections`` and the last point's largest defect. ``reset_after`` > 0: the nodes
@@ -89,7 +90,7 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
     N, m, n = problem.N, problem.m, problem.n
     w = settings.penalty.initial_weights(n)
     tol = run.tol
-    U, dt = make_start(problem, "interpolated" if interpolated else start)
+    U, dt = make_start(problem, "interpolated" if interpolated else "paper")
     U, dt = np.array(U, float), float(dt)
     X = interpolated_nodes(problem, dt) if interpolated else rollout_nodes(problem, U, dt)
     L = linearize(problem, U, dt, X)
@@ -144,11 +145,12 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", start: str
             filt = []
             continue
         if merit == "l1":
-            lam, mult = 2.0 * w * pred, 0.0
+            # the defects' multipliers, Phi_{N,k+1}^T 2W (predicted residual), k = N-2 .. 0
+            lam, mults = 2.0 * w * pred, []
             for k in range(N - 1, 0, -1):
                 lam = L.A[k].T @ lam
-                mult = max(mult, float(np.abs(lam).max()))
-            nu = max(nu, 1.5 * mult)
+                mults.append(lam)
+            nu = penalty_parameter(nu, np.concatenate(mults) if mults else np.zeros(0))
             phi0 = f0 + nu * theta0
             D = slope - nu * theta0
 
