@@ -321,9 +321,10 @@ class SolverSettings:
         (:mod:`tocopt.multistart.pool`), >= 1. The same runs are made and decided alike (the
         answer the same but where the QP's proxsuite fallback, which does not answer a QP
         the same way twice, lets a long run end apart), the CPU time the same; the wall
-        time falls towards that of the slowest start where the cores are free. Used only where there
-        are several ``starts``, and only from the main thread of a process that may fork
-        children (not in a Dask or multiprocessing worker, whose solves run inline).
+        time falls towards that of the slowest start where the cores are free. Used only
+        where there are several ``starts``, and only from the main thread of a process
+        that may fork children (not in a Dask or multiprocessing worker, whose solves run
+        inline).
         ``callback`` then runs in the starts' processes. Default 1: one after another in
         this process.
     abandon_after : int
