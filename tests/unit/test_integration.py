@@ -179,3 +179,29 @@ def test_relinearized_final_state_jacobian_is_the_whole_linearisation(mk2):
         assert np.max(np.abs(fast - full)) <= 1e-12 * np.max(np.abs(full))
     same = relinearized_final_state_jacobian(dyn, base, U, dt, U.copy(), dt, S)
     assert np.array_equal(same, final_state_jacobian(A, B, c))
+
+
+@pytest.mark.parametrize("scheme", ["rk4", "etdrk4"])
+def test_flows_apart_are_the_one_interval_flows(mk2, scheme):
+    """Multiple shooting's flows in one call (``rollout_apart``, ``linearize_apart``: the
+    robot kernel restarted at each node) against one ``rollout`` / ``linearize`` call per
+    interval from its node, the way they were computed before; the exponential scheme
+    keeps its own integrator interval by interval."""
+    problem = tocopt.TimeOptimalProblem(mk2, MK2_Q0, MK2_QF, N=6,
+                                        integrator=Integrator(scheme=scheme))
+    dyn = problem.workspace().dynamics
+    rng = np.random.default_rng(11)
+    X = np.concatenate((rng.uniform(-1, 1, (6, 5)), rng.uniform(-3, 3, (6, 5))), axis=1)
+    U = bang_bang(mk2, 6, seed=4) * 0.7
+    dt, S = 0.03, 7
+    ends = dyn.rollout_apart(X, U, dt, S)
+    lin = dyn.linearize_apart(X, U, dt, S)
+    for k in range(6):
+        one = dyn.rollout(X[k], U[k : k + 1], dt, S)[-1]
+        Xk, Ak, Bk, ck = dyn.linearize(X[k], U[k : k + 1], dt, S)
+        np.testing.assert_allclose(ends[k], one, rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(lin[0][k], Xk[-1], rtol=1e-14, atol=1e-14)
+        for got, want in zip(lin[1:], (Ak[0], Bk[0], ck[0])):
+            np.testing.assert_allclose(got[k], want, rtol=1e-13, atol=1e-13 * np.abs(want).max())
+    # the restarts are real: a chained rollout from X[0] differs after the first interval
+    assert np.abs(ends[1] - dyn.rollout(X[0], U[:2], dt, S)[2]).max() > 1e-3

@@ -86,6 +86,22 @@ class Dynamics(ABC):
         substep states and Jacobians) is filled by robot dynamics only."""
         return integration.rk4_linearize(self, x0, U, dt, S)
 
+    def rollout_apart(self, X: np.ndarray, U: np.ndarray, dt: float, S: int) -> np.ndarray:
+        """The end of every interval from its own start (multiple shooting's flows): row k
+        is interval k integrated from ``X[k]`` under ``U[k]``, shape (N, n); X (N, n)."""
+        return np.array([self.rollout(X[k], U[k : k + 1], dt, S)[-1] for k in range(X.shape[0])])
+
+    def linearize_apart(self, X: np.ndarray, U: np.ndarray, dt: float, S: int):
+        """(ends (N, n), A (N, n, n), B (N, n, m), c (N, n)): :meth:`rollout_apart` and
+        each interval's exact Jacobians at its own start ``X[k]``."""
+        N, n = X.shape
+        ends, A = np.empty((N, n)), np.empty((N, n, n))
+        B, c = np.empty((N, n, U.shape[1])), np.empty((N, n))
+        for k in range(N):
+            Xk, Ak, Bk, ck = self.linearize(X[k], U[k : k + 1], dt, S)
+            ends[k], A[k], B[k], c[k] = Xk[-1], Ak[0], Bk[0], ck[0]
+        return ends, A, B, c
+
 
 class RobotDynamics(Dynamics):
     """Forward dynamics of a :class:`tocopt.Robot` with viscous friction.
@@ -152,6 +168,14 @@ class RobotDynamics(Dynamics):
 
     def linearize(self, x0, U, dt, S, keep=None):
         return integration.robot_linearize(self, x0, U, dt, S, keep)
+
+    def rollout_apart(self, X, U, dt, S):
+        # one call of the robot kernel, restarted at each node
+        return integration.robot_rollout(self, X, U, dt, S, apart=True)[1:]
+
+    def linearize_apart(self, X, U, dt, S):
+        ends, A, B, c = integration.robot_linearize(self, X, U, dt, S, apart=True)
+        return ends[1:], A, B, c
 
 
 class ODEDynamics(Dynamics):

@@ -36,7 +36,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import expm
 
-from tocopt.model.dynamics import RobotDynamics
+from tocopt.model.dynamics import Dynamics, RobotDynamics
 from tocopt.model.integration import chain_substeps
 
 __all__ = [
@@ -238,6 +238,11 @@ class ExponentialRobotDynamics(RobotDynamics):
 
     def linearize(self, x0, U, dt, S, keep=None):
         return etd_linearize(self, x0, U, dt, S, keep)
+
+    # interval by interval, through this integrator's own rollout and linearize (not the
+    # RK4 kernels RobotDynamics restarts at each node)
+    rollout_apart = Dynamics.rollout_apart
+    linearize_apart = Dynamics.linearize_apart
 
 
 def _forward(dyn: ExponentialRobotDynamics, x0, U, dt, S, record, derivatives: bool):

@@ -268,7 +268,8 @@ def rk4_linearize(
     return X, A, B, c
 
 
-def robot_rollout(dyn: RobotDynamics, x0, U, dt, S, every_substep: bool = False):
+def robot_rollout(dyn: RobotDynamics, x0, U, dt, S, every_substep: bool = False,
+                  apart: bool = False):
     """:func:`rollout` for a robot, on q and v separately.
 
     The same RK4 arithmetic as the generic loop (x = [q, v], f = [v, a]); splitting the
@@ -284,9 +285,17 @@ def robot_rollout(dyn: RobotDynamics, x0, U, dt, S, every_substep: bool = False)
     (row ``k S`` is knot k): what path constraints sampled at the substeps need
     (:meth:`tocopt.problem.constraints.ConstraintSet.evaluate`), the same numbers as a rollout of
     ``N S`` intervals of width ``dt / S`` with one substep each.
+
+    ``apart``: ``x0`` is each interval's own start, shape (N, n), and row ``k + 1`` of the
+    result is the end of interval k from ``x0[k]`` (multiple shooting's flows, the same
+    numbers as N one-interval rollouts, in one call); not with ``every_substep``.
     """
     model, data, K, m = dyn.model, dyn.data, dyn.K, dyn.m
     aba = pin.aba
+    if apart and every_substep:
+        raise ValueError("robot_rollout: apart and every_substep together")
+    starts = np.asarray(x0, dtype=float)
+    x0 = starts[0] if apart else starts
     mul, add, sub = np.multiply, np.add, np.subtract
     N = U.shape[0]
     n = 2 * m
@@ -313,6 +322,8 @@ def robot_rollout(dyn: RobotDynamics, x0, U, dt, S, every_substep: bool = False)
     t = 0
     for k in range(N):
         u = U[k]
+        if apart:
+            x[:] = starts[k]
         for _ in range(S):
             # written out: a loop over the four stages would spend its time unpacking
             # tuples of views
@@ -344,7 +355,7 @@ def robot_rollout(dyn: RobotDynamics, x0, U, dt, S, every_substep: bool = False)
     return X
 
 
-def robot_linearize(dyn: RobotDynamics, x0, U, dt, S, keep=None):
+def robot_linearize(dyn: RobotDynamics, x0, U, dt, S, keep=None, apart: bool = False):
     """:func:`linearize` for a robot.
 
     The forward pass calls ``pin.computeABADerivatives(q_i, v_i, tau_i = u - K v_i)`` at
@@ -362,7 +373,16 @@ def robot_linearize(dyn: RobotDynamics, x0, U, dt, S, keep=None):
     bound to a name beforehand, so that it does no indexing and allocates nothing, and a
     stage is one matrix-vector product for its input, the call, and four plain copies of
     Pinocchio's results (which alias ``data`` and are overwritten by the next call).
+
+    ``apart``: ``x0`` is each interval's own start, shape (N, n); row ``k + 1`` of X is
+    the end of interval k from ``x0[k]``, and A, B, c are that interval's Jacobians there
+    (multiple shooting's linearisation, the same numbers as N one-interval calls, in one
+    call); not with ``keep``.
     """
+    if apart and keep is not None:
+        raise ValueError("robot_linearize: apart and keep together")
+    starts = np.asarray(x0, dtype=float)
+    x0 = starts[0] if apart else starts
     model, data, K, m = dyn.model, dyn.data, dyn.K, dyn.m
     deriv = pin.computeABADerivatives
     N = U.shape[0]
@@ -428,6 +448,8 @@ def robot_linearize(dyn: RobotDynamics, x0, U, dt, S, keep=None):
         t = 0  # substep within the block
         for k in range(k0, k1):
             u = U[k]
+            if apart:
+                x[:] = starts[k]
             for _ in range(S):
                 mul(K, v0, tmp)
                 sub(u, tmp, tau0)

@@ -80,10 +80,7 @@ def evaluate(problem, U: np.ndarray, dt: float, X: np.ndarray) -> LiftedIterate:
     """The flows of every interval from its node (N one-interval integrations: the cost
     of one rollout), without Jacobians."""
     dyn = problem.workspace().dynamics
-    S = _interval_count(problem, dt)
-    ends = np.empty_like(X)
-    for k in range(X.shape[0]):
-        ends[k] = dyn.rollout(X[k], U[k : k + 1], dt, S)[-1]
+    ends = dyn.rollout_apart(X, U, dt, _interval_count(problem, dt))
     return LiftedIterate(U, float(dt), X, ends, np.array(problem.xf, dtype=float))
 
 
@@ -96,15 +93,15 @@ def linearize(problem, U: np.ndarray, dt, X: np.ndarray, substeps: int | None = 
     dyn = problem.workspace().dynamics
     dts = np.broadcast_to(np.asarray(dt, dtype=float), (X.shape[0],))
     S = _interval_count(problem, float(dts[0])) if substeps is None else substeps
-    N, n = X.shape
-    m = U.shape[1]
-    ends = np.empty_like(X)
-    A = np.empty((N, n, n))
-    B = np.empty((N, n, m))
-    c = np.empty((N, n))
-    for k in range(N):
-        Xk, Ak, Bk, ck = dyn.linearize(X[k], U[k : k + 1], float(dts[k]), S)
-        ends[k], A[k], B[k], c[k] = Xk[-1], Ak[0], Bk[0], ck[0]
+    if np.all(dts == dts[0]):
+        ends, A, B, c = dyn.linearize_apart(X, U, float(dts[0]), S)
+    else:
+        N, n = X.shape
+        ends, A = np.empty_like(X), np.empty((N, n, n))
+        B, c = np.empty((N, n, U.shape[1])), np.empty((N, n))
+        for k in range(N):
+            ends[k], A[k], B[k], c[k] = (
+                a[0] for a in dyn.linearize_apart(X[k : k + 1], U[k : k + 1], float(dts[k]), S))
     return LiftedIterate(U, float(dts[0]), X, ends, np.array(problem.xf, dtype=float), A, B, c)
 
 
