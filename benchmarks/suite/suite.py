@@ -49,6 +49,18 @@ def load_reference(path: Path = REFERENCE) -> dict:
     return json.loads(path.read_text()).get("problems", {}) if path.is_file() else {}
 
 
+def torque_bounded(args) -> tuple[list[dict], dict]:
+    """(problem entries, {id: reference record}) of the set that ``args`` chose
+    (:func:`add_set_options`): those with a best-known t_f and without knot bounds
+    (``limits``), and only the ids of ``args.only`` where that is given."""
+    problems, reference = problem_set(args.holdout, args.set)
+    ref = load_reference(reference)
+    only = getattr(args, "only", None)
+    specs = [s for s in load_problems(problems)
+             if s["id"] in ref and not s.get("limits") and (only is None or s["id"] in only)]
+    return specs, ref
+
+
 def make_robot(spec: dict) -> tocopt.Robot:
     """The robot of one problem, with its model changes (friction, gravity) applied."""
     r = spec["robot"]

@@ -87,3 +87,35 @@ def test_portfolio_keeps_the_best_converged_member_and_sums_its_cost():
     # per problem: (1 + 3) / 2 and (1 + 2) / 4 of the default; 4 / 10 and 3 / 20 of IPOPT
     assert ab["ratio_default_median"] == pytest.approx(np.median([2.0, 0.75]))
     assert ab["ratio_ipopt_median"] == pytest.approx(np.median([0.4, 0.15]))
+
+
+def test_reference_starts_counts_each_start_once_and_a_failed_run_as_a_miss():
+    from reference_starts import start_table
+
+    def run(start, t, ok=True, it=10):
+        return dict(start=start, t_final=t, success=ok, iterations=it)
+
+    problems = {
+        "p": dict(t_final=1.0, runs=[run("interpolated", 1.0005), run("simulated", 1.002),
+                                     run("simulated (M = 33)", 0.9, it=3)]),
+        "q": dict(t_final=2.0, runs=[run("interpolated", 2.0, ok=False, it=30),
+                                     run("simulated", 2.003, it=20)]),
+    }
+    t = start_table(problems)
+    assert list(t) == ["interpolated", "simulated"]
+    assert (t["interpolated"]["within"], t["interpolated"]["problems"]) == (1, 2)
+    # p's fine re-solve is not a start of its own: its first simulated run (+0.2 %) counts
+    assert (t["simulated"]["within"], t["simulated"]["problems"]) == (0, 2)
+    assert t["simulated"]["iterations"] == [10, 20]
+
+
+def test_iteration_kinds_sorts_records_by_method_alpha_and_reach():
+    from types import SimpleNamespace as R
+
+    from iteration_kinds import kind
+
+    assert kind(R(method="CG", alpha=0.0, residual=1.0), 1e-2) == "CG"
+    assert kind(R(method="NT", alpha=0.5, residual=1.0), 1e-2) == "NT"
+    assert kind(R(method="GN", alpha=1.0, residual=1.0), 1e-2) == "GN whole"
+    assert kind(R(method="GN", alpha=0.25, residual=1e-3), 1e-2) == "GN cut, near"
+    assert kind(R(method="GN", alpha=0.25, residual=0.1), 1e-2) == "GN cut, far"
