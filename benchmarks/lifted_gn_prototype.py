@@ -32,10 +32,12 @@ the iterations reported are the sum of both.
     python benchmarks/lifted_gn_prototype.py [--holdout | --set DIR] [--only ID ...]
         [--lifted-iterations 40] [--merit filter|l1] [--jobs 2]
         [--reset-after K] [--theta-cap T] [--cut-after C] [--interpolated]
+        [--node-radius R] [--handover-near F]
 
-(the last four are variants the note measured and did not keep).
+(the last six are variants the notes measured and did not keep).
 
-Figures: ``benchmarks/notes/2026-12-24-suite-cpu-and-qps.md``.
+Figures: ``benchmarks/notes/2026-12-24-suite-cpu-and-qps.md`` and
+``benchmarks/notes/2026-12-24-lifted-node-radius.md`` (``--node-radius``, ``--handover-near``).
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE / "suite"))
 
 import tocopt  # noqa: E402
-from suite import add_set_options, load_problems, load_reference, problem_set  # noqa: E402
+from suite import add_set_options, torque_bounded  # noqa: E402
 import suite  # noqa: E402
 from tocopt.multistart.starts import make_start  # noqa: E402
 from tocopt.solver.lifted.condensing import condense  # noqa: E402
@@ -68,22 +70,35 @@ RESET_BELOW = 1.0 / 64
 THETA_MIN = 1e-4
 GAMMA = 1e-5  # the filter's margins on theta and f
 ARMIJO = 1e-4
+#: ``--node-radius``: the radius halves to half the step's node move where the step made
+#: defects above this share of that move, and doubles where a whole (unshortened) step
+#: made defects below NODE_GROW of it
+NODE_SHRINK, NODE_GROW, NODE_RADIUS_MAX = 0.5, 0.1, 100.0
+#: ``--handover-near``: the largest defect with which the phase hands over near the goal
+NEAR_DEFECT = 1e-4
 
 
 def lifted_phase(problem, max_iterations: int, merit: str = "filter", reset_after: int = 0,
                  theta_cap: float = 0.0, cut_after: int = 0, interpolated: bool = False,
-                 linearize_full_step: bool = False):
+                 linearize_full_step: bool = False, node_radius: float = 0.0,
+                 handover_near: float = 0.0):
     """Run the lifted Gauss-Newton iteration; returns a dict with the controls ``U``,
-    ``dt``, ``status`` ('converged', 'max_iterations' or 'cut'), ``iterations``, ``resets``,
+    ``dt``, ``status`` ('converged', 'max_iterations', 'cut' or 'near'), ``iterations``, ``resets``,
     ``corrections`` and the last point's largest defect. ``reset_after`` > 0: the nodes
     also go back on the rollout when the sum of the defects has not halved in that many
     iterations. ``theta_cap`` > 0: the largest sum of defects the filter accepts (else
     ``1e4 max(1, theta)``). ``cut_after`` > 0: the phase ends ('cut') after that many
     steps in a row shorter than 1. ``interpolated``: start from the ``interpolated``
     start's controls with the nodes on its path (``tocopt.solver.lifted.run.interpolated_nodes``).
-    ``linearize_full_step``: the full step's trial is linearised at once (it is usually
-    taken), as the default's line search does (``linearize_first``); the shorter ones are
-    only rolled out."""
+    ``linearize_full_step``: the first trial (alpha 1, or the node radius's alpha) is
+    linearised at once (it is usually taken), as the default's line search does
+    (``linearize_first``); the shorter ones are only rolled out. ``node_radius`` > 0: a trust radius on the node steps (max norm over
+    every node state, rad and rad/s), starting there: each step starts its line search at
+    ``min(1, radius / |dX|)``, and the radius follows the defects the accepted step made
+    beyond the linear prediction ``(1 - alpha) d`` (``NODE_SHRINK``, ``NODE_GROW``).
+    ``handover_near`` > 0: the phase ends ('near') once every defect is at most
+    ``NEAR_DEFECT`` and every goal residual at most ``handover_near`` times its
+    tolerance."""
     settings = tocopt.SolverSettings()
     run = SolverRun(problem, settings)  # its bounds, trust box, tolerances and QP
     lo, hi, box = run.obj.lower, run.obj.upper, run.tr_box
@@ -98,6 +113,7 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", reset_afte
     filt: list[tuple[float, float]] = []
     mark = (0, 0.0)  # (iteration, sum of defects) the next halving is measured from
     cut = 0  # steps in a row shorter than 1
+    radius = float(node_radius)
 
     def f_of(P):
         return N * P.dt + float(P.residual @ (w * P.residual))
@@ -168,14 +184,16 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", reset_afte
                 filt.append(((1 - GAMMA) * theta0, f0 - GAMMA * theta0))
             return ok
 
-        a, accepted = 1.0, None
+        dx_max = float(np.abs(dX).max(initial=0.0))
+        a0 = min(1.0, radius / dx_max) if radius > 0 and dx_max > 0 else 1.0
+        a, accepted = a0, None
         for _ in range(30):
-            trial = moved(dp, dX, a, with_jacobians=linearize_full_step and a == 1.0)
+            trial = moved(dp, dX, a, with_jacobians=linearize_full_step and a == a0)
             if np.all(np.isfinite(trial[3].ends)):
                 if acceptable(trial[3], a, commit=True):
                     accepted = trial
                     break
-                if a == 1.0 and merit == "filter":
+                if a == a0 and merit == "filter":
                     # second-order correction: the same linearisation with the defects the
                     # full step left added to the current ones
                     c2 = condense(L.A, L.B, L.c, L.defects + trial[3].defects, L.residual)
@@ -186,11 +204,22 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", reset_afte
                         corrections += 1
                         break
             a *= 0.5
-        if accepted is None or a < RESET_BELOW:
+        if accepted is None or a < RESET_BELOW * a0:
             reset(*(accepted[:2] if accepted is not None else (U, dt)))
             continue
         U, dt, X, at = accepted
+        if radius > 0:
+            made = float(np.abs(at.defects - (1.0 - a) * L.defects).max(initial=0.0))
+            moved_by = a * dx_max
+            if made > NODE_SHRINK * moved_by:
+                radius = max(1e-3, 0.5 * moved_by)
+            elif made < NODE_GROW * moved_by and a == a0:
+                radius = min(NODE_RADIUS_MAX, 2.0 * radius)
         L = at if at.A is not None else linearize(problem, U, dt, X)
+        if handover_near > 0 and float(np.abs(L.defects).max(initial=0.0)) <= NEAR_DEFECT \
+                and np.all(np.abs(L.residual) <= handover_near * tol):
+            status = "near"
+            break
         cut = cut + 1 if a < 1.0 else 0
         if cut_after and cut >= cut_after:
             status = "cut"
@@ -205,11 +234,13 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", reset_afte
 
 
 def one(job):
-    spec, best, k, merit, reset_after, theta_cap, cut_after, interpolated = job
+    (spec, best, k, merit, reset_after, theta_cap, cut_after, interpolated, radius, near,
+     full) = job
     problem = suite.build(spec)[1]
     c = time.process_time()
     ph = lifted_phase(problem, k, merit, reset_after=reset_after, theta_cap=theta_cap,
-                      cut_after=cut_after, interpolated=interpolated)
+                      cut_after=cut_after, interpolated=interpolated, node_radius=radius,
+                      handover_near=near, linearize_full_step=full)
     sol = tocopt.solve(problem, tocopt.SolverSettings(), initial_guess=(ph["U"], ph["dt"]))
     fe = sol.final_state_error
     return dict(id=spec["id"], lifted=ph["status"], lifted_it=ph["iterations"],
@@ -232,14 +263,19 @@ def main() -> int:
                     help="hand over after C steps in a row shorter than 1")
     ap.add_argument("--interpolated", action="store_true",
                     help="start from the interpolated start, the nodes on its path")
+    ap.add_argument("--node-radius", type=float, default=0.0, metavar="R",
+                    help="a trust radius on the node steps, starting at R (0: none)")
+    ap.add_argument("--handover-near", type=float, default=0.0, metavar="F",
+                    help="hand over once the defects are at most NEAR_DEFECT and the goal "
+                         "residual at most F times its tolerance (0: after the iterations)")
+    ap.add_argument("--linearize-full-step", action="store_true",
+                    help="linearise the first trial of each line search at once")
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
-    problems, reference = problem_set(args.holdout, args.set)
-    ref = load_reference(reference)
-    specs = [s for s in load_problems(problems)
-             if s["id"] in ref and not s.get("limits") and (args.only is None or s["id"] in args.only)]
+    specs, ref = torque_bounded(args)
     jobs = [(s, ref[s["id"]]["t_final"], args.lifted_iterations, args.merit, args.reset_after,
-             args.theta_cap, args.cut_after, args.interpolated) for s in specs]
+             args.theta_cap, args.cut_after, args.interpolated, args.node_radius,
+             args.handover_near, args.linearize_full_step) for s in specs]
     with Pool(args.jobs) as pool:
         rows = pool.map(one, jobs, chunksize=1)
     for r in rows:
