@@ -34,13 +34,16 @@ def problem_of(name: str, N: int) -> tocopt.TimeOptimalProblem:
     return tocopt.TimeOptimalProblem(r, mid, mid + 0.1, N=N)
 
 
-def timed(f, repeat: int) -> float:
-    times = []
+def interleaved(kinds: dict, repeat: int) -> dict[str, float]:
+    """Median wall time [s] of each callable of ``kinds``, the callables taking turns
+    round after round so that machine load falls on all of them alike."""
+    times: dict[str, list[float]] = {k: [] for k in kinds}
     for _ in range(repeat):
-        c = time.perf_counter()
-        f()
-        times.append(time.perf_counter() - c)
-    return float(np.median(times))
+        for name, f in kinds.items():
+            c = time.perf_counter()
+            f()
+            times[name].append(time.perf_counter() - c)
+    return {k: float(np.median(v)) for k, v in times.items()}
 
 
 def main() -> int:
@@ -62,12 +65,14 @@ def main() -> int:
         X = np.concatenate((rng.uniform(-1, 1, (N, m)), rng.uniform(-2, 2, (N, m))), axis=1)
         U = np.where(rng.random((N, m)) < 0.5, r.torque_upper, r.torque_lower) * 0.7
         dt = args.dt
-        t = {}
-        for _ in range(2):  # interleaved: each kind measured twice, the second kept
-            t["r1"] = timed(lambda: dyn.rollout_apart(X, U, dt, S), args.repeat)
-            t["rN"] = timed(lambda: Dynamics.rollout_apart(dyn, X, U, dt, S), args.repeat)
-            t["l1"] = timed(lambda: dyn.linearize_apart(X, U, dt, S), args.repeat)
-            t["lN"] = timed(lambda: Dynamics.linearize_apart(dyn, X, U, dt, S), args.repeat)
+        kinds = {
+            "r1": lambda: dyn.rollout_apart(X, U, dt, S),
+            "rN": lambda: Dynamics.rollout_apart(dyn, X, U, dt, S),
+            "l1": lambda: dyn.linearize_apart(X, U, dt, S),
+            "lN": lambda: Dynamics.linearize_apart(dyn, X, U, dt, S),
+        }
+        interleaved(kinds, 2)  # warm-up
+        t = interleaved(kinds, args.repeat)
         print(f"{name:6s} {S:3d} | {1e3 * t['r1']:18.2f} {1e3 * t['rN']:13.2f} {t['rN'] / t['r1']:6.2f} | "
               f"{1e3 * t['l1']:20.2f} {1e3 * t['lN']:13.2f} {t['lN'] / t['l1']:6.2f}")
     return 0

@@ -32,9 +32,9 @@ the iterations reported are the sum of both.
     python benchmarks/lifted_gn_prototype.py [--holdout | --set DIR] [--only ID ...]
         [--lifted-iterations 40] [--merit filter|l1] [--jobs 2]
         [--reset-after K] [--theta-cap T] [--cut-after C] [--interpolated]
-        [--node-radius R] [--handover-near F]
+        [--node-radius R] [--handover-near F] [--linearize-full-step]
 
-(the last six are variants the notes measured and did not keep).
+(the options on the last two lines are variants the notes measured; none is kept).
 
 Figures: ``benchmarks/notes/2026-12-24-suite-cpu-and-qps.md`` and
 ``benchmarks/notes/2026-12-24-lifted-node-radius.md`` (``--node-radius``, ``--handover-near``).
@@ -83,8 +83,8 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", reset_afte
                  linearize_full_step: bool = False, node_radius: float = 0.0,
                  handover_near: float = 0.0):
     """Run the lifted Gauss-Newton iteration; returns a dict with the controls ``U``,
-    ``dt``, ``status`` ('converged', 'max_iterations', 'cut' or 'near'), ``iterations``, ``resets``,
-    ``corrections`` and the last point's largest defect. ``reset_after`` > 0: the nodes
+    ``dt``, ``status`` ('converged', 'max_iterations', 'cut' or 'near'), ``iterations``,
+    ``resets``, ``corrections`` and the last point's largest defect. ``reset_after`` > 0: the nodes
     also go back on the rollout when the sum of the defects has not halved in that many
     iterations. ``theta_cap`` > 0: the largest sum of defects the filter accepts (else
     ``1e4 max(1, theta)``). ``cut_after`` > 0: the phase ends ('cut') after that many
@@ -92,10 +92,11 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", reset_afte
     start's controls with the nodes on its path (``tocopt.solver.lifted.run.interpolated_nodes``).
     ``linearize_full_step``: the first trial (alpha 1, or the node radius's alpha) is
     linearised at once (it is usually taken), as the default's line search does
-    (``linearize_first``); the shorter ones are only rolled out. ``node_radius`` > 0: a trust radius on the node steps (max norm over
-    every node state, rad and rad/s), starting there: each step starts its line search at
-    ``min(1, radius / |dX|)``, and the radius follows the defects the accepted step made
-    beyond the linear prediction ``(1 - alpha) d`` (``NODE_SHRINK``, ``NODE_GROW``).
+    (``linearize_first``); the shorter ones are only rolled out. ``node_radius`` > 0: a
+    trust radius on the node steps (max norm over every node state, rad and rad/s),
+    starting there: each step starts its line search at ``min(1, radius / |dX|)``, and
+    the radius follows the defects the accepted step made beyond the linear prediction
+    ``(1 - alpha) d`` (``NODE_SHRINK``, ``NODE_GROW``).
     ``handover_near`` > 0: the phase ends ('near') once every defect is at most
     ``NEAR_DEFECT`` and every goal residual at most ``handover_near`` times its
     tolerance."""
