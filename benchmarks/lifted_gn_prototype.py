@@ -81,7 +81,7 @@ NEAR_DEFECT = 1e-4
 def lifted_phase(problem, max_iterations: int, merit: str = "filter", reset_after: int = 0,
                  theta_cap: float = 0.0, cut_after: int = 0, interpolated: bool = False,
                  linearize_full_step: bool = False, node_radius: float = 0.0,
-                 handover_near: float = 0.0):
+                 handover_near: float = 0.0, start=None):
     """Run the lifted Gauss-Newton iteration; returns a dict with the controls ``U``,
     ``dt``, ``status`` ('converged', 'max_iterations', 'cut' or 'near'), ``iterations``,
     ``resets``, ``corrections`` and the last point's largest defect. ``reset_after`` > 0: the nodes
@@ -99,14 +99,16 @@ def lifted_phase(problem, max_iterations: int, merit: str = "filter", reset_afte
     ``(1 - alpha) d`` (``NODE_SHRINK``, ``NODE_GROW``).
     ``handover_near`` > 0: the phase ends ('near') once every defect is at most
     ``NEAR_DEFECT`` and every goal residual at most ``handover_near`` times its
-    tolerance."""
+    tolerance. ``start``: the controls and dt ``(U, dt)`` to start from, the nodes on
+    their rollout (instead of the paper's start, or the ``interpolated`` one)."""
     settings = tocopt.SolverSettings()
     run = SolverRun(problem, settings)  # its bounds, trust box, tolerances and QP
     lo, hi, box = run.obj.lower, run.obj.upper, run.tr_box
     N, m, n = problem.N, problem.m, problem.n
     w = settings.penalty.initial_weights(n)
     tol = run.tol
-    U, dt = make_start(problem, "interpolated" if interpolated else "paper")
+    U, dt = start if start is not None else make_start(
+        problem, "interpolated" if interpolated else "paper")
     U, dt = np.array(U, float), float(dt)
     X = interpolated_nodes(problem, dt) if interpolated else rollout_nodes(problem, U, dt)
     L = linearize(problem, U, dt, X)

@@ -3,7 +3,8 @@
 - the side-by-side comparator (``compare.py``) counts a difference in status, iterations
   or t_f but not in CPU time, and its totals count "within 0.1 %" as the runner does;
 - ``make_suite.py --holdout --seed S --out DIR`` draws a fresh set into its own folder;
-- ``portfolio.py``'s table counts a problem for a portfolio as the runner counts it.
+- ``portfolio.py``'s table counts a problem for a portfolio as the runner counts it;
+- ``from_ipopt_start.py`` starts tocopt where IPOPT starts (needs the bench extra).
 """
 
 from __future__ import annotations
@@ -119,3 +120,26 @@ def test_iteration_kinds_sorts_records_by_method_alpha_and_reach():
     assert kind(R(method="GN", alpha=1.0, residual=1.0), 1e-2) == "GN whole"
     assert kind(R(method="GN", alpha=0.25, residual=1e-3), 1e-2) == "GN cut, near"
     assert kind(R(method="GN", alpha=0.25, residual=0.1), 1e-2) == "GN cut, far"
+
+
+def test_the_ipopt_start_is_the_point_ipopt_starts_from():
+    pytest.importorskip("casadi")  # the bench extra: the independent method's own package
+    from from_ipopt_start import ipopt_start, summary  # puts benchmarks/ on the path
+    import ipopt_baseline as ib
+    import suite
+
+    spec = next(s for s in HOLDOUT if "planar3" in s["id"])
+    problem = suite.build(spec)[1]
+    U, dt = ipopt_start(problem)
+    assert U.shape == (problem.N, problem.m)
+    assert np.all(U >= problem.u_lower) and np.all(U <= problem.u_upper)
+    lo, hi = problem.dt_bounds
+    # the transcription at tocopt's own substep count carries the knot states IPOPT starts
+    # from; tocopt's rollout of the same controls passes through them
+    tr = ib.Transcription(problem, ib.dynamics_function(problem.robot), problem.substeps(dt))
+    U2, X, dt2 = tr.unpack(tr.start("simulated"))
+    assert dt2 == dt and lo <= dt <= hi and np.array_equal(U2, U)
+    np.testing.assert_allclose(problem.rollout(U, dt)[1:-1], X, rtol=0, atol=1e-10)
+    rows = [dict(status="converged", gap=0.05, iterations=10, cpu=1.0),
+            dict(status="stalled", gap=2.0, iterations=30, cpu=2.0)]
+    assert summary(rows).startswith("converged 1/2, within 0.1 % 1, iterations median 20,")
