@@ -4,7 +4,8 @@
   or t_f but not in CPU time, and its totals count "within 0.1 %" as the runner does;
 - ``make_suite.py --holdout --seed S --out DIR`` draws a fresh set into its own folder;
 - ``portfolio.py``'s table counts a problem for a portfolio as the runner counts it;
-- ``from_ipopt_start.py`` starts tocopt where IPOPT starts (needs the bench extra).
+- ``from_ipopt_start.py`` starts tocopt where IPOPT starts (needs the bench extra);
+- ``lifted_tail.py`` reads a lifted solve's history band by band.
 """
 
 from __future__ import annotations
@@ -143,3 +144,17 @@ def test_the_ipopt_start_is_the_point_ipopt_starts_from():
     rows = [dict(status="converged", gap=0.05, iterations=10, cpu=1.0),
             dict(status="stalled", gap=2.0, iterations=30, cpu=2.0)]
     assert summary(rows).startswith("converged 1/2, within 0.1 % 1, iterations median 20,")
+
+
+def test_lifted_tail_bands_the_history_and_reads_each_band_at_its_end():
+    from types import SimpleNamespace
+
+    from lifted_tail import bands
+
+    hist = [SimpleNamespace(alpha=0.5 if k < 10 else 1.0, step=10.0 - k / 10, t_final=1.0 - k / 100,
+                            residual=10.0 ** -k) for k in range(30)]
+    b = bands(hist)
+    assert [(x["lo"], x["hi"]) for x in b] == [(0, 10), (10, 50)]
+    assert (b[0]["alpha"], b[0]["whole"], b[1]["whole"]) == (0.5, 0.0, 1.0)
+    assert b[0]["t_final"] == hist[9].t_final and b[1]["residual"] == hist[29].residual
+    assert b[1]["step"] == pytest.approx(np.median([h.step for h in hist[10:]]))
